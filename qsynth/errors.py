@@ -1,0 +1,51 @@
+"""Named errors of qsynth.
+
+Every error subclasses a builtin so that callers can catch ``ValueError`` /
+``RuntimeError`` without knowing qsynth, and carries a one-sentence message
+that names the offending value.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "QsynthError",
+    "GainsError",
+    "FactorizationError",
+    "UnstableError",
+    "ImproperError",
+    "DataError",
+    "DesignError",
+    "SolverFailure",
+]
+
+
+class QsynthError(Exception):
+    """Base class of all qsynth errors."""
+
+
+class GainsError(QsynthError, ValueError):
+    """The controller gains do not stabilize the plant (nominal or perturbed)."""
+
+
+class FactorizationError(QsynthError, ValueError):
+    """A coprime factorization is invalid: U not unimodular, a factor unstable, Bezout off."""
+
+
+class UnstableError(QsynthError, ValueError):
+    """A system that must lie in RH-infinity has a pole in the closed right half-plane."""
+
+
+class ImproperError(QsynthError, ValueError):
+    """A system that must be proper (or strictly proper) is not."""
+
+
+class DataError(QsynthError, ValueError):
+    """Frequency or time data is malformed: NaN, wrong shape, non-increasing frequency."""
+
+
+class DesignError(QsynthError, ValueError):
+    """A design specification is invalid or cannot be met (margin, cutoff, order)."""
+
+
+class SolverFailure(QsynthError, RuntimeError):
+    """A numerical backend (Clarabel, IPOPT) failed; the message carries its status."""

@@ -1,0 +1,238 @@
+"""Coprime factorization P = N D⁻¹ with Bezout identity X N + Y D = U (paper eq. 1–3, 15).
+
+Two constructors return the same :class:`CoprimeFactors`:
+
+* :func:`factorize` — the paper's PID-extended factorization (eq. 15)::
+
+      N = Kt / ((J s + B)(τ s + 1))     D = s / (τ s + 1)
+      X = 1                              Y = 1 / C_PID
+
+* :func:`factorize_general` — any rational SISO plant with any stabilizing proper
+  controller C0 = Y⁻¹ X, so a user's own axis fits.
+
+U is unimodular (stable with a stable inverse) exactly when the controller stabilizes the
+plant and the degree condition holds; both constructors check this and raise a named error
+otherwise. U is built from its closed form (closed-loop characteristic polynomial over the
+factor denominators), so the Bezout residual ``X N + Y D − U`` is a real check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from .errors import FactorizationError, GainsError, ImproperError
+from .lti import as_ss, freqresp, log_grid, minreal, relative_degree, require_proper, require_stable, ss_inverse
+from .plant import JointPlant, PIDGains
+
+__all__ = ["CoprimeFactors", "factorize", "factorize_general", "BEZOUT_TOL"]
+
+#: Largest |X N + Y D − U| accepted on the check grid 1e-3 … 1e5 rad/s.
+BEZOUT_TOL = 1e-9
+
+
+def _poly(p) -> np.ndarray:
+    return np.trim_zeros(np.atleast_1d(np.asarray(p, dtype=float)), "f")
+
+
+def _tf(num, den) -> ct.TransferFunction:
+    return ct.tf(_poly(num), _poly(den))
+
+
+def _hurwitz_or_raise(poly, what: str, err=GainsError, tol: float = 1e-10) -> None:
+    roots = np.roots(_poly(poly))
+    if roots.size and np.max(roots.real) >= -tol:
+        worst = roots[np.argmax(roots.real)]
+        raise err(f"{what}: closed-loop pole at {worst:.6g} is not in the open left half-plane")
+
+
+@dataclass(frozen=True)
+class CoprimeFactors:
+    """Stable factors of a SISO plant and its nominal controller, with U = X N + Y D.
+
+    Attributes
+    ----------
+    N, D, X, Y, U, Uinv : control.StateSpace
+        Factors in RH∞ (continuous time). ``Uinv = U⁻¹`` is stable too (U unimodular).
+    plant : control.TransferFunction
+        The nominal plant P = N D⁻¹ (may have a pole at s = 0).
+    controller : control.TransferFunction
+        The nominal controller C0 = Y⁻¹ X (paper eq. 4), e.g. C_PID.
+    Y_over_N : control.TransferFunction
+        Q_min = Y N⁻¹ (section 4, step 2a); improper in general, so kept as a transfer
+        function and only ever evaluated on a grid or multiplied by a filter.
+    info : dict
+        How the factors were made (gains, τ, τ_d, or the general construction).
+    """
+
+    N: ct.StateSpace
+    D: ct.StateSpace
+    X: ct.StateSpace
+    Y: ct.StateSpace
+    U: ct.StateSpace
+    Uinv: ct.StateSpace
+    plant: ct.TransferFunction
+    controller: ct.TransferFunction
+    Y_over_N: ct.TransferFunction
+    info: dict = field(default_factory=dict, compare=False)
+
+    # -- the 2-DOF structure -------------------------------------------------------------
+    def sensitivity(self, Q=0.0) -> ct.StateSpace:
+        """S = (Y − N Q) U⁻¹ D (section 4); Q = 0 gives 1/(1 + P C0)."""
+        Qs = as_ss(Q)
+        return (self.Y - self.N * Qs) * self.Uinv * self.D
+
+    def complementary(self, Q=0.0) -> ct.StateSpace:
+        """T = (X + Q D) U⁻¹ N, so that S + T = 1."""
+        Qs = as_ss(Q)
+        return (self.X + Qs * self.D) * self.Uinv * self.N
+
+    @property
+    def feedforward(self) -> ct.StateSpace:
+        """The paper's choice K = U⁻¹ (section 5.1): r → q is then N U⁻¹, the PID's tracking."""
+        return self.Uinv
+
+    def tracking(self, K=None) -> ct.StateSpace:
+        """Nominal command response r → q = N K (with K = U⁻¹ by default)."""
+        return self.N * (self.Uinv if K is None else as_ss(K))
+
+    @property
+    def beta_map(self) -> ct.StateSpace:
+        """[q; u] → β = D q − N u (eq. 7), a 1×2 system."""
+        return _row(self.D, -self.N)
+
+    @property
+    def xi_map(self) -> ct.StateSpace:
+        """[q; u] → ξ = X q + Y u (eq. 8), a 1×2 system."""
+        return _row(self.X, self.Y)
+
+    def q_min_response(self, omega) -> np.ndarray:
+        """Q_min(jω) = Y N⁻¹ on a grid."""
+        return freqresp(self.Y_over_N, omega)
+
+    def bezout_residual(self, omega=None) -> float:
+        """max over ω of |X N + Y D − U| (default grid 1e-3 … 1e5 rad/s, 2000 points)."""
+        w = log_grid(1e-3, 1e5, 2000) if omega is None else np.asarray(omega, float)
+        lhs = freqresp(self.X, w) * freqresp(self.N, w) + freqresp(self.Y, w) * freqresp(self.D, w)
+        return float(np.max(np.abs(lhs - freqresp(self.U, w))))
+
+
+def _row(a, b) -> ct.StateSpace:
+    """[a b] as a 1×2 state-space system."""
+    a, b = as_ss(a), as_ss(b)
+    sa = ct.append(a, b)  # diag(a, b)
+    return ct.ss(sa.A, sa.B, np.ones((1, 2)) @ sa.C, np.ones((1, 2)) @ sa.D)
+
+
+def _finish(N, D, X, Y, U_tf, plant_tf, ctrl_tf, info) -> CoprimeFactors:
+    N, D, X, Y = (require_stable(minreal(as_ss(f)), name) for f, name in ((N, "N"), (D, "D"), (X, "X"), (Y, "Y")))
+    if relative_degree(U_tf) != 0:
+        raise FactorizationError(
+            f"U = X N + Y D has relative degree {relative_degree(U_tf)}, so U⁻¹ is improper and U is not "
+            "unimodular; with a derivative gain Kv > 0 the derivative filter tau_d must be > 0"
+        )
+    U = require_stable(minreal(ct.ss(U_tf)), "U")
+    Uinv = ss_inverse(U, "U")
+    try:
+        require_stable(Uinv, "U⁻¹")
+    except Exception as exc:  # re-raise as a factorization problem
+        raise FactorizationError(f"U is not unimodular: {exc}") from exc
+    yn = ct.tf(Y) / ct.tf(N)
+    yn = ct.minreal(yn, tol=1e-9, verbose=False)
+    f = CoprimeFactors(N=N, D=D, X=X, Y=Y, U=U, Uinv=Uinv, plant=plant_tf, controller=ctrl_tf, Y_over_N=yn, info=info)
+    res = f.bezout_residual()
+    if not res <= BEZOUT_TOL * max(1.0, float(np.max(np.abs(freqresp(U, log_grid(1e-3, 1e5, 50)))))):
+        raise FactorizationError(f"Bezout identity X N + Y D = U fails: residual {res:.3g} exceeds {BEZOUT_TOL:g}")
+    return f
+
+
+def factorize(plant: JointPlant, gains: PIDGains, tau: float = 2e-3, tau_d: float | None = None) -> CoprimeFactors:
+    """The PID-extended coprime factorization of paper eq. (15).
+
+    ``N = Kt/((J s + B)(τ s + 1))``, ``D = s/(τ s + 1)``, ``X = 1``, ``Y = 1/C_PID`` with
+    ``C_PID = Kp + Ki/s + Kv s/(1 + τ_d s)``. Then ``U = X N + Y D`` has the closed form
+
+    ``U = φ(s) / ((τ s + 1)(J s + B) n_c(s))``,  ``φ = s (J s + B) d_c(s) + Kt n_c(s)``
+
+    where ``C_PID = n_c/d_c`` and φ is the PID loop's characteristic polynomial.
+
+    Parameters
+    ----------
+    plant, gains : JointPlant, PIDGains
+    tau : float
+        Time constant τ of the factors [s] (default 2 ms).
+    tau_d : float, optional
+        Derivative filter [s]; overrides ``gains.tau_d``.
+
+    Raises
+    ------
+    GainsError
+        The PID does not stabilize P (φ not Hurwitz).
+    FactorizationError
+        U is not unimodular (e.g. ``Kv > 0`` with ``tau_d = 0``).
+    """
+    if not (np.isfinite(tau) and tau > 0):
+        raise FactorizationError(f"factor time constant tau = {tau!r} s must be positive")
+    if tau_d is not None:
+        gains = gains.with_tau_d(tau_d)
+    Kt, J, B = plant.Kt, plant.J, plant.B
+    C = gains.tf
+    nc = _poly(C.num[0][0])
+    dc = _poly(C.den[0][0])
+    js_b = np.array([J, B])
+    phi = np.polyadd(np.polymul(np.polymul([1.0, 0.0], js_b), dc), Kt * nc)
+    _hurwitz_or_raise(phi, f"PID gains ({gains}) do not stabilize {plant}")
+    _hurwitz_or_raise(nc, f"PID gains ({gains}) give Y = 1/C_PID an unstable pole", err=FactorizationError)
+    tau_p = np.array([tau, 1.0])
+    N = _tf([Kt], np.polymul(js_b, tau_p))
+    D = _tf([1.0, 0.0], tau_p)
+    X = ct.tf([1.0], [1.0])
+    Y = _tf(dc, nc)
+    U_tf = _tf(phi, np.polymul(np.polymul(tau_p, js_b), nc))
+    info = {"kind": "pid", "plant": plant, "gains": gains, "tau": float(tau), "tau_d": float(gains.tau_d)}
+    return _finish(N, D, X, Y, U_tf, plant.tf, C, info)
+
+
+def _factor_denominator(poly, degree: int, tau: float) -> np.ndarray:
+    """Monic stable polynomial of the given degree: the stable roots of ``poly`` kept,
+    the rest (closed right half-plane, or missing degree) placed at −1/τ."""
+    roots = np.roots(_poly(poly)) if _poly(poly).size > 1 else np.array([])
+    stable = roots[roots.real < -1e-9]
+    stable = stable[:degree]
+    fill = np.full(degree - stable.size, -1.0 / tau)
+    return np.real(np.poly(np.concatenate([stable, fill]))) if degree > 0 else np.array([1.0])
+
+
+def factorize_general(plant, controller, tau: float = 2e-3) -> CoprimeFactors:
+    """Coprime factors of any proper rational SISO plant and stabilizing proper controller.
+
+    With ``P = n_p/d_p`` and ``C0 = n_c/d_c``, choose monic stable λ (degree of d_p) and μ
+    (degree of d_c), keeping the stable roots of d_p and n_c and placing the others at −1/τ:
+
+    ``N = n_p/λ``, ``D = d_p/λ``, ``X = n_c/μ``, ``Y = d_c/μ``, ``U = (n_p n_c + d_p d_c)/(λ μ)``.
+
+    Raises
+    ------
+    GainsError
+        C0 does not stabilize P.
+    ImproperError
+        P or C0 is improper.
+    """
+    P = plant if isinstance(plant, ct.TransferFunction) else ct.tf(plant)
+    C = controller if isinstance(controller, ct.TransferFunction) else ct.tf(controller)
+    require_proper(P, "plant P")
+    require_proper(C, "controller C0")
+    npl, dpl = _poly(P.num[0][0]), _poly(P.den[0][0])
+    ncl, dcl = _poly(C.num[0][0]), _poly(C.den[0][0])
+    kp, kc = dpl[0], dcl[0]
+    npl, dpl, ncl, dcl = npl / kp, dpl / kp, ncl / kc, dcl / kc
+    phi = np.polyadd(np.polymul(npl, ncl), np.polymul(dpl, dcl))
+    _hurwitz_or_raise(phi, "controller C0 does not stabilize the plant")
+    lam = _factor_denominator(dpl, dpl.size - 1, tau)
+    # μ: stable zeros of the controller kept (they are not cancelled in X), the rest at −1/τ.
+    mu = _factor_denominator(ncl, dcl.size - 1, tau)
+    U_tf = _tf(phi, np.polymul(lam, mu))
+    info = {"kind": "general", "tau": float(tau), "lambda": lam, "mu": mu}
+    return _finish(_tf(npl, lam), _tf(dpl, lam), _tf(ncl, mu), _tf(dcl, mu), U_tf, P, C, info)

@@ -1,0 +1,157 @@
+"""The paper's simple algorithm (section 4, steps 2a–2e).
+
+    (2a) Q_min = Y N⁻¹                       makes Y − N Q = 0, i.e. S = 0; improper
+    (2b) check ‖R Q_min‖∞ < bound on the band below the filter corner
+    (2c) if violated, lower the gain:  g = bound / max_{ω ≤ ω_c} |R Q_min|   (closed form)
+    (2d) Q_filter = 1/(s/ω_c + 1) · Π_k 1/(s/p_k + 1), order chosen so Q is strictly proper
+    (2e) Q = g Q_min Q_filter, then ‖R Q‖∞ verified; if the filter's skirt still breaks the
+         bound, g is scaled by bound/‖R Q‖∞ (exact, since ‖R g Q‖∞ is linear in g)
+
+The extra poles p_k (the filter order beyond the first) default to the fast real zeros of
+Q_min (those above the corner) — for the PID factorization those are 1/τ and 1/τ_d, so the filter
+cancels them and Q keeps the low order of the paper's Q3 — and to multiples of 10 ω_c where
+Q_min has too few such zeros.
+
+The default corner (``cutoff=None``) is the highest ω_c for which g = 1 keeps
+‖R Q‖∞ ≤ bound. When no corner in the search band does (the condition already fails at low
+frequency), step 2c is needed and the corner is the one that, with its closed-form gain,
+gives the smallest weighted sensitivity on the grid.
+"""
+
+from __future__ import annotations
+
+import time
+
+import control as ct
+import numpy as np
+
+from ..errors import DesignError
+from ..lti import freqresp, relative_degree
+from .design import Design, Status, make_design
+from .problem import DesignProblem
+
+__all__ = ["synthesize_paper", "paper_filter"]
+
+
+def paper_filter(cutoff: float, extra_poles=()) -> ct.TransferFunction:
+    """Q_filter = 1/(s/ω_c + 1) · Π 1/(s/p + 1) (unit DC gain)."""
+    den = np.array([1.0 / cutoff, 1.0])
+    for p in extra_poles:
+        den = np.polymul(den, [1.0 / p, 1.0])
+    return ct.tf([1.0], den)
+
+
+def _extra_poles(qmin: ct.TransferFunction, cutoff: float, count: int) -> tuple[float, ...]:
+    """The ``count`` fastest real left-half-plane zeros of Q_min above ``cutoff``, filled up
+    with 10 ω_c, 20 ω_c, … where there are too few."""
+    z = qmin.zeros()
+    real = z[(np.abs(z.imag) <= 1e-9 * np.abs(z)) & (z.real < 0)].real
+    fast = np.sort(np.abs(real))[::-1]
+    poles = [p for p in fast[:count] if p > cutoff]
+    k = 1
+    while len(poles) < count:
+        poles.append(10.0 * k * cutoff)
+        k += 1
+    return tuple(sorted(float(p) for p in poles))
+
+
+def _q(qmin, gain, cutoff, extra):
+    Q = ct.minreal(gain * qmin * paper_filter(cutoff, extra), tol=1e-7, verbose=False)
+    return Q
+
+
+def synthesize_paper(
+    problem: DesignProblem,
+    cutoff: float | None = None,
+    gain: float | None = None,
+    filter_order: int | None = None,
+    extra_poles=None,
+    search_band: tuple[float, float] | None = None,
+) -> Design:
+    """Design Q by the paper's algorithm (section 4).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+    cutoff : float, optional
+        Filter corner ω_c [rad/s] (the paper: 100 rad/s in case 1, 20 rad/s in case 2).
+        Default: the highest that keeps ‖R Q‖∞ ≤ bound with g = 1 (see module docstring).
+    gain : float, optional
+        Fix the gain factor g of step 2c (the paper's case 2: 0.954) instead of computing
+        it; a fixed gain is not rescaled in 2e, and a violation is reported as such.
+    filter_order : int, optional
+        Default: the smallest making Q strictly proper, 1 − reldeg(Q_min).
+    extra_poles : sequence of float, optional
+        The filter's poles beyond the corner [rad/s] (see module docstring).
+    search_band : (float, float), optional
+        Band searched for the default corner (default: 10× the grid start up to half the
+        smallest extra pole).
+    """
+    started = time.perf_counter()
+    f = problem.factors
+    qmin = f.Y_over_N
+    need = max(1, 1 - relative_degree(qmin))
+    order = need if filter_order is None else int(filter_order)
+    if order < need:
+        raise DesignError(f"filter order {order} is too low: Q_min has relative degree {relative_degree(qmin)}, "
+                          f"so a strictly proper Q needs order ≥ {need}")
+    if cutoff is not None and not (np.isfinite(cutoff) and cutoff > 0):
+        raise DesignError(f"filter cutoff = {cutoff!r} rad/s must be positive")
+    if gain is not None and not (np.isfinite(gain) and gain > 0):
+        raise DesignError(f"gain factor = {gain!r} must be positive")
+    w = problem.constraint_omega
+    rq_min = np.abs(problem.R_response(w) * freqresp(qmin, w))  # |R Q_min| on the grid (2b)
+    bound = problem.bound
+
+    def extras(wc):
+        return tuple(extra_poles) if extra_poles is not None else _extra_poles(qmin, wc, order - 1)
+
+    def rs(g, wc):
+        return problem.rs_verified(_q(qmin, g, wc, extras(wc))).value
+
+    steps: dict = {"filter_order": order}
+    if cutoff is None:
+        lo, hi = search_band if search_band is not None else (10 * problem.omega[0], 0.5 * min(extras(problem.omega[0]) or (problem.omega[-1],)))
+        cands = np.logspace(np.log10(lo), np.log10(hi), 40)
+        ok = [rs(1.0, wc) <= bound for wc in cands]
+        if any(ok):
+            k = max(i for i, v in enumerate(ok) if v)
+            a, b = cands[k], cands[min(k + 1, len(cands) - 1)]
+            if b > a:
+                for _ in range(30):  # bisection in log ω for the highest feasible corner
+                    m = np.sqrt(a * b)
+                    a, b = (m, b) if rs(1.0, m) <= bound else (a, m)
+            cutoff = float(a)
+            steps["cutoff_rule"] = "highest corner with ‖RQ‖∞ ≤ bound at g = 1"
+        else:
+            # 2c is needed at every corner: choose the corner whose closed-form gain gives the
+            # smallest weighted sensitivity.
+            best = None
+            for wc in cands:
+                Q1 = _q(qmin, 1.0, wc, extras(wc))
+                g = bound / problem.rs_verified(Q1).value
+                J = problem.objective_grid(g * ct.ss(Q1))
+                if best is None or J < best[0]:
+                    best = (J, wc)
+            cutoff = float(best[1])
+            steps["cutoff_rule"] = "2c needed at every corner: corner of least ‖WS‖₂ with its gain"
+    else:
+        steps["cutoff_rule"] = "given"
+    ex = extras(cutoff)
+    band = w <= cutoff
+    rs_band = float(rq_min[band].max()) if band.any() else 0.0
+    steps.update(cutoff=float(cutoff), extra_poles=ex, rs_qmin_band=rs_band, step_2b_ok=rs_band <= bound)
+    if gain is None:
+        g = 1.0 if rs_band <= bound else bound / rs_band  # 2c, closed form
+        steps["gain_rule"] = "1 (2b holds)" if rs_band <= bound else "2c: bound / max_{ω≤ω_c} |R Q_min|"
+    else:
+        g = float(gain)
+        steps["gain_rule"] = "given"
+    Q = _q(qmin, g, cutoff, ex)
+    rs_final = problem.rs_verified(Q).value
+    if gain is None and rs_final > bound:
+        g *= bound / rs_final * (1 - 1e-9)  # 2e: exact rescale, ‖R g Q‖∞ is linear in g
+        Q = _q(qmin, g, cutoff, ex)
+        steps["gain_rule"] += "; rescaled in 2e by bound/‖RQ‖∞"
+    steps["gain"] = float(g)
+    return make_design(problem, ct.ss(Q), "paper", Status.FEASIBLE, started, steps)

@@ -1,0 +1,334 @@
+"""The 2-DOF compensator of the paper's Fig. 2 / Fig. 4 as a discrete-time controller.
+
+Continuous structure (paper eq. 7, 8, Fig. 4 with the feedforward ``K = U⁻¹``, so ``U K = 1``
+and the reference enters ξ directly)::
+
+    β = D q − N u                  disturbance-observer output (eq. 7)
+    ξ = r − Q β                    reference minus the estimated disturbance
+    u = Y⁻¹ (ξ − X q)              so that ξ = Y u + X q (eq. 8)
+
+With the PID-extended factors of eq. (15) (``X = 1``, ``Y = 1/C_PID``) this is
+``u = C_PID (r − Q β − q)``: a PID loop extended by a disturbance observer. ``Q = 0`` gives the
+plain PID and ``ξ = r`` (the paper identifies R with ``Q = 0`` and a step in ξ, §5.3).
+On the nominal plant ``β = 0`` and ``u = D U⁻¹ r``, ``q = N U⁻¹ r`` (the PID's own tracking).
+
+Discretization (one block at a time, so the three paths stay explicit)
+---------------------------------------------------------------------
+* ``N`` — zero-order hold. The command u reaches the plant through a ZOH, so N sees exactly
+  the staircase input that ZOH assumes, and ZOH(N) is exact for it. N is strictly proper, so
+  ZOH(N) has no feedthrough: β_k depends on u_0 … u_{k−1} only. This is what breaks the
+  algebraic loop β_k → ξ_k → u_k → β_k.
+* ``D``, ``Y⁻¹``, ``X``, ``Q`` — Tustin by default (optionally prewarped). Their inputs
+  (the sampled angle q, ξ, β) are samples of signals, not staircases, so ZOH would be the
+  wrong model: ZOH(D) of ``D = s/(τ s + 1)`` has the low-frequency gain
+  ``(Ts/τ)/(1 − e^{−Ts/τ}) = 1.10`` times that of D at τ = 2 ms, Ts = 400 µs. Tustin maps the
+  left half-plane into the unit disc (a stable Q stays stable), keeps DC gains, and, since
+  D applied to q has no delay while the ZOH-sampled plant and ZOH(N) both carry the hold's
+  half-sample delay, ``Tustin(D)·ZOH(P) ≈ ZOH(N)`` to second order in ω Ts: on the nominal
+  plant driven through a ZOH, β is small, not exactly zero (``tests/test_controller.py``
+  measures it).
+
+The per-sample update is written once (:func:`_step_expr`) with matrix products and sums only,
+so the same code runs on numpy arrays (:meth:`TwoDOFController.step`) and on CasADi symbols
+(:meth:`TwoDOFController.casadi_function`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import control as ct
+import numpy as np
+
+from .errors import DesignError, ImproperError
+from .factorization import CoprimeFactors
+from .lti import as_ss, require_proper, require_stable, ss_inverse
+
+__all__ = ["TwoDOFController", "DiscreteBlock", "BlockCoefficients", "BLOCK_ORDER", "DEFAULT_TS"]
+
+#: Sampling period of the paper's controller [s] (§5.2).
+DEFAULT_TS = 400e-6
+#: Order of the blocks in the controller state vector.
+BLOCK_ORDER = ("N", "D", "Q", "X", "Yinv")
+_METHODS = ("tustin", "bilinear", "zoh", "foh", "backward_diff", "forward_diff")
+
+
+@dataclass(frozen=True)
+class BlockCoefficients:
+    """Difference-equation coefficients of one block, in powers of z⁻¹::
+
+        a[0] y_k + a[1] y_{k−1} + … = b[0] v_k + b[1] v_{k−1} + …     (a[0] = 1)
+    """
+
+    name: str
+    b: np.ndarray
+    a: np.ndarray
+    method: str
+
+
+@dataclass(frozen=True)
+class DiscreteBlock:
+    """One discretized block ``x⁺ = A x + B v``, ``y = C x + D v`` (SISO) and how it was made."""
+
+    name: str
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    method: str
+    continuous: ct.StateSpace = field(compare=False, repr=False)
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+    def statespace(self, Ts: float) -> ct.StateSpace:
+        return ct.ss(self.A, self.B, self.C, self.D, Ts)
+
+
+def _discretize(name: str, sys: ct.StateSpace, Ts: float, method: str, prewarp) -> DiscreteBlock:
+    sys = as_ss(sys)
+    if sys.nstates == 0:
+        A, B, C = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+        D = np.array(sys.D, dtype=float).reshape(1, 1)
+    else:
+        kw = {"prewarp_frequency": prewarp} if (prewarp is not None and method in ("tustin", "bilinear")) else {}
+        sd = ct.sample_system(ct.ss(sys.A, sys.B, sys.C, sys.D), Ts, method=method, **kw)
+        A, B, C, D = (np.array(m, dtype=float) for m in (sd.A, sd.B, sd.C, sd.D))
+    return DiscreteBlock(name, A, B.reshape(-1, 1), C.reshape(1, -1), D.reshape(1, 1), method, sys)
+
+
+def _as_q(Q) -> ct.StateSpace:
+    """Validate the free parameter: continuous, proper and stable (Q ∈ RH∞)."""
+    if Q is None:
+        return as_ss(0.0)
+    if isinstance(Q, (ct.StateSpace, ct.TransferFunction)) and Q.dt not in (0, None):
+        raise DesignError(f"Q must be a continuous-time system (dt = 0), got dt = {Q.dt!r}")
+    if isinstance(Q, ct.TransferFunction):
+        require_proper(Q, "free parameter Q")
+    Qs = as_ss(Q)  # raises ImproperError for an improper transfer function
+    return require_stable(Qs, "free parameter Q")
+
+
+def _step_expr(x, r, q, M):
+    """One sample of the controller, matrix products and sums only (numpy or CasADi).
+
+    ``x`` is a column of size nx, ``r`` and ``q`` are 1×1, ``M`` maps names to matrices of the
+    same kind (numpy arrays or ``casadi.DM``). Block i has state ``S_i x`` and writes back
+    through ``E_i = S_iᵀ``::
+
+        β_k  = C_D x_D + D_D q_k − C_N x_N             (eq. 7; D_N = 0, ZOH of strictly proper N)
+        ξ_k  = r_k − (C_Q x_Q + D_Q β_k)               (ξ = r − Q β)
+        e_k  = ξ_k − (C_X x_X + D_X q_k)
+        u_k  = C_Y x_Y + D_Y e_k                        (u = Y⁻¹ (ξ − X q), eq. 8)
+        x⁺   = Σ_i E_i (A_i S_i x + B_i v_i),  v = (u, q, β, q, e) for (N, D, Q, X, Y⁻¹)
+    """
+    xs = {b: M["S_" + b] @ x for b in BLOCK_ORDER}
+    beta = M["C_D"] @ xs["D"] + M["D_D"] @ q - M["C_N"] @ xs["N"]
+    xi = r - (M["C_Q"] @ xs["Q"] + M["D_Q"] @ beta)
+    e = xi - (M["C_X"] @ xs["X"] + M["D_X"] @ q)
+    u = M["C_Yinv"] @ xs["Yinv"] + M["D_Yinv"] @ e
+    inputs = {"N": u, "D": q, "Q": beta, "X": q, "Yinv": e}
+    x_next = 0
+    for b in BLOCK_ORDER:
+        x_next = x_next + M["E_" + b] @ (M["A_" + b] @ xs[b] + M["B_" + b] @ inputs[b])
+    return x_next, u, xi, beta
+
+
+@dataclass(frozen=True)
+class TwoDOFController:
+    """The paper's 2-DOF compensator (Fig. 2/4, eq. 7–8) at sampling period ``Ts``.
+
+    Build with :meth:`from_factors`. At sample k it reads the reference r_k and the angle
+    q_k and returns the command u_k and the internal signals ξ_k, β_k::
+
+        β = D q − N u,    ξ = r − Q β,    u = Y⁻¹ (ξ − X q)
+
+    Attributes
+    ----------
+    blocks : dict[str, DiscreteBlock]
+        The discretized N (ZOH), D, Q, X, Y⁻¹ (``method``), in :data:`BLOCK_ORDER`.
+    Ts : float
+        Sampling period [s].
+    nx : int
+        Size of the controller state (sum of the block orders).
+    factors : CoprimeFactors
+        The continuous factors it was made from.
+    Q : control.StateSpace
+        The continuous free parameter (a static 0 for the plain PID).
+    method : str
+        Discretization of D, Q, X, Y⁻¹ (N is always ZOH).
+    """
+
+    blocks: dict
+    Ts: float
+    nx: int
+    factors: CoprimeFactors = field(repr=False, compare=False)
+    Q: ct.StateSpace = field(repr=False, compare=False)
+    method: str = "tustin"
+    prewarp_frequency: float | None = None
+    _num: dict = field(default=None, repr=False, compare=False)
+    _dm: dict = field(default=None, repr=False, compare=False)
+
+    # -- construction ---------------------------------------------------------------------
+    @classmethod
+    def from_factors(
+        cls,
+        factors: CoprimeFactors,
+        Q=None,
+        Ts: float = DEFAULT_TS,
+        method: str = "tustin",
+        *,
+        prewarp_frequency: float | None = None,
+    ) -> "TwoDOFController":
+        """Discretize the 2-DOF structure of ``factors`` with free parameter ``Q``.
+
+        Parameters
+        ----------
+        factors : CoprimeFactors
+            N, D, X, Y of the plant and nominal controller (paper eq. 1–3, 15).
+        Q : control.StateSpace, control.TransferFunction, float or None
+            The free parameter, continuous, stable and proper (None or 0: plain C0 = Y⁻¹X).
+        Ts : float
+            Sampling period [s], > 0 (default 400 µs, §5.2).
+        method : str
+            Discretization of D, Q, X and Y⁻¹ (``control.sample_system`` method; default
+            Tustin). N is always discretized by ZOH (module docstring).
+        prewarp_frequency : float, optional
+            Tustin prewarp frequency [rad/s] (exact match there), e.g. the loop crossover.
+
+        Raises
+        ------
+        DesignError
+            ``Ts`` not positive and finite, unknown ``method``, Q not continuous-time.
+        ImproperError
+            Q is improper (the message names its relative degree).
+        UnstableError
+            Q has a pole in the closed right half-plane (the message names it).
+        """
+        try:
+            Ts = float(Ts)
+        except (TypeError, ValueError) as exc:
+            raise DesignError(f"sampling period Ts = {Ts!r} must be a positive number of seconds") from exc
+        if not (np.isfinite(Ts) and Ts > 0):
+            raise DesignError(f"sampling period Ts = {Ts!r} s must be positive and finite")
+        if method not in _METHODS:
+            raise DesignError(f"discretization method {method!r} is not one of {', '.join(_METHODS)}")
+        if prewarp_frequency is not None and not (0 < prewarp_frequency < np.pi / Ts):
+            raise DesignError(
+                f"prewarp frequency {prewarp_frequency!r} rad/s must lie in (0, π/Ts = {np.pi / Ts:.6g})"
+            )
+        Qc = _as_q(Q)
+        try:
+            Yinv = ss_inverse(factors.Y, "Y")
+        except ImproperError as exc:
+            raise ImproperError(f"Y⁻¹ = C_PID is improper, so the feedforward path cannot be realized: {exc}") from exc
+        blocks = {
+            "N": _discretize("N", factors.N, Ts, "zoh", None),
+            "D": _discretize("D", factors.D, Ts, method, prewarp_frequency),
+            "Q": _discretize("Q", Qc, Ts, method, prewarp_frequency),
+            "X": _discretize("X", factors.X, Ts, method, prewarp_frequency),
+            "Yinv": _discretize("Yinv", Yinv, Ts, method, prewarp_frequency),
+        }
+        if abs(blocks["N"].D[0, 0]) > 0:  # cannot happen for a strictly proper N; guard the loop
+            raise ImproperError(f"N must be strictly proper so that β_k needs no u_k; its D = {blocks['N'].D[0, 0]:g}")
+        nx = sum(b.n for b in blocks.values())
+        num = _matrices(blocks, nx)
+        dm = {k: ca.DM(v) for k, v in num.items()}
+        return cls(blocks, Ts, nx, factors, Qc, method, prewarp_frequency, num, dm)
+
+    # -- the contract the simulation engine uses --------------------------------------------
+    def initial_state(self) -> np.ndarray:
+        """Zero state, shape (nx,): all blocks at rest (q = 0, u = 0)."""
+        return np.zeros(self.nx)
+
+    def step(self, x, r, q):
+        """One sample: ``(x_next, u_k, ξ_k, β_k)`` from the state x, reference r_k, angle q_k.
+
+        ``x_next`` is an ndarray of shape (nx,), the rest are floats.
+        """
+        xc = np.asarray(x, dtype=float).reshape(self.nx, 1)
+        xn, u, xi, beta = _step_expr(xc, np.array([[float(r)]]), np.array([[float(q)]]), self._num)
+        xn = np.asarray(xn, dtype=float).reshape(self.nx)
+        return xn, float(u[0, 0]), float(xi[0, 0]), float(beta[0, 0])
+
+    def casadi_function(self, symbol=ca.SX) -> ca.Function:
+        """``casadi.Function('ctrl', [x, r, q], [x_next, u, xi, beta])`` built from the same
+        :func:`_step_expr` as :meth:`step` (x of size nx, the rest scalars)."""
+        x = symbol.sym("x", self.nx)
+        r = symbol.sym("r")
+        q = symbol.sym("q")
+        xn, u, xi, beta = _step_expr(x, r, q, self._dm)
+        if isinstance(xn, int):  # nx = 0: the sum over blocks stayed the integer 0
+            xn = symbol(0, 1)
+        return ca.Function("ctrl", [x, r, q], [xn, u, xi, beta], ["x", "r", "q"], ["x_next", "u", "xi", "beta"])
+
+    # -- analysis and deployment ----------------------------------------------------------------
+    def as_statespace(self) -> ct.StateSpace:
+        """The lumped discrete controller from [r, q] to [u, ξ, β] (dt = Ts).
+
+        The update is linear, so its matrices are read off :func:`_step_expr` column by column
+        (the same definition the step function runs).
+        """
+        n = self.nx
+        A = np.zeros((n, n))
+        C = np.zeros((3, n))
+        B = np.zeros((n, 2))
+        D = np.zeros((3, 2))
+        z1 = np.zeros((1, 1))
+        for i in range(n):
+            e = np.zeros((n, 1))
+            e[i] = 1.0
+            xn, u, xi, beta = _step_expr(e, z1, z1, self._num)
+            A[:, i] = np.ravel(xn)
+            C[:, i] = [u[0, 0], xi[0, 0], beta[0, 0]]
+        for j in range(2):
+            w = [z1, z1]
+            w[j] = np.ones((1, 1))
+            xn, u, xi, beta = _step_expr(np.zeros((n, 1)), w[0], w[1], self._num)
+            B[:, j] = np.ravel(xn) if n else B[:, j]
+            D[:, j] = [u[0, 0], xi[0, 0], beta[0, 0]]
+        return ct.ss(A, B, C, D, self.Ts, inputs=["r", "q"], outputs=["u", "xi", "beta"])
+
+    def coefficients(self) -> dict:
+        """Difference-equation coefficients (in z⁻¹) of each block, for a DSP implementation.
+
+        Returns ``{name: BlockCoefficients}`` for N, D, Q, X, Y⁻¹, each with ``a[0] = 1``::
+
+            y_k = Σ_i b[i] v_{k−i} − Σ_{i≥1} a[i] y_{k−i}
+
+        evaluated per sample in the order β (N, D), ξ (Q), u (X, Y⁻¹) of :func:`_step_expr`.
+        """
+        out = {}
+        for name, blk in self.blocks.items():
+            if blk.n == 0:
+                b, a = np.array([blk.D[0, 0]]), np.array([1.0])
+            else:
+                tf = ct.tf(blk.statespace(self.Ts))
+                num = np.atleast_1d(np.asarray(tf.num[0][0], dtype=float))
+                den = np.atleast_1d(np.asarray(tf.den[0][0], dtype=float))
+                # Polynomials in z (descending) → in z⁻¹: pad the numerator to the denominator's length.
+                num = np.concatenate([np.zeros(den.size - num.size), num])
+                b, a = num / den[0], den / den[0]
+            b.setflags(write=False)
+            a.setflags(write=False)
+            out[name] = BlockCoefficients(name, b, a, blk.method)
+        return out
+
+
+def _matrices(blocks: dict, nx: int) -> dict:
+    """Selection/embedding matrices and block matrices for :func:`_step_expr`."""
+    M = {}
+    offset = 0
+    for name in BLOCK_ORDER:
+        blk = blocks[name]
+        S = np.zeros((blk.n, nx))
+        S[np.arange(blk.n), offset + np.arange(blk.n)] = 1.0
+        offset += blk.n
+        M["S_" + name] = S
+        M["E_" + name] = S.T.copy()
+        M["A_" + name], M["B_" + name], M["C_" + name], M["D_" + name] = blk.A, blk.B, blk.C, blk.D
+    for v in M.values():
+        v.setflags(write=False)
+    return M

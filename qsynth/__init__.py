@@ -29,7 +29,7 @@ from .frequency_data import FrequencyData
 from .lti import h2_norm, hinf_norm, log_grid
 from .loop import ClosedLoop, closed_loop
 from .plant import JointPlant, PIDGains
-from .synth import METHODS, Design, DesignProblem, Status, default_weight, synthesize
+from .synth import METHODS, Design, DesignProblem, Status, default_weight, synthesize, verify
 
 __version__ = "0.1.0"
 
@@ -38,7 +38,7 @@ __all__ = [
     "JointPlant", "PIDGains", "CoprimeFactors", "factorize", "factorize_general",
     "PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "FrequencyData",
     "ClosedLoop", "closed_loop", "DesignProblem", "Design", "Status", "default_weight",
-    "synthesize", "METHODS", "hinf_norm", "h2_norm", "log_grid",
+    "synthesize", "verify", "METHODS", "hinf_norm", "h2_norm", "log_grid",
     "QsynthError", "GainsError", "FactorizationError", "UnstableError", "ImproperError",
     "DataError", "DesignError", "SolverFailure",
 ]

@@ -25,7 +25,7 @@ import numpy as np
 from .errors import DataError, GainsError
 from .factorization import CoprimeFactors
 from .frequency_data import FrequencyData
-from .lti import freqresp, log_grid, minreal
+from .lti import freqresp, log_grid
 from .loop import closed_loop, require_stable_loop
 from .plant import JointPlant
 
@@ -138,5 +138,6 @@ def deviation(factors: CoprimeFactors, perturbed, omega=None, pade_order: int | 
         closed_loop(factors, 0.0, P),
         f"the nominal controller does not stabilize the perturbed plant {perturbed.label or P}",
     )
-    R = loop.channel("r", "beta")
-    return minreal(R, tol=1e-9)
+    # The loop's own realization is kept: it is stable by construction, and a minimal
+    # realization (SLICOT, tol 1e-9) was seen to cost four digits of R at low frequency.
+    return loop.channel("r", "beta")

@@ -9,7 +9,7 @@ from ..errors import DesignError
 from .design import Design, Status, check_q, make_design
 from .problem import DesignProblem, RSNorm, default_weight
 
-__all__ = ["synthesize", "METHODS", "DesignProblem", "Design", "Status", "default_weight", "check_q", "make_design", "RSNorm"]
+__all__ = ["synthesize", "verify", "METHODS", "DesignProblem", "Design", "Status", "default_weight", "check_q", "make_design", "RSNorm"]
 
 #: method name → (module, function). Modules are imported on first use so that the paper
 #: algorithm does not pay for cvxpy or CasADi.
@@ -30,3 +30,14 @@ def synthesize(problem: DesignProblem, method: str = "paper", **options) -> Desi
         raise DesignError(f"unknown synthesis method {method!r}; choose one of {', '.join(METHODS)}")
     mod, fn = METHODS[method]
     return getattr(import_module(mod), fn)(problem, **options)
+
+
+def verify(problem: DesignProblem, Q, method: str = "user") -> Design:
+    """Evaluate a Q of your own on ``problem``: objective, verified ‖R Q‖∞, status.
+
+    Raises :class:`~qsynth.errors.UnstableError` / :class:`~qsynth.errors.ImproperError` when
+    Q is not in RH∞. The status is FEASIBLE when the constraint holds, else VIOLATED.
+    """
+    import time
+
+    return make_design(problem, Q, method, Status.FEASIBLE, time.perf_counter(), {"source": "given"})

@@ -1,11 +1,11 @@
 """The paper's simple algorithm (section 4, steps 2a–2e).
 
     (2a) Q_min = Y N⁻¹                       makes Y − N Q = 0, i.e. S = 0; improper
-    (2b) check ‖R Q_min‖∞ < bound on the band below the filter corner
-    (2c) if violated, lower the gain:  g = bound / max_{ω ≤ ω_c} |R Q_min|   (closed form)
+    (2b) check ‖R Q_min Q_filter‖∞ ≤ bound (exact; the paper's band check of the improper
+         Q_min alone, max_{ω ≤ ω_c} |R Q_min|, is recorded as ``rs_qmin_band``)
+    (2c) if violated, lower the gain:  g = bound / ‖R Q_min Q_filter‖∞   (closed form)
     (2d) Q_filter = 1/(s/ω_c + 1) · Π_k 1/(s/p_k + 1), order chosen so Q is strictly proper
-    (2e) Q = g Q_min Q_filter, then ‖R Q‖∞ verified; if the filter's skirt still breaks the
-         bound, g is scaled by bound/‖R Q‖∞ (exact, since ‖R g Q‖∞ is linear in g)
+    (2e) Q = g Q_min Q_filter, verified again by :func:`make_design`
 
 The extra poles p_k (the filter order beyond the first) default to the fast real zeros of
 Q_min (those above the corner) — for the PID factorization those are 1/τ and 1/τ_d, so the filter
@@ -30,7 +30,10 @@ from ..lti import freqresp, relative_degree
 from .design import Design, Status, make_design
 from .problem import DesignProblem
 
-__all__ = ["synthesize_paper", "paper_filter"]
+__all__ = ["synthesize_paper", "paper_filter", "TRIVIAL_GAIN"]
+
+#: Below this gain factor of step 2c the design is reported as TRIVIAL (Q ≈ 0).
+TRIVIAL_GAIN = 1e-3
 
 
 def paper_filter(cutoff: float, extra_poles=()) -> ct.TransferFunction:
@@ -113,14 +116,15 @@ def synthesize_paper(
     if cutoff is None:
         lo, hi = search_band if search_band is not None else (10 * problem.omega[0], 0.5 * min(extras(problem.omega[0]) or (problem.omega[-1],)))
         cands = np.logspace(np.log10(lo), np.log10(hi), 40)
-        ok = [rs(1.0, wc) <= bound for wc in cands]
+        target = bound * (1 - 1e-7)  # slack for the minimal realization of the final Q
+        ok = [rs(1.0, wc) <= target for wc in cands]
         if any(ok):
             k = max(i for i, v in enumerate(ok) if v)
             a, b = cands[k], cands[min(k + 1, len(cands) - 1)]
             if b > a:
                 for _ in range(30):  # bisection in log ω for the highest feasible corner
                     m = np.sqrt(a * b)
-                    a, b = (m, b) if rs(1.0, m) <= bound else (a, m)
+                    a, b = (m, b) if rs(1.0, m) <= target else (a, m)
             cutoff = float(a)
             steps["cutoff_rule"] = "highest corner with ‖RQ‖∞ ≤ bound at g = 1"
         else:
@@ -140,18 +144,21 @@ def synthesize_paper(
     ex = extras(cutoff)
     band = w <= cutoff
     rs_band = float(rq_min[band].max()) if band.any() else 0.0
-    steps.update(cutoff=float(cutoff), extra_poles=ex, rs_qmin_band=rs_band, step_2b_ok=rs_band <= bound)
+    steps.update(cutoff=float(cutoff), extra_poles=ex, rs_qmin_band=rs_band)
+    Q1 = _q(qmin, 1.0, cutoff, ex)
+    rs1 = problem.rs_verified(Q1).value
+    steps.update(rs_unit_gain=float(rs1), step_2b_ok=bool(rs1 <= bound))
     if gain is None:
-        g = 1.0 if rs_band <= bound else bound / rs_band  # 2c, closed form
-        steps["gain_rule"] = "1 (2b holds)" if rs_band <= bound else "2c: bound / max_{ω≤ω_c} |R Q_min|"
+        # 2b/2c on Q_min·Q_filter, whose ‖R Q‖∞ is exact (Q_min alone is improper and has no
+        # H∞ norm); ‖R g Q‖∞ = g ‖R Q‖∞, so the gain that meets the bound is closed-form.
+        g = 1.0 if rs1 <= bound else bound / rs1 * (1 - 1e-7)
+        steps["gain_rule"] = "1 (2b holds)" if rs1 <= bound else "2c: bound / ‖R Q_min Q_filter‖∞"
     else:
         g = float(gain)
         steps["gain_rule"] = "given"
     Q = _q(qmin, g, cutoff, ex)
-    rs_final = problem.rs_verified(Q).value
-    if gain is None and rs_final > bound:
-        g *= bound / rs_final * (1 - 1e-9)  # 2e: exact rescale, ‖R g Q‖∞ is linear in g
-        Q = _q(qmin, g, cutoff, ex)
-        steps["gain_rule"] += "; rescaled in 2e by bound/‖RQ‖∞"
     steps["gain"] = float(g)
+    if g < TRIVIAL_GAIN:
+        return make_design(problem, ct.ss(Q), "paper", Status.TRIVIAL, started, steps,
+                           f"R is so large that only Q ≈ 0 fits: the gain of Q_min had to fall to {g:.3g}")
     return make_design(problem, ct.ss(Q), "paper", Status.FEASIBLE, started, steps)

@@ -1,0 +1,244 @@
+"""The conventional design (paper eq. 11–12) as a convex program (cvxpy + Clarabel).
+
+With Q = θ₀ + Σ θ_k φ_k over a fixed stable basis (:mod:`qsynth.synth.basis`), the gridded
+problem of :class:`DesignProblem` is a second-order-cone program in θ:
+
+    minimize    Σ_k |a_k − b_k Φ_k θ|²                           (‖W S‖₂², eq. 11 weighted)
+    subject to  |R(jω_i) Φ_i θ| ≤ bound          on every constraint frequency   (eq. 12)
+                |Φ_i θ| ≤ q_hf_bound             where ``problem.hf_mask`` holds (optional)
+
+Conditioning (design.md §4): the weighted evaluation matrix M = [Re bΦ; Im bΦ] is factored by
+an SVD, M = U S Vᵀ, and the program is solved in η = S Vᵀ θ, where the objective is
+``‖η − Uᵀy‖²`` (identity Hessian); θ = V S⁻¹ η maps back. Directions with
+s < ``RANK_TOL``·s_max do not change the objective and are dropped. Orders up to 64 solve.
+
+Re-solving: one :class:`ConvexProgram` per basis holds the cvxpy problem. The bound is a
+Parameter, and refinement frequencies go into spare constraint slots whose rows are
+Parameters (zero rows are inactive), so a refinement step only updates parameter values and
+re-solves the cached DPP canonicalization.
+
+Failures are returned, never raised: cvxpy's OPTIMAL_INACCURATE becomes a Design with status
+INACCURATE (the inaccurate Q is kept for inspection), a ``cvxpy.error.SolverError`` or any other
+solver status a Design with status SOLVER_ERROR and Q = 0; neither is ``accepted``.
+Invalid options raise :class:`DesignError`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cvxpy as cp
+import numpy as np
+
+from ..errors import DesignError
+from ..lti import freqresp
+from .basis import Basis, make_basis
+from .design import Design, Status, make_design
+from .problem import DesignProblem
+from .refine import no_gain_message, refine, trivial_message, zero_q
+
+__all__ = ["ConvexProgram", "synthesize_convex", "default_pole", "RANK_TOL"]
+
+#: Relative singular-value cut of the weighted basis matrix.
+RANK_TOL = 1e-12
+#: The solve uses ``bound·(1 − SOLVE_TIGHTEN)`` so solver tolerance does not end above the bound.
+SOLVE_TIGHTEN = 1e-6
+
+
+def default_pole(problem: DesignProblem) -> float:
+    """Default Laguerre pole a [rad/s]: the frequency where |R Q_min| first reaches the
+    bound (above it Q must leave Q_min), clipped to [10 ω_lo, ω_hi/10]; the geometric middle of the
+    grid when it never does. It depends on the problem only, not on the order, so bases of
+    different orders stay nested."""
+    w = problem.omega
+    lo, hi = 10 * w[0], w[-1] / 10
+    r = np.abs(problem.R_response(w) * freqresp(problem.factors.Y_over_N, w))
+    hit = np.nonzero(r >= problem.bound)[0]
+    a = w[hit[0]] if hit.size else np.sqrt(w[0] * w[-1])
+    return float(np.clip(a, lo, hi))
+
+
+def _stack(M: np.ndarray) -> np.ndarray:
+    return np.vstack([M.real, M.imag])
+
+
+class ConvexProgram:
+    """The cvxpy problem of one basis, built once and re-solved with new bounds/frequencies.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        Its objective grid, base constraint grid (``problem.omega``), R, hf bound, roll-off.
+    basis : Basis
+    n_slots : int
+        Spare constraint frequencies for refinement.
+    solver : str
+    """
+
+    def __init__(self, problem: DesignProblem, basis: Basis, n_slots: int = 40, solver: str = "CLARABEL",
+                 solver_options: dict | None = None):
+        self.problem = problem
+        self.basis = basis
+        self.rolloff = bool(problem.rolloff)
+        self.solver = solver
+        self.solver_options = dict(solver_options or {})
+        self.n_slots = int(n_slots)
+        w = problem.omega
+        a, b = problem.objective_terms()
+        Phi = self._phi(w)
+        M = _stack(b[:, None] * Phi)
+        y = np.concatenate([a.real, a.imag])
+        U, S, Vt = np.linalg.svd(M, full_matrices=False)
+        keep = S > RANK_TOL * (S[0] if S.size else 1.0)
+        self.T = Vt[keep].T / S[keep]  # θ = T η
+        self.rank = int(keep.sum())
+        self.z = U[:, keep].T @ y
+        self.const = float(y @ y - self.z @ self.z)
+        r = self.rank
+        self.eta = cp.Variable(r)
+        self.bound = cp.Parameter(nonneg=True, value=problem.bound)
+        G = problem.R_response(w)[:, None] * Phi @ self.T
+        cons = [cp.SOC(self.bound * np.ones(w.size), cp.vstack([G.real @ self.eta, G.imag @ self.eta]), axis=0)]
+        self.Sr = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
+        self.Si = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
+        cons.append(cp.SOC(self.bound * np.ones(self.n_slots), cp.vstack([self.Sr @ self.eta, self.Si @ self.eta]), axis=0))
+        self.has_hf = problem.q_hf_bound is not None
+        if self.has_hf:
+            self.hf_bound = cp.Parameter(nonneg=True, value=float(problem.q_hf_bound))
+            m = problem.hf_mask(w)
+            if m.any():
+                H = Phi[m] @ self.T
+                cons.append(cp.SOC(self.hf_bound * np.ones(int(m.sum())), cp.vstack([H.real @ self.eta, H.imag @ self.eta]), axis=0))
+            self.Hr = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
+            self.Hi = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
+            cons.append(cp.SOC(self.hf_bound * np.ones(self.n_slots), cp.vstack([self.Hr @ self.eta, self.Hi @ self.eta]), axis=0))
+        self.cvx = cp.Problem(cp.Minimize(cp.sum_squares(self.eta - self.z)), cons)
+        self.solves = 0
+
+    def _phi(self, w) -> np.ndarray:
+        P = self.basis.evaluate(w)
+        return P if self.rolloff else np.hstack([np.ones((len(w), 1), complex), P])
+
+    def _set_slots(self, extra) -> None:
+        extra = np.asarray(extra, float)
+        if extra.size > self.n_slots:
+            raise DesignError(f"{extra.size} refinement frequencies exceed the {self.n_slots} constraint slots")
+        r = self.rank
+        Sr, Si = np.zeros((self.n_slots, r)), np.zeros((self.n_slots, r))
+        if extra.size:
+            Phi = self._phi(extra) @ self.T
+            G = self.problem.R_response(extra)[:, None] * Phi
+            Sr[: extra.size], Si[: extra.size] = G.real, G.imag
+        self.Sr.value, self.Si.value = Sr, Si
+        if self.has_hf:
+            Hr, Hi = np.zeros((self.n_slots, r)), np.zeros((self.n_slots, r))
+            if extra.size:
+                m = self.problem.hf_mask(extra)
+                Hr[: extra.size][m], Hi[: extra.size][m] = Phi[m].real, Phi[m].imag
+            self.Hr.value, self.Hi.value = Hr, Hi
+
+    def q_of(self, eta) -> object:
+        theta = self.T @ np.asarray(eta, float)
+        if self.rolloff:
+            return self.basis.system(theta, 0.0)
+        return self.basis.system(theta[1:], theta[0])
+
+    def solve(self, extra_omega=(), bound: float | None = None) -> tuple:
+        """Solve with ``extra_omega`` in the slots; returns (Q or None, info dict)."""
+        self._set_slots(extra_omega)
+        self.bound.value = self.problem.bound * (1 - SOLVE_TIGHTEN) if bound is None else float(bound)
+        if self.has_hf:
+            self.hf_bound.value = float(self.problem.q_hf_bound) * (1 - SOLVE_TIGHTEN)
+        t0 = time.perf_counter()
+        self.solves += 1
+        try:
+            self.cvx.solve(solver=self.solver, **self.solver_options)
+        except cp.error.SolverError as exc:
+            return None, {"ok": False, "status": Status.SOLVER_ERROR, "solver_status": "SolverError",
+                          "message": f"{self.solver} failed: {exc}", "time": time.perf_counter() - t0}
+        st = self.cvx.status
+        info = {"solver_status": st, "time": time.perf_counter() - t0,
+                "objective_squared": float(self.cvx.value + self.const) if self.cvx.value is not None else None}
+        if st == cp.OPTIMAL:
+            return self.q_of(self.eta.value), {**info, "ok": True, "status": Status.OPTIMAL}
+        if st == cp.OPTIMAL_INACCURATE:
+            Q = self.q_of(self.eta.value) if self.eta.value is not None else None
+            return Q, {**info, "ok": False, "status": Status.INACCURATE,
+                       "message": f"{self.solver} stopped with status {st!r}: not a design"}
+        return None, {**info, "ok": False, "status": Status.SOLVER_ERROR,
+                      "message": f"{self.solver} returned status {st!r} although Q = 0 is feasible: a numerical failure"}
+
+
+def synthesize_convex(
+    problem: DesignProblem,
+    order: int = 8,
+    basis: str = "laguerre",
+    pole: float | None = None,
+    band: tuple[float, float] | None = None,
+    solver: str = "CLARABEL",
+    max_refinements: int = 10,
+    solver_options: dict | None = None,
+) -> Design:
+    """Minimize ‖W S(Q)‖₂ over Q in the span of a basis, subject to ‖R Q‖∞ ≤ bound (eq. 11–12).
+
+    Parameters
+    ----------
+    problem : DesignProblem
+    order : int
+        Number of basis functions = states of Q. Q = θ₀ + Σ_{k≤order} θ_k φ_k (no θ₀ with
+        ``problem.rolloff``); order 0 is a static gain.
+    basis : {"laguerre", "poles"}
+        See :mod:`qsynth.synth.basis`; Laguerre is the default.
+    pole : float, optional
+        Laguerre pole a [rad/s] (default :func:`default_pole`).
+    band : (float, float), optional
+        Pole band of the "poles" basis (default 10 ω_lo … ω_hi/10).
+    solver : str
+        A cvxpy conic solver (Clarabel by default).
+    max_refinements : int
+        Re-solves allowed by grid refinement (:func:`qsynth.synth.refine.refine`).
+
+    Returns
+    -------
+    Design
+        Status OPTIMAL (verified), FEASIBLE (refinement limit reached, Q scaled to the bound),
+        TRIVIAL (only Q ≈ 0 fits, Q = 0), INFEASIBLE (this basis cannot improve on Q = 0),
+        INACCURATE or SOLVER_ERROR (see the module docstring).
+    """
+    started = time.perf_counter()
+    if not (isinstance(order, (int, np.integer)) and order >= 0):
+        raise DesignError(f"convex order = {order!r} must be a non-negative integer")
+    if not (isinstance(max_refinements, (int, np.integer)) and max_refinements >= 0):
+        raise DesignError(f"max_refinements = {max_refinements!r} must be a non-negative integer")
+    if order == 0 and problem.rolloff:
+        raise DesignError("convex order = 0 gives a static gain, which cannot be strictly proper (rolloff=True)")
+    method = "convex"
+    triv = trivial_message(problem)
+    if triv is not None:
+        return make_design(problem, zero_q(), method, Status.TRIVIAL, started, {"order": order}, triv)
+    w = problem.omega
+    a = default_pole(problem) if pole is None else float(pole)
+    bnd = (10 * w[0], w[-1] / 10) if band is None else band
+    B = make_basis(basis, int(order), a, bnd)
+    prog = ConvexProgram(problem, B, n_slots=len(problem.extra_omega) + 3 * (max_refinements + 1),
+                         solver=solver, solver_options=solver_options)
+    def solve(prob):
+        return prog.solve(prob.extra_omega)
+
+    res = refine(problem, solve, max_refinements)
+    steps = {"order": int(order), "basis": B.name, "pole": a if basis == "laguerre" else None,
+             "rank": prog.rank, "solves": prog.solves, "solver": solver,
+             "solver_status": res.info.get("solver_status"), **res.steps()}
+    if res.failed:
+        st = res.info.get("status", Status.SOLVER_ERROR)
+        Q = res.Q if (st == Status.INACCURATE and res.Q is not None) else zero_q()
+        return make_design(res.problem, Q, method, st, started, steps, res.info.get("message", ""))
+    status, msg = Status.OPTIMAL, ""
+    if not res.converged:
+        status = Status.FEASIBLE
+        msg = (f"refinement limit of {max_refinements} reached with ‖RQ‖∞ = {res.verified.value:.4g}; "
+               f"Q scaled by {res.scale:.4g} to meet the bound")
+    ng = no_gain_message(res.problem, res.Q, f"the {B.name} basis of order {order}")
+    if ng is not None:
+        return make_design(res.problem, zero_q(), method, Status.INFEASIBLE, started, steps, ng)
+    return make_design(res.problem, res.Q, method, status, started, steps, msg)

@@ -1,0 +1,184 @@
+"""Verification and grid refinement shared by the optimizing synthesizers (design.md §4).
+
+A constraint ``|R(jω_k) Q(jω_k)| ≤ bound`` that holds on a grid can fail between grid points
+(a lightly damped peak between two points is missed by tens of percent). The loop is a
+cutting-plane method on the semi-infinite constraint of eq. (12):
+
+1. solve on the current constraint grid;
+2. verify ``‖R Q‖∞`` with :meth:`DesignProblem.rs_verified` (Hamiltonian method for a
+   rational R, R's data 10× denser otherwise);
+3. if it exceeds the bound, add the peak frequency and two neighbours a third of the local
+   grid spacing away (:meth:`DesignProblem.with_extra_frequencies`) and solve again.
+
+Two exits do not re-solve. A violation below ``polish_tol`` (relative) comes from solver
+tolerances, not from the grid, and Q is scaled by ``g = bound/‖RQ‖∞ < 1``; this is exact
+because ``‖R g Q‖∞ = g ‖R Q‖∞``. At the iteration limit the same scaling makes the last Q
+feasible and the result says so (``converged = False``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import control as ct
+import numpy as np
+
+from .problem import DesignProblem, RSNorm
+
+__all__ = ["RefinementResult", "refine", "scale_q", "POLISH_TOL", "SCALE_SAFETY"]
+
+#: A verified violation below this relative size is removed by scaling, not by re-solving.
+POLISH_TOL = 1e-3
+#: Scaling aims this far (relative) below the bound, so re-verification cannot round above it.
+SCALE_SAFETY = 1e-8
+
+
+@dataclass(frozen=True, eq=False)
+class RefinementResult:
+    """What the refinement loop ended with.
+
+    Attributes
+    ----------
+    Q : control.StateSpace or None
+        Last Q (scaled when ``scale < 1``); None when the first solve failed.
+    problem : DesignProblem
+        The problem with every refinement frequency that was added.
+    verified : RSNorm or None
+        Verification of the *unscaled* last Q.
+    history : tuple of dict
+        Per solve: iteration, constraint points, ‖RQ‖∞ on the grid and verified, peak ω.
+    refinements : int
+        Number of re-solves after added frequencies.
+    converged : bool
+        True when the last solve met the bound (up to ``polish_tol``) before the limit.
+    scale : float
+        Gain applied to the last Q (1.0 when none was needed).
+    info : dict
+        The last solve's own report (status, times, …).
+    failed : bool
+        True when the solver reported a failure; ``info`` says which.
+    """
+
+    Q: ct.StateSpace | None
+    problem: DesignProblem
+    verified: RSNorm | None
+    history: tuple
+    refinements: int
+    converged: bool
+    scale: float
+    info: dict
+    failed: bool = False
+
+    def steps(self) -> dict:
+        """The record that goes into ``Design.steps``."""
+        first = self.history[0] if self.history else {}
+        return {
+            "refinements": self.refinements,
+            "refinement_converged": self.converged,
+            "refinement_frequencies": tuple(self.problem.extra_omega),
+            "refinement_history": self.history,
+            "first_rs_grid": first.get("rs_grid"),
+            "first_rs_verified": first.get("rs_verified"),
+            "scale": self.scale,
+        }
+
+
+def scale_q(Q: ct.StateSpace, g: float) -> ct.StateSpace:
+    """g·Q with the same state matrices."""
+    return ct.ss(Q.A, Q.B, g * Q.C, g * Q.D)
+
+
+def _new_points(problem: DesignProblem, peak: float) -> list[float]:
+    w = problem.constraint_omega
+    lw = np.log(w)
+    k = int(np.clip(np.searchsorted(w, peak), 1, w.size - 1))
+    h = (lw[k] - lw[k - 1]) / 3.0
+    pts = [peak, peak * np.exp(-h), peak * np.exp(h)]
+    if problem.R_is_rational:  # the exact norm looks at every ω, so may the constraint
+        return [p for p in pts if p > 0]
+    lo, hi = problem.omega[0], problem.omega[-1]  # data R: only inside the verified band
+    return [p for p in pts if lo <= p <= hi] or [float(np.clip(peak, lo, hi))]
+
+
+def refine(
+    problem: DesignProblem,
+    solve: Callable[[DesignProblem], tuple],
+    max_refinements: int = 10,
+    polish_tol: float = POLISH_TOL,
+) -> RefinementResult:
+    """Solve, verify, add the violating frequencies, solve again.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+    solve : callable
+        ``solve(problem) -> (Q, info)``; ``info["ok"]`` False stops the loop (solver failure).
+    max_refinements : int
+        Re-solves allowed after the first.
+    polish_tol : float
+        See the module docstring.
+    """
+    bound = problem.bound
+    prob = problem
+    history = []
+    Q, info, rs = None, {}, None
+    for it in range(int(max_refinements) + 1):
+        Q, info = solve(prob)
+        if not info.get("ok", True) or Q is None:
+            return RefinementResult(Q, prob, rs, tuple(history), max(it - 1, 0) if it else 0, False, 1.0, info, True)
+        rs = prob.rs_verified(Q)
+        history.append({
+            "iteration": it,
+            "constraint_points": int(prob.constraint_omega.size),
+            "rs_grid": rs.grid_value,
+            "rs_verified": rs.value,
+            "peak_frequency": rs.peak_frequency,
+        })
+        if rs.value <= bound:
+            return RefinementResult(Q, prob, rs, tuple(history), it, True, 1.0, info)
+        if rs.value <= bound * (1 + polish_tol):
+            g = bound * (1 - SCALE_SAFETY) / rs.value
+            return RefinementResult(scale_q(Q, g), prob, rs, tuple(history), it, True, g, info)
+        if it == max_refinements or not np.isfinite(rs.peak_frequency):
+            break
+        prob = prob.with_extra_frequencies(_new_points(prob, rs.peak_frequency))
+    g = bound * (1 - SCALE_SAFETY) / rs.value if np.isfinite(rs.value) and rs.value > 0 else 0.0
+    return RefinementResult(scale_q(Q, g), prob, rs, tuple(history), len(history) - 1, False, g, info)
+
+
+#: Relative improvement of ‖WS‖₂ over Q = 0 below which a design counts as "Q ≈ 0".
+TRIVIAL_GAIN = 1e-3
+
+
+def zero_q() -> ct.StateSpace:
+    return ct.ss([], [], [], [[0.0]])
+
+
+def trivial_message(problem: DesignProblem) -> str | None:
+    """A plain sentence when even the non-causal optimum cannot improve on Q = 0, else None.
+
+    The pointwise bound (``problem.pointwise_bound``) is the best any Q can do on the grid; if
+    it improves ‖WS‖₂ over Q = 0 by less than ``TRIVIAL_GAIN``, R is so large that only Q ≈ 0
+    meets ``|R Q| ≤ bound``, whatever the synthesizer.
+    """
+    j0 = problem.objective_grid(zero_q())
+    pw = problem.pointwise_bound()
+    if j0 > 0 and pw >= j0 * (1 - TRIVIAL_GAIN):
+        w = problem.omega
+        return (f"only Q ≈ 0 fits: with min |R| = {np.min(np.abs(problem.R_response(w))):.3g} on the grid, even the "
+                f"non-causal optimum improves ‖WS‖₂ = {j0:.4g} by {100 * (1 - pw / j0):.3g} % (< {100 * TRIVIAL_GAIN:g} %); "
+                f"Q = 0 returned")
+    return None
+
+
+def no_gain_message(problem: DesignProblem, Q, structure: str) -> str | None:
+    """A sentence when ``Q`` (verified feasible) improves on Q = 0 by less than ``TRIVIAL_GAIN``
+    although the pointwise bound says a real improvement exists: the structure is the limit."""
+    j0 = problem.objective_grid(zero_q())
+    j = problem.objective_grid(Q)
+    if j0 > 0 and j >= j0 * (1 - TRIVIAL_GAIN):
+        pw = problem.pointwise_bound()
+        return (f"{structure} cannot improve ‖WS‖₂ = {j0:.4g} of Q = 0 by {100 * TRIVIAL_GAIN:g} % within "
+                f"‖RQ‖∞ ≤ {problem.bound:.3g} (best {j:.4g}), although the non-causal optimum reaches {pw:.4g}")
+    return None

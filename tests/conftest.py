@@ -1,0 +1,28 @@
+"""Shared fixtures: the paper's two reference problems live here, beside the tests."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import pytest
+
+import qsynth as qs
+
+
+@pytest.fixture(scope="session")
+def case1():
+    plant, gains = qs.presets.paper_case1()
+    return plant, gains, qs.factorize(plant, gains, tau=qs.presets.TAU, tau_d=qs.presets.TAU_D)
+
+
+@pytest.fixture(scope="session")
+def case2():
+    plant, gains = qs.presets.paper_case2()
+    return plant, gains, qs.factorize(plant, gains, tau=qs.presets.TAU, tau_d=qs.presets.TAU_D)
+
+
+@pytest.fixture(scope="session")
+def perturbed(case1):
+    """The first perturbed plant of issue 3: inertia ×1.6, damping ×1.2, 0.6 ms delay."""
+    plant, _, _ = case1
+    return qs.perturbed_plant(plant, inertia=1.6, damping=1.2, delay=0.6e-3)

@@ -1,0 +1,69 @@
+"""Exact norms against closed forms and against their gridded versions."""
+
+import control as ct
+import numpy as np
+import pytest
+
+import qsynth as qs
+from qsynth.lti import freqresp, grid_h2, grid_hinf, h2_norm, hinf_norm, log_grid
+
+WN, ZETA = 30.0, 0.2
+G2 = ct.tf([WN**2], [1.0, 2 * ZETA * WN, WN**2])
+#: Closed forms for ω_n²/(s² + 2ζω_n s + ω_n²): peak 1/(2ζ√(1−ζ²)) at ω_n√(1−2ζ²); ‖G‖₂² = ω_n/(4ζ).
+HINF_CLOSED = 1 / (2 * ZETA * np.sqrt(1 - ZETA**2))
+WPEAK_CLOSED = WN * np.sqrt(1 - 2 * ZETA**2)
+H2_CLOSED = np.sqrt(WN / (4 * ZETA))
+EXACT_TOL = 1e-8
+#: A 20 000-point log grid over 1e-3 … 1e6 rad/s: the trapezoid H2 misses the tail above
+#: 1e6 (∝ 1/ω³) and its discretization error is O(Δ²); both far below 1e-4 here.
+DENSE_GRID_TOL = 1e-4
+
+
+def test_hinf_exact_matches_closed_form():
+    h = hinf_norm(G2)
+    assert abs(h.value - HINF_CLOSED) / HINF_CLOSED < EXACT_TOL
+    assert abs(h.peak_frequency - WPEAK_CLOSED) / WPEAK_CLOSED < 1e-6
+
+
+def test_h2_exact_matches_closed_form():
+    assert abs(h2_norm(G2) - H2_CLOSED) / H2_CLOSED < EXACT_TOL
+
+
+def test_gridded_norms_match_exact_on_a_dense_grid():
+    w = log_grid(1e-3, 1e6, 20000)
+    v = freqresp(G2, w)
+    assert abs(grid_h2(v, w) - H2_CLOSED) / H2_CLOSED < DENSE_GRID_TOL
+    assert abs(grid_hinf(v, w).value - HINF_CLOSED) / HINF_CLOSED < DENSE_GRID_TOL
+
+
+def test_weighted_sensitivity_norm_exact_vs_grid(case1, perturbed):
+    _, _, f = case1
+    problem = qs.DesignProblem(f, qs.deviation(f, perturbed, pade_order=3), omega=log_grid(1e-3, 1e5, 8000))
+    Q = ct.tf([0.25], [0.01, 1.0])
+    exact, grid = problem.objective_exact(Q), problem.objective_grid(Q)
+    # The tail above 1e5 rad/s of |W S|² ≈ (ω_w/ω)² adds ω_w²/1e5/π to J²: 3e-4 relative here.
+    assert abs(exact - grid) / exact < 1e-3
+
+
+def test_freqresp_modal_matches_python_control():
+    G = ct.ss(ct.tf([1.0, 3.0, 2.0], [1.0, 5.0, 30.0, 40.0]))
+    w = log_grid(1e-2, 1e3, 100)
+    ref = np.array([G(1j * x) for x in w]).ravel()
+    assert np.max(np.abs(freqresp(G, w) - ref)) < 1e-12
+
+
+def test_unstable_has_infinite_norms():
+    G = ct.tf([1.0], [1.0, -1.0])
+    assert hinf_norm(G).value == np.inf
+    assert h2_norm(G) == np.inf
+
+
+@pytest.mark.parametrize("kw", [dict(w_min=0.0, w_max=10.0), dict(w_min=1.0, w_max=0.5), dict(w_min=1.0, w_max=10.0, n=1)])
+def test_bad_grids(kw):
+    with pytest.raises(qs.DataError):
+        log_grid(**kw)
+
+
+def test_nyquist_grid_ends_at_pi_over_ts():
+    w = log_grid(1e-2, Ts=400e-6)
+    assert w[-1] == pytest.approx(np.pi / 400e-6)

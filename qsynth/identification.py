@@ -150,7 +150,8 @@ def estimate_deviation(
     kw = dict(fs=1.0 / Ts, window="hann", nperseg=seg, noverlap=seg // 2, detrend=detrend)
     f, pxx = sps.welch(x, **kw)
     _, pxy = sps.csd(x, y, **kw)
-    _, coh = sps.coherence(x, y, **kw)
+    with np.errstate(invalid="ignore", divide="ignore"):  # β ≡ 0 gives 0/0; handled below
+        _, coh = sps.coherence(x, y, **kw)
     if not np.any(pxx[1:] > 0):
         raise DataError("excitation xi has no energy above DC after detrending; R is not identifiable")
     keep = np.arange(f.size) > 0  # drop the DC bin

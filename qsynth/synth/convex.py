@@ -35,7 +35,7 @@ from ..lti import freqresp
 from .basis import Basis, make_basis
 from .design import Design, Status, make_design
 from .problem import DesignProblem
-from .refine import no_gain_message, refine, trivial_message, zero_q
+from .refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, zero_q
 
 __all__ = ["ConvexProgram", "synthesize_convex", "default_pole", "RANK_TOL"]
 
@@ -47,11 +47,11 @@ SOLVE_TIGHTEN = 1e-6
 
 def default_pole(problem: DesignProblem) -> float:
     """Default Laguerre pole a [rad/s]: the frequency where |R Q_min| first reaches the
-    bound (above it Q must leave Q_min), clipped to [10 ω_lo, ω_hi/10]; the geometric middle of the
+    bound (above it Q must leave Q_min), clipped to the grid; the geometric middle of the
     grid when it never does. It depends on the problem only, not on the order, so bases of
     different orders stay nested."""
     w = problem.omega
-    lo, hi = 10 * w[0], w[-1] / 10
+    lo, hi = w[0], w[-1]
     r = np.abs(problem.R_response(w) * freqresp(problem.factors.Y_over_N, w))
     hit = np.nonzero(r >= problem.bound)[0]
     a = w[hit[0]] if hit.size else np.sqrt(w[0] * w[-1])
@@ -85,8 +85,7 @@ class ConvexProgram:
         self.n_slots = int(n_slots)
         w = problem.omega
         a, b = problem.objective_terms()
-        Phi = self._phi(w)
-        M = _stack(b[:, None] * Phi)
+        M = _stack(b[:, None] * self._phi(w))
         y = np.concatenate([a.real, a.imag])
         U, S, Vt = np.linalg.svd(M, full_matrices=False)
         keep = S > RANK_TOL * (S[0] if S.size else 1.0)
@@ -97,15 +96,18 @@ class ConvexProgram:
         r = self.rank
         self.eta = cp.Variable(r)
         self.bound = cp.Parameter(nonneg=True, value=problem.bound)
-        G = problem.R_response(w)[:, None] * Phi @ self.T
-        cons = [cp.SOC(self.bound * np.ones(w.size), cp.vstack([G.real @ self.eta, G.imag @ self.eta]), axis=0)]
+        self.base_extra = frozenset(problem.extra_omega)
+        wc = problem.constraint_omega  # base constraint grid: design grid, guards, given extras
+        Phi = self._phi(wc)
+        G = problem.R_response(wc)[:, None] * Phi @ self.T
+        cons = [cp.SOC(self.bound * np.ones(wc.size), cp.vstack([G.real @ self.eta, G.imag @ self.eta]), axis=0)]
         self.Sr = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
         self.Si = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
         cons.append(cp.SOC(self.bound * np.ones(self.n_slots), cp.vstack([self.Sr @ self.eta, self.Si @ self.eta]), axis=0))
         self.has_hf = problem.q_hf_bound is not None
         if self.has_hf:
             self.hf_bound = cp.Parameter(nonneg=True, value=float(problem.q_hf_bound))
-            m = problem.hf_mask(w)
+            m = problem.hf_mask(wc)
             if m.any():
                 H = Phi[m] @ self.T
                 cons.append(cp.SOC(self.hf_bound * np.ones(int(m.sum())), cp.vstack([H.real @ self.eta, H.imag @ self.eta]), axis=0))
@@ -145,7 +147,7 @@ class ConvexProgram:
 
     def solve(self, extra_omega=(), bound: float | None = None) -> tuple:
         """Solve with ``extra_omega`` in the slots; returns (Q or None, info dict)."""
-        self._set_slots(extra_omega)
+        self._set_slots(sorted(set(extra_omega) - self.base_extra))
         self.bound.value = self.problem.bound * (1 - SOLVE_TIGHTEN) if bound is None else float(bound)
         if self.has_hf:
             self.hf_bound.value = float(self.problem.q_hf_bound) * (1 - SOLVE_TIGHTEN)
@@ -220,8 +222,8 @@ def synthesize_convex(
     a = default_pole(problem) if pole is None else float(pole)
     bnd = (10 * w[0], w[-1] / 10) if band is None else band
     B = make_basis(basis, int(order), a, bnd)
-    prog = ConvexProgram(problem, B, n_slots=len(problem.extra_omega) + 3 * (max_refinements + 1),
-                         solver=solver, solver_options=solver_options)
+    problem = problem.with_extra_frequencies(guard_frequencies(problem))
+    prog = ConvexProgram(problem, B, n_slots=POINTS_PER_REFINEMENT * max_refinements, solver=solver, solver_options=solver_options)
     def solve(prob):
         return prog.solve(prob.extra_omega)
 

@@ -7,8 +7,12 @@ cutting-plane method on the semi-infinite constraint of eq. (12):
 1. solve on the current constraint grid;
 2. verify ``‖R Q‖∞`` with :meth:`DesignProblem.rs_verified` (Hamiltonian method for a
    rational R, R's data 10× denser otherwise);
-3. if it exceeds the bound, add the peak frequency and two neighbours a third of the local
-   grid spacing away (:meth:`DesignProblem.with_extra_frequencies`) and solve again.
+3. if it exceeds the bound, add the peak frequency, two neighbours a third of the local
+   grid spacing away, and the largest local maxima of |RQ| above the bound on a 10× denser
+   grid (:meth:`DesignProblem.with_extra_frequencies`), and solve again.
+
+For a rational R the constraint also holds on guard frequencies beyond the design grid
+(:func:`guard_frequencies`), because the exact norm looks at every frequency.
 
 Two exits do not re-solve. A violation below ``polish_tol`` (relative) comes from solver
 tolerances, not from the grid, and Q is scaled by ``g = bound/‖RQ‖∞ < 1``; this is exact
@@ -24,9 +28,10 @@ from typing import Callable
 import control as ct
 import numpy as np
 
+from ..lti import freqresp
 from .problem import DesignProblem, RSNorm
 
-__all__ = ["RefinementResult", "refine", "scale_q", "POLISH_TOL", "SCALE_SAFETY"]
+__all__ = ["RefinementResult", "refine", "scale_q", "guard_frequencies", "trivial_message", "no_gain_message", "zero_q", "POLISH_TOL", "SCALE_SAFETY"]
 
 #: A verified violation below this relative size is removed by scaling, not by re-solving.
 POLISH_TOL = 1e-3
@@ -89,6 +94,42 @@ def scale_q(Q: ct.StateSpace, g: float) -> ct.StateSpace:
     return ct.ss(Q.A, Q.B, g * Q.C, g * Q.D)
 
 
+def guard_frequencies(problem: DesignProblem, above: float = 2.0, below: float = 1.0) -> np.ndarray:
+    """Constraint frequencies outside the design grid, ``above`` decades over its top and
+    ``below`` under its start, at the grid's own log density — for rational R only.
+
+    The exact ‖RQ‖∞ looks at every frequency; without these points an optimizer is free to
+    make |RQ| large just above the grid, and refinement would chase that peak point by point.
+    Frequency-data R is verified only inside its band, so it gets none.
+    """
+    if not problem.R_is_rational:
+        return np.array([])
+    w = problem.omega
+    density = (w.size - 1) / np.log10(w[-1] / w[0])  # points per decade
+    hi = np.logspace(np.log10(w[-1]), np.log10(w[-1]) + above, int(np.ceil(above * density)) + 1)[1:]
+    lo = np.logspace(np.log10(w[0]) - below, np.log10(w[0]), int(np.ceil(below * density / 4)) + 1)[:-1]
+    return np.concatenate([lo, hi])
+
+
+#: At most this many local maxima of |RQ| above the bound are added per refinement, besides
+#: the verified peak and its two neighbours.
+MAX_LOCAL_PEAKS = 8
+#: Upper bound on the frequencies one refinement step adds.
+POINTS_PER_REFINEMENT = 3 + MAX_LOCAL_PEAKS
+
+
+def _local_peaks(problem: DesignProblem, Q, bound: float) -> list[float]:
+    """Local maxima of |R Q| above ``bound`` on a grid 10× denser than the constraint grid."""
+    w = problem.constraint_omega
+    if not problem.R_is_rational:
+        w = w[(w >= problem.omega[0]) & (w <= problem.omega[-1])]
+    dense = np.exp(np.interp(np.linspace(0, w.size - 1, 10 * (w.size - 1) + 1), np.arange(w.size), np.log(w)))
+    v = np.abs(problem.R_response(dense) * freqresp(Q, dense))
+    k = np.nonzero((v[1:-1] > bound) & (v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]))[0] + 1
+    k = k[np.argsort(v[k])[::-1]][:MAX_LOCAL_PEAKS]
+    return [float(x) for x in dense[k]]
+
+
 def _new_points(problem: DesignProblem, peak: float) -> list[float]:
     w = problem.constraint_omega
     lw = np.log(w)
@@ -142,7 +183,8 @@ def refine(
             return RefinementResult(scale_q(Q, g), prob, rs, tuple(history), it, True, g, info)
         if it == max_refinements or not np.isfinite(rs.peak_frequency):
             break
-        prob = prob.with_extra_frequencies(_new_points(prob, rs.peak_frequency))
+        new = _new_points(prob, rs.peak_frequency) + _local_peaks(prob, Q, bound)
+        prob = prob.with_extra_frequencies(new)
     g = bound * (1 - SCALE_SAFETY) / rs.value if np.isfinite(rs.value) and rs.value > 0 else 0.0
     return RefinementResult(scale_q(Q, g), prob, rs, tuple(history), len(history) - 1, False, g, info)
 

@@ -36,6 +36,7 @@ so the same code runs on numpy arrays (:meth:`TwoDOFController.step`) and on Cas
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import casadi as ca
 import control as ct
@@ -147,8 +148,8 @@ class TwoDOFController:
 
     Attributes
     ----------
-    blocks : dict[str, DiscreteBlock]
-        The discretized N (ZOH), D, Q, X, Y⁻¹ (``method``), in :data:`BLOCK_ORDER`.
+    blocks : Mapping[str, DiscreteBlock]
+        Read-only mapping of the discretized N (ZOH), D, Q, X, Y⁻¹ (``method``), in :data:`BLOCK_ORDER`.
     Ts : float
         Sampling period [s].
     nx : int
@@ -236,7 +237,7 @@ class TwoDOFController:
         nx = sum(b.n for b in blocks.values())
         num = _matrices(blocks, nx)
         dm = {k: ca.DM(v) for k, v in num.items()}
-        return cls(blocks, Ts, nx, factors, Qc, method, prewarp_frequency, num, dm)
+        return cls(MappingProxyType(blocks), Ts, nx, factors, Qc, method, prewarp_frequency, num, dm)
 
     # -- the contract the simulation engine uses --------------------------------------------
     def initial_state(self) -> np.ndarray:

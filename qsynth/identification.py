@@ -127,7 +127,11 @@ def estimate_deviation(
     FrequencyData
         ω in rad/s from the first bin above DC up to the Nyquist frequency π/Ts, the complex
         estimate and the coherence. Bins where ξ has no energy (``P_ξξ`` below 1e-14 of its
-        peak, e.g. outside a multisine's band) are left out.
+        peak, e.g. outside a multisine's band) are left out. The first bin above DC lies
+        inside the Hann main lobe (±2 bins) of DC, which detrending empties, so it is the
+        least reliable one where R changes fast at low frequency (measured on the paper's
+        case 1 with inertia ×1.6: 4.7 %, 4.2° there against < 2.4 %, 1.2° elsewhere, with
+        nperseg = 2048; use a longer segment to move it lower).
 
     Raises
     ------

@@ -126,7 +126,10 @@ def synthesize_paper(
                     m = np.sqrt(a * b)
                     a, b = (m, b) if rs(1.0, m) <= target else (a, m)
             cutoff = float(a)
-            steps["cutoff_rule"] = "highest corner with ‖RQ‖∞ ≤ bound at g = 1"
+            if k == len(cands) - 1:
+                steps["cutoff_rule"] = f"top of the search band ({hi:.4g} rad/s, half the smallest extra pole): ‖RQ‖∞ ≤ bound there at g = 1"
+            else:
+                steps["cutoff_rule"] = "highest corner with ‖RQ‖∞ ≤ bound at g = 1"
         else:
             # 2c is needed at every corner: choose the corner whose closed-form gain gives the
             # smallest weighted sensitivity.

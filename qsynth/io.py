@@ -1,0 +1,107 @@
+"""Files a user exchanges with qsynth: records of (ξ, β), frequency data of R, fitted models.
+
+Formats (CSV with a header line, comma separated):
+
+* record: columns ``xi`` and ``beta`` (any order; other columns ignored), one sample a row;
+* frequency data: ``omega_rad_s, re, im`` and optionally ``coherence``;
+* model: JSON ``{"kind": "statespace", "A": [[…]], "B": [[…]], "C": [[…]], "D": [[…]]}``
+  (continuous time), with optional metadata.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+from .errors import DataError
+from .frequency_data import FrequencyData
+
+__all__ = ["read_record", "write_frequency_data", "read_frequency_data", "write_model", "read_model"]
+
+
+def _rows(path) -> tuple[list[str], list[list[str]]]:
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"file {str(p)!r} does not exist")
+    try:
+        with p.open(newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise DataError(f"cannot read {str(p)!r} as CSV: {exc}") from exc
+    if len(rows) < 2:
+        raise DataError(f"{str(p)!r} has no data rows below its header")
+    return [h.strip().lower() for h in rows[0]], rows[1:]
+
+
+def _column(path, header, rows, name) -> np.ndarray:
+    if name not in header:
+        raise DataError(f"{str(path)!r} has no column {name!r} (its header is {', '.join(header)})")
+    j = header.index(name)
+    out = np.empty(len(rows))
+    for i, r in enumerate(rows):
+        try:
+            out[i] = float(r[j])
+        except (IndexError, ValueError):
+            cell = r[j] if j < len(r) else "<missing>"
+            raise DataError(f"{str(path)!r} line {i + 2}: column {name!r} holds {cell!r}, not a number") from None
+    bad = ~np.isfinite(out)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise DataError(f"{str(path)!r} line {k + 2}: column {name!r} holds {out[k]!r}")
+    return out
+
+
+def read_record(path) -> tuple[np.ndarray, np.ndarray]:
+    """(ξ, β) from a CSV with columns ``xi`` and ``beta``."""
+    header, rows = _rows(path)
+    return _column(path, header, rows, "xi"), _column(path, header, rows, "beta")
+
+
+def write_frequency_data(path, fd: FrequencyData) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    cols = [fd.omega, fd.values.real, fd.values.imag]
+    head = ["omega_rad_s", "re", "im"]
+    if fd.coherence is not None:
+        cols.append(fd.coherence)
+        head.append("coherence")
+    np.savetxt(p, np.column_stack(cols), delimiter=",", header=",".join(head), comments="", fmt="%.12g")
+    return p
+
+
+def read_frequency_data(path, label: str = "") -> FrequencyData:
+    header, rows = _rows(path)
+    w = _column(path, header, rows, "omega_rad_s")
+    v = _column(path, header, rows, "re") + 1j * _column(path, header, rows, "im")
+    coh = _column(path, header, rows, "coherence") if "coherence" in header else None
+    return FrequencyData(w, v, coh, label or Path(path).name)
+
+
+def write_model(path, sys, **meta) -> Path:
+    G = ct.ss(sys)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"kind": "statespace", "time": "continuous", "A": G.A.tolist(), "B": G.B.tolist(),
+           "C": G.C.tolist(), "D": G.D.tolist(), **meta}
+    p.write_text(json.dumps(doc, indent=1, default=float))
+    return p
+
+
+def read_model(path) -> ct.StateSpace:
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"model file {str(p)!r} does not exist")
+    try:
+        doc = json.loads(p.read_text())
+        if doc.get("kind") != "statespace":
+            raise DataError(f"{str(p)!r} is not a qsynth state-space model (kind = {doc.get('kind')!r})")
+        A, B, C, D = (np.array(doc[k], dtype=float).reshape(-1, s) if doc[k] else np.zeros((0, s))
+                      for k, s in (("A", max(len(doc["A"]), 1)), ("B", 1), ("C", max(len(doc["A"]), 1)), ("D", 1)))
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise DataError(f"{str(p)!r} is not a valid model file: {exc}") from exc
+    n = len(doc["A"])
+    return ct.ss(A.reshape(n, n), B.reshape(n, 1), C.reshape(1, n), D.reshape(1, 1))

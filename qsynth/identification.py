@@ -130,7 +130,7 @@ def estimate_deviation(
         peak, e.g. outside a multisine's band) are left out. The first bin above DC lies
         inside the Hann main lobe (±2 bins) of DC, which detrending empties, so it is the
         least reliable one where R changes fast at low frequency (measured on the paper's
-        case 1 with inertia ×1.6: 4.7 %, 4.2° there against < 2.4 %, 1.2° elsewhere, with
+        case 1 with inertia ×1.6: 4.7 %, 4.2° there against < 2.4 %, 0.61° elsewhere, with
         nperseg = 2048; use a longer segment to move it lower).
 
     Raises

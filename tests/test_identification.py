@@ -95,7 +95,7 @@ def test_h1_from_periodic_multisine_matches_analytic_R(setup):
     assert ok.mean() > 0.95
     mag, ph = _errors(fd, _true_R(f, true, fd.omega), ok)
     # measured 4.7 %, 4.2° at the first bin above DC (Hann leakage of the emptied DC bin,
-    # see estimate_deviation), < 2.4 %, 1.2° at every other bin
+    # see estimate_deviation), < 2.4 %, 0.61° at every other bin
     assert mag < MAG_TOL and ph < PHASE_TOL_DEG
 
 

@@ -126,7 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, already printed)
+        if exc.code == 0:
+            raise
+        return EXIT_USAGE
     try:
         if args.command == "reproduce":
             from .reproduce import run

@@ -130,7 +130,7 @@ def main() -> int:
     ax.set_title(f"5 s closed loop ({label})", fontsize=9)
     for b, row in zip(bars, rows):
         ax.text(b.get_x() + b.get_width() / 2, b.get_height() * 1.15,
-                f"{row['wall_s']:.3g} s\n{row['realtime_factor']:.0f}x RT", ha="center",
+                f"{row['wall_s']:.3g} s\n{row['realtime_factor']:.2g}x RT", ha="center",
                 fontsize=8)
     ax.set_ylim(min(vals) / 5, max(vals + [sim_time]) * 5)
     ax.legend(fontsize=8, loc="upper left")

@@ -25,7 +25,9 @@ from .errors import (
     UnstableError,
 )
 from .factorization import CoprimeFactors, factorize, factorize_general
+from .controller import TwoDOFController
 from .frequency_data import FrequencyData
+from .identification import RationalFit, estimate_deviation, estimate_deviation_step, fit_rational, multisine, prbs
 from .lti import h2_norm, hinf_norm, log_grid
 from .loop import ClosedLoop, closed_loop
 from .plant import JointPlant, PIDGains
@@ -37,7 +39,8 @@ __all__ = [
     "lti", "presets",
     "JointPlant", "PIDGains", "CoprimeFactors", "factorize", "factorize_general",
     "PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "FrequencyData",
-    "ClosedLoop", "closed_loop", "DesignProblem", "Design", "Status", "default_weight",
+    "ClosedLoop", "closed_loop", "TwoDOFController",
+    "estimate_deviation", "estimate_deviation_step", "fit_rational", "RationalFit", "multisine", "prbs", "DesignProblem", "Design", "Status", "default_weight",
     "synthesize", "verify", "METHODS", "hinf_norm", "h2_norm", "log_grid",
     "QsynthError", "GainsError", "FactorizationError", "UnstableError", "ImproperError",
     "DataError", "DesignError", "SolverFailure",

@@ -47,6 +47,7 @@ __all__ = [
     "estimate_deviation",
     "estimate_deviation_step",
     "multisine",
+    "multisine_lines",
     "prbs",
     "fit_rational",
     "RationalFit",
@@ -96,6 +97,8 @@ def estimate_deviation(
     nperseg: int | None = None,
     detrend: str | bool = "constant",
     differentiate: bool = False,
+    window: str = "hann",
+    noverlap: int | None = None,
     label: str = "",
 ) -> FrequencyData:
     """H1 estimate of the deviation ``R(e^{jωTs}) = P_ξβ / P_ξξ`` from a Q = 0 record (paper §3).
@@ -119,6 +122,11 @@ def estimate_deviation(
         Per-segment detrending passed to scipy (``"constant"``, ``"linear"`` or ``False``).
     differentiate : bool
         Estimate from the increments Δξ, Δβ (same R; whitens a step or a drifting record).
+    window : str
+        Window of each segment (default Hann). For a periodic excitation whose period is
+        ``nperseg``, ``"boxcar"`` with ``noverlap=0`` is leakage-free.
+    noverlap : int, optional
+        Overlap of segments (default ``nperseg // 2``).
     label : str
         Label of the returned data.
 
@@ -151,7 +159,7 @@ def estimate_deviation(
     if not np.any(x):
         what = "constant (its increments are zero)" if differentiate else "identically zero"
         raise DataError(f"excitation xi is {what}, so R is not identifiable")
-    kw = dict(fs=1.0 / Ts, window="hann", nperseg=seg, noverlap=seg // 2, detrend=detrend)
+    kw = dict(fs=1.0 / Ts, window=window, nperseg=seg, noverlap=seg // 2 if noverlap is None else int(noverlap), detrend=detrend)
     f, pxx = sps.welch(x, **kw)
     _, pxy = sps.csd(x, y, **kw)
     with np.errstate(invalid="ignore", divide="ignore"):  # β ≡ 0 gives 0/0; handled below
@@ -204,6 +212,26 @@ def estimate_deviation_step(xi, beta, Ts: float, *, min_pulse: float = 1e-8, lab
 
 
 # ----------------------------------------------------------------------------- excitation
+def multisine_lines(period: int, harmonics, amplitude: float = 1.0, seed=None) -> np.ndarray:
+    """One period of ``period`` samples of ``Σ_l cos(2π l k/period + φ_l)`` over the given
+    integer ``harmonics`` l (random phases), scaled to peak ``amplitude``.
+
+    Tile it to excite a chosen set of lines periodically, e.g. interleaved sets on two joints
+    moving together so that neither joint's excitation lands on the other's lines.
+    """
+    period = int(period)
+    h = np.unique(np.asarray(harmonics, dtype=int))
+    if period < 4 or h.size == 0 or h[0] < 1 or h[-1] >= period // 2:
+        raise DataError(f"harmonics {harmonics!r} must be integers in [1, period/2) for period = {period}")
+    if not (np.isfinite(amplitude) and amplitude > 0):
+        raise DataError(f"multisine amplitude {amplitude!r} must be positive")
+    rng = np.random.default_rng(seed)
+    spec = np.zeros(period // 2 + 1, dtype=complex)
+    spec[h] = np.exp(2j * np.pi * rng.random(h.size))
+    x = np.fft.irfft(spec, period)
+    return amplitude * x / np.max(np.abs(x))
+
+
 def multisine(n: int, Ts: float, f_band: tuple[float, float], amplitude: float = 1.0, seed=None) -> np.ndarray:
     """Random-phase multisine, periodic over the record of ``n`` samples.
 

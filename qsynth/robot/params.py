@@ -241,7 +241,12 @@ def paper_robot(payload_mass: float = 0.0) -> RobotParams:
         b_over_kt=_B_OVER_KT,  # idem. B = 0.158 Kt is large for bearings alone: it stands
         # for bearing drag plus the drive's electrical damping (back-EMF through the
         # amplifier), which the paper's identification lumps together.
-        coulomb=0.3,  # 1 % of the 30 Nm rating
+        # Coulomb friction 0.1 Nm (0.3 % of the 30 Nm rating: bearing drag only, no gearing).
+        # Not published. Bounded by the paper: its PID holds joint 3 with a loop stiffness
+        # Kt·Kp ≈ 0.9 Nm/rad (per-unit Kp = 0.632), so friction f leaves a dead band of
+        # f / 0.9 rad; Fig. 8 shows the PID tracking like the 2-DOF loop, which rules out
+        # the 0.3 rad a 0.3 Nm (1 %) friction would give.
+        coulomb=0.1,
     )
     j2 = JointParams(length=0.225, **j23)  # Table 1: 22.5 cm
     j3 = JointParams(length=0.24, **j23)  # Table 1: 24 cm
@@ -266,10 +271,22 @@ def paper_robot(payload_mass: float = 0.0) -> RobotParams:
         _rod("link 2 beam", 2.0, j2.length),  # aluminium box beam, 2 kg over 22.5 cm
         # Motor 3 sits at the elbow: its stator and housing belong to link 2.
         _disc("stator 3", _STATOR_30NM_MASS, _STATOR_30NM_J, x=j2.length),
+        # Counterweight behind the shoulder (steel, 14 kg at 13 cm): with link 3 balanced
+        # about the elbow, link 2's own moment is Σ m x = 2·0.1125 + (4 + 3.2)·0.225
+        # = 1.85 kg m, so 14 × 0.13 = 1.82 kg m leaves ≈ 0.2 Nm of gravity on joint 2 for
+        # any q3. Vertical-plane direct-drive arms are balanced like this because the
+        # drives' soft PID loops (the paper's Kp = 0.632 per unit) could not hold an
+        # unbalanced arm: unbalanced, gravity on joint 2 would be 18 Nm, 1.5 per unit.
+        _disc("counterweight 2", 14.0, 0.02, x=-0.13),  # 1.82 kg m
     )
     link3 = (
         _disc("rotor 3", _ROTOR_30NM_MASS, _ROTOR_30NM_J),  # on the elbow axis
         _rod("link 3 beam", 1.2, j3.length),  # lighter beam + tool flange, 1.2 kg
+        # Counterweight behind the elbow, 0.8 kg at 15 cm: it balances 0.12 of the beam's
+        # 0.144 kg m, leaving 0.024 kg m (0.24 Nm at horizontal, i.e. a gravity stiffness of
+        # 0.24 Nm/rad about the hanging pose): gravity stays a disturbance the DOB must
+        # reject, at about a quarter of the PID's stiffness Kt·Kp = 0.88 Nm/rad.
+        _disc("counterweight 3", 0.8, 0.001, x=-0.15),
     )
     return RobotParams(
         joints=(j1, j2, j3),

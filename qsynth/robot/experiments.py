@@ -1,0 +1,359 @@
+"""The paper's experiments (§5.2–5.3) on the simulated robot.
+
+- :func:`identify` — Q = 0, joints 2 and 3 moving together, 12 500 (ξ, β) pairs per joint;
+  R estimated as frequency data with coherence and as a stable rational fit (§5.2).
+- :func:`step_command` — Fig. 8: a step command on joint 3.
+- :func:`step_disturbance` — Fig. 9: command 0, a step torque on joint 3.
+- :func:`violation_case` — Fig. 10–13: the robot differs from its commissioned plant so much
+  that Q_min·Q_filter breaks ‖RQ‖∞ < 1; the loop goes unstable; step 2c restores it.
+
+The arm works about the hanging configuration q = (0, −π/2, 0) (link 2 down, link 3 in line):
+gravity torques are zero there at rest and the equilibrium is stable, so the paper's soft PID
+gains can hold it. The drives were commissioned at ``RobotParams.calibration_config`` (link 2
+horizontal, link 3 down), so at the working configuration joint 2 is heavier than its nominal
+plant, gravity adds a stiffness to both joints and the joints couple: that is the plant
+deviation R the experiments identify. Every controller reads angles relative to the start
+(an encoder zeroed at power-up), see :class:`OffsetController`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from ..controller import TwoDOFController
+from ..factorization import CoprimeFactors, factorize
+from ..frequency_data import FrequencyData
+from ..identification import RationalFit, estimate_deviation, estimate_deviation_step, fit_rational, multisine_lines
+from ..plant import JointPlant, PIDGains
+from ..presets import TAU, TS, paper_case1
+from .model import nominal_joint_plant
+from .params import RobotParams, paper_robot
+from .simulate import N_SAMPLES, ClosedLoop, SimulationResult
+
+__all__ = [
+    "HANGING",
+    "RobotSetup",
+    "OffsetController",
+    "IdentificationResult",
+    "ResponseMetrics",
+    "identify",
+    "step_command",
+    "step_disturbance",
+    "response_metrics",
+    "violation_case",
+    "ViolationResult",
+]
+
+#: Working configuration of the experiments [rad]: link 2 hanging down, link 3 in line.
+HANGING: tuple[float, float, float] = (0.0, -math.pi / 2, 0.0)
+#: The joints the paper moves (§5.2).
+JOINTS = (2, 3)
+
+
+class OffsetController:
+    """A controller that reads ``q − q0`` and ``r − q0``: its encoder is zeroed at the start.
+
+    Implements the simulation's controller contract around any inner controller.
+    """
+
+    def __init__(self, inner, q0: float):
+        self.inner = inner
+        self.q0 = float(q0)
+        self.nx = inner.nx
+        self.Ts = inner.Ts
+
+    def initial_state(self) -> np.ndarray:
+        return self.inner.initial_state()
+
+    def step(self, x, r, q):
+        return self.inner.step(x, r - self.q0, q - self.q0)
+
+    def casadi_function(self) -> ca.Function:
+        f = self.inner.casadi_function()
+        x = ca.SX.sym("x", self.nx)
+        r = ca.SX.sym("r")
+        q = ca.SX.sym("q")
+        out = f(x, r - self.q0, q - self.q0)
+        return ca.Function("ctrl_offset", [x, r, q], list(out), ["x", "r", "q"], ["x_next", "u", "xi", "beta"])
+
+
+@dataclass(frozen=True, eq=False)
+class RobotSetup:
+    """Robot, working configuration and PID gains of joints 2 and 3 (the paper's case 1)."""
+
+    params: RobotParams = field(default_factory=paper_robot)
+    config: tuple[float, float, float] = HANGING
+    gains: tuple[PIDGains, PIDGains] = field(default_factory=lambda: (paper_case1()[1],) * 2)
+    tau: float = TAU
+    Ts: float = TS
+
+    def plant(self, joint: int) -> JointPlant:
+        """The commissioned (nominal) plant of ``joint``: derived from the model (not typed in)
+        at the calibration configuration with the calibration payload, i.e. the plant the
+        drives were tuned on — whatever the robot carries now."""
+        commissioned = replace(self.params, payload_mass=self.params.calibration_payload)
+        return JointPlant(*nominal_joint_plant(commissioned, joint))
+
+    def joint_gains(self, joint: int) -> PIDGains:
+        return self.gains[JOINTS.index(joint)]
+
+    @cached_property
+    def _factors(self) -> dict:
+        return {j: factorize(self.plant(j), self.joint_gains(j), tau=self.tau) for j in JOINTS}
+
+    def factors(self, joint: int) -> CoprimeFactors:
+        return self._factors[joint]
+
+    def controller(self, joint: int, Q=None, gains: PIDGains | None = None) -> OffsetController:
+        """The discrete 2-DOF controller of ``joint`` (Q = None: the PID alone, ξ = r)."""
+        f = self.factors(joint) if gains is None else factorize(self.plant(joint), gains, tau=self.tau)
+        return OffsetController(TwoDOFController.from_factors(f, Q, Ts=self.Ts), self.config[joint - 1])
+
+    def x0(self) -> np.ndarray:
+        return np.r_[np.asarray(self.config, float), np.zeros(3)]
+
+    def loop(self, controllers: dict, n_samples: int) -> ClosedLoop:
+        return ClosedLoop(self.params, controllers, n_samples=n_samples)
+
+
+@dataclass(frozen=True, eq=False)
+class IdentificationResult:
+    """R of joints 2 and 3 from one Q = 0 run."""
+
+    excitation: str
+    run: SimulationResult
+    data: dict  # joint -> FrequencyData
+    fits: dict  # joint -> RationalFit
+
+    def xi(self, joint: int) -> np.ndarray:
+        return self.run.xi[:, joint - 1]
+
+    def beta(self, joint: int) -> np.ndarray:
+        return self.run.beta[:, joint - 1]
+
+
+#: Period of the identification multisine [samples]: 2500 × 400 µs = 1 s, so the 12 500-pair
+#: record holds 5 periods; the first (transient) is discarded and the other 4 are averaged.
+ID_PERIOD = 2500
+
+
+def _interleaved_lines(period: int, Ts: float, band_hz, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Log-spaced harmonics of 1/(period Ts) in ``band_hz``, dealt alternately to joints 2, 3."""
+    f0 = 1.0 / (period * Ts)
+    h = np.unique(np.round(np.logspace(np.log10(band_hz[0] / f0), np.log10(band_hz[1] / f0), count)).astype(int))
+    h = h[(h >= 1) & (h < period // 2)]
+    return h[0::2], h[1::2]
+
+
+def identify(
+    setup: RobotSetup,
+    excitation: str = "multisine",
+    amplitude: float = 0.02,
+    band_hz: tuple[float, float] = (1.0, 40.0),
+    n_samples: int = N_SAMPLES,
+    fit_order: int = 4,
+    seed: int = 0,
+    min_coherence: float = 0.9,
+    lines: int = 200,
+    realizations: int = 8,
+    joints: tuple[int, ...] = JOINTS,
+) -> IdentificationResult:
+    """Identification run (§5.2): Q = 0 on joints 2 and 3, both excited at once.
+
+    With Q = 0 the internal signal ξ equals the command r (relative to the start), so the
+    excitation is the command.
+
+    * ``"multisine"`` (default): a periodic random-phase multisine of period 1 s on about
+      ``lines`` log-spaced harmonics in ``band_hz``, dealt alternately to joints 2 and 3 so
+      that neither joint's excitation lands on the other's lines (the coupling through M(q)
+      then shows at the other joint's lines only, not as noise on its own). R = β/ξ by H1
+      with one period per segment and a rectangular window (leakage-free for a periodic
+      signal), averaged over the periods after the first of ``realizations`` runs of
+      12 500 pairs with independent random phases; coherence from the same average.
+    * ``"step"``: the paper's step of ``amplitude`` rad at t = 0 on both joints; R from the
+      ETFE of the increments (resolution 1/(n Ts)).
+
+    Each R is fitted with a stable rational model of ``fit_order`` on its coherent band.
+    ``joints`` may be reduced to ``(3,)`` (joint 2 then locked), which makes joint 3's plant
+    linear when gravity and Coulomb friction are switched off — the case with a known R.
+
+    Defaults: peak 0.02 rad on 1–40 Hz, 8 realizations (8 × 12 500 pairs). Larger amplitudes or
+    bands drive joint 2's derivative path into the 30 Nm torque limit; a single realization
+    leaves the Coulomb friction's distortion as a jagged, fully "coherent" estimate (measured:
+    rational fits 38 % off with one realization, 7 % with eight).
+    """
+    if excitation not in ("multisine", "step"):
+        raise ValueError(f"excitation = {excitation!r} must be 'multisine' or 'step'")
+    joints = tuple(joints)
+    if not joints or any(j not in JOINTS for j in joints):
+        raise ValueError(f"joints = {joints!r} must be a non-empty subset of {JOINTS}")
+    controllers = {j: setup.controller(j) for j in joints}
+    loop = setup.loop(controllers, n_samples)
+    n_real = int(realizations) if excitation == "multisine" else 1
+    if n_real < 1:
+        raise ValueError(f"realizations = {realizations!r} must be at least 1")
+    runs, xis, betas = [], {j: [] for j in joints}, {j: [] for j in joints}
+    skip = ID_PERIOD if (excitation == "multisine" and n_samples >= 3 * ID_PERIOD) else 0
+    for m in range(n_real):
+        r = {}
+        if excitation == "multisine":
+            sets = _interleaved_lines(ID_PERIOD, setup.Ts, band_hz, lines)
+            reps = int(math.ceil(n_samples / ID_PERIOD))
+            for k, j in enumerate(joints):
+                one = multisine_lines(ID_PERIOD, sets[k], amplitude=amplitude, seed=seed + 2 * m + k)
+                r[j] = setup.config[j - 1] + np.tile(one, reps)[:n_samples]
+        else:
+            for j in joints:
+                r[j] = setup.config[j - 1] + np.full(n_samples, float(amplitude))
+        run = loop.run(r=r, x0=setup.x0())
+        if not run.stable:
+            raise RuntimeError(f"the identification run went unstable at {run.unstable_at:.3f} s: {run.message}")
+        runs.append(run)
+        usable = skip + (n_samples - skip) // ID_PERIOD * ID_PERIOD if excitation == "multisine" else n_samples
+        for j in joints:
+            xis[j].append(run.xi[skip:usable, j - 1])
+            betas[j].append(run.beta[skip:usable, j - 1])
+    data, fits = {}, {}
+    for j in joints:
+        xi, beta = np.concatenate(xis[j]), np.concatenate(betas[j])
+        if excitation == "multisine":
+            # Segments are whole periods of one realization each: the average over periods and
+            # realizations turns the friction's deterministic distortion into noise (lower
+            # coherence) instead of a jagged "best linear approximation".
+            fd = estimate_deviation(xi, beta, setup.Ts, nperseg=ID_PERIOD, window="boxcar",
+                                    noverlap=0, detrend=False, label=f"R joint {j} (H1, multisine)")
+        else:
+            fd = estimate_deviation_step(xi, beta, setup.Ts, label=f"R joint {j} (step ETFE)")
+        data[j] = fd
+        fits[j] = fit_rational(fd, fit_order, min_coherence=min_coherence if fd.coherence is not None else 0.0)
+    run = runs[0]
+    return IdentificationResult(excitation, run, data, fits)
+
+
+#: A run whose joint torque sits at its limit for more than this fraction of the last
+#: :data:`LIMIT_CYCLE_WINDOW` seconds is oscillating, not stable: a loop that would diverge
+#: is held at a bounded amplitude by the torque limit (a saturated limit cycle), which the
+#: simulator's angle and speed bounds do not catch.
+LIMIT_CYCLE_FRACTION = 0.05
+LIMIT_CYCLE_WINDOW = 0.5
+
+
+@dataclass(frozen=True)
+class ResponseMetrics:
+    """Error e = q − r of one joint after ``t_from`` [s]: IAE [rad·s], peak |e| [rad], final e.
+
+    ``stable`` is False when the simulator detected divergence or when the torque was held
+    at its limit (a saturated limit cycle, see :data:`LIMIT_CYCLE_FRACTION`).
+    """
+
+    iae: float
+    peak: float
+    final: float
+    stable: bool
+    unstable_at: float | None
+    saturated_fraction: float
+    verdict: str
+
+    def ratio_to(self, other: "ResponseMetrics") -> dict:
+        return {"iae": self.iae / other.iae, "peak": self.peak / other.peak}
+
+
+def response_metrics(run: SimulationResult, joint: int, t_from: float = 0.0, tau_max: float | None = None) -> ResponseMetrics:
+    """Metrics of one joint of a run (``tau_max`` [Nm] enables the limit-cycle test)."""
+    e = run.q[:, joint - 1] - run.r[:, joint - 1]
+    keep = run.t >= t_from
+    e = e[keep]
+    sat_frac, verdict, stable, when = 0.0, run.message, run.stable, run.unstable_at
+    if tau_max is not None and run.stable and len(run.t):
+        tail = run.t >= run.t[-1] - LIMIT_CYCLE_WINDOW
+        at_limit = np.abs(run.torque[:, joint - 1]) >= 0.999 * tau_max
+        sat_frac = float(np.mean(at_limit[tail]))
+        if sat_frac > LIMIT_CYCLE_FRACTION:
+            stable = False
+            when = float(run.t[np.argmax(at_limit)])
+            verdict = (f"saturated limit cycle: torque at ±{tau_max:g} Nm for {sat_frac:.0%} of the last "
+                       f"{LIMIT_CYCLE_WINDOW:g} s, first at {when:.4f} s")
+    return ResponseMetrics(float(np.sum(np.abs(e)) * run.Ts), float(np.max(np.abs(e))) if e.size else np.nan,
+                           float(e[-1]) if e.size else np.nan, stable, when, sat_frac, verdict)
+
+
+def _controllers_for(setup: RobotSetup, Q3, gains3: PIDGains | None):
+    return {2: setup.controller(2), 3: setup.controller(3, Q3, gains3)}
+
+
+def step_command(setup: RobotSetup, designs: dict, amplitude: float = 0.5, t_step: float = 0.1,
+                 n_samples: int = 5000) -> dict:
+    """Fig. 8: step of ``amplitude`` rad on joint 3 at ``t_step``; joint 2 holds with its PID.
+
+    ``designs`` maps a label to ``(Q, gains)`` for joint 3 (Q = None with the PID-baseline
+    gains for the paper's PID-only curve). Returns label → (run, metrics).
+    """
+    out = {}
+    for label, (Q, gains) in designs.items():
+        k0 = int(round(t_step / setup.Ts))
+        r3 = np.full(n_samples, setup.config[2])
+        r3[k0:] += amplitude
+        run = setup.loop(_controllers_for(setup, Q, gains), n_samples).run(r={2: setup.config[1], 3: r3}, x0=setup.x0())
+        out[label] = (run, response_metrics(run, 3, t_step, setup.params.tau_max[2]))
+    return out
+
+
+def step_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t_step: float = 0.1,
+                     n_samples: int = 5000) -> dict:
+    """Fig. 9: command 0 (hold the start), a step torque of ``torque`` Nm on joint 3 at ``t_step``."""
+    out = {}
+    for label, (Q, gains) in designs.items():
+        k0 = int(round(t_step / setup.Ts))
+        d3 = np.zeros(n_samples)
+        d3[k0:] = torque
+        run = setup.loop(_controllers_for(setup, Q, gains), n_samples).run(
+            r={2: setup.config[1], 3: setup.config[2]}, tau_d={3: d3}, x0=setup.x0())
+        out[label] = (run, response_metrics(run, 3, t_step, setup.params.tau_max[2]))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ViolationResult:
+    """Fig. 10–13: the condition violated, the loop unstable; step 2c, the loop stable."""
+
+    setup: RobotSetup
+    identification: IdentificationResult
+    before: object  # Design (violated)
+    after: object  # Design (2c)
+    runs: dict  # "before"/"after" -> (run, metrics)
+
+
+def violation_case(
+    tool_mass: float = 3.0,
+    cutoff: float = 1000.0,
+    torque: float = 0.2,
+    n_samples: int = 5000,
+    seed: int = 0,
+) -> ViolationResult:
+    """The stability condition violated by the robot's own physics.
+
+    The drives (and so the nominal plant every design uses) were commissioned with a
+    ``tool_mass`` kg tool at the tip; the tool has since been taken off, so joint 3 is
+    ``M33(no tool)/M33(tool)`` as heavy as its nominal plant (0.23 for 3 kg). Add the
+    sampled controller's delay, and a disturbance observer with a fast corner (``cutoff``
+    rad/s; the paper's "100 Hz" read literally is 628 rad/s) breaks ‖RQ‖∞ < 1 with
+    Q = Q_min·Q_filter. R is identified on the robot as it is (Q = 0); the designs use that
+    frequency data. The step-disturbance run then goes unstable; the paper's step 2c lowers
+    the gain of Q_min until the condition holds, and the run is stable again.
+    """
+    from ..synth import DesignProblem, synthesize
+
+    params = replace(paper_robot(), calibration_payload=float(tool_mass), payload_mass=0.0)
+    setup = RobotSetup(params=params)
+    ident = identify(setup, seed=seed)
+    problem = DesignProblem(setup.factors(3), ident.data[3])
+    before = synthesize(problem, "paper", cutoff=cutoff, gain=1.0)
+    after = synthesize(problem, "paper", cutoff=cutoff)
+    runs = step_disturbance(setup, {"before": (before.Q, None), "after": (after.Q, None)}, torque=torque,
+                            n_samples=n_samples)
+    return ViolationResult(setup, ident, before, after, runs)

@@ -1,0 +1,121 @@
+"""Constraint satisfaction as properties over a family of perturbed plants (issue 3).
+
+Every Design of every synthesizer has exact ‖RQ‖∞ ≤ bound and is stable and proper; each
+accepted Design gives a stable closed loop with the perturbed plant, by its poles
+(qsynth.loop.closed_loop), independently of the small-gain argument.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import qsynth as qs
+from qsynth.lti import hinf_norm, is_stable, relative_degree
+from qsynth.synth.convex import synthesize_convex
+from qsynth.synth.design import Status
+from qsynth.synth.fixed_order import synthesize_fixed_order
+from qsynth.synth.paper import synthesize_paper
+
+#: Relative slack of the verified norm over the bound (the Hamiltonian method's own tolerance).
+HINF_TOL = 1e-9
+PADE = 2
+GRID = qs.log_grid(1e-2, 1e4, 200)
+
+plants = st.fixed_dictionaries({
+    "inertia": st.floats(0.5, 2.0),
+    "damping": st.floats(0.5, 2.0),
+    "delay": st.floats(0.0, 1e-3),
+    "resonance": st.none() | st.tuples(st.floats(500.0, 5000.0), st.floats(0.005, 0.05)),
+})
+
+
+def _setup(spec):
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains)
+    pert = qs.perturbed_plant(plant, spec["inertia"], spec["damping"], spec["delay"], spec["resonance"])
+    try:
+        R = qs.deviation(f, pert, pade_order=PADE)
+    except qs.GainsError:
+        assume(False)  # the PID itself does not stabilize this plant: outside the paper's assumption
+    return f, pert.rational(PADE), qs.DesignProblem(f, R, omega=GRID)
+
+
+def _designs(prob):
+    paper = synthesize_paper(prob)
+    return [paper,
+            synthesize_convex(prob, order=8),
+            synthesize_fixed_order(prob, order=2, starts=[paper.Q], n_random=1, max_refinements=4)]
+
+
+def _check(f, P, prob, d):
+    assert d.rs_exact
+    assert is_stable(d.Q)
+    assert relative_degree(d.Q) >= 0
+    if d.accepted:
+        # independent exact norm and independent closed-loop poles
+        assert hinf_norm(prob.R * d.Q).value <= prob.bound * (1 + HINF_TOL), d.summary()
+        loop = qs.closed_loop(f, d.Q, P)
+        assert loop.stable, f"{d.method}: closed-loop pole with real part {loop.max_real_pole:.3g}"
+    else:
+        assert d.status not in Status.ACCEPTED or d.rs_norm > prob.bound
+
+
+def _property(spec):
+    f, P, prob = _setup(spec)
+    ds = _designs(prob)
+    for d in ds:
+        _check(f, P, prob, d)
+        # the optimizers return a verified design on every plant of the family
+        if d.method != "paper":
+            assert d.accepted, f"{d.method}: {d.status} {d.message}"
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(plants)
+def test_every_design_meets_the_constraint(spec):
+    _property(spec)
+
+
+@pytest.mark.slow
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(plants)
+def test_every_design_meets_the_constraint_sweep(spec):
+    _property(spec)
+
+
+def test_refinement_catches_resonance_between_grid_points():
+    """A mode at the log-midpoint of two grid points with ζ = 0.005: the first solve holds on
+    the grid but not exactly; refinement adds the peak and the final design is verified."""
+    w = qs.log_grid(1e-2, 1e4, 150)
+    wr = float(np.sqrt(w[120] * w[121]))
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains)
+    pert = qs.perturbed_plant(plant, resonance=(wr, 0.005))
+    R = qs.deviation(f, pert)
+    prob = qs.DesignProblem(f, R, omega=w)
+    for d in (synthesize_convex(prob, order=8),
+              synthesize_fixed_order(prob, order=2, n_random=0, max_refinements=6)):
+        s = d.steps
+        assert s["first_rs_grid"] <= prob.bound * (1 + 1e-6)
+        assert s["first_rs_verified"] > 1.05 * prob.bound, d.method
+        assert s["refinements"] >= 1
+        assert any(abs(np.log(x / wr)) < 0.01 for x in s["refinement_frequencies"])
+        assert d.accepted and d.rs_exact and d.rs_norm <= prob.bound
+        assert qs.closed_loop(f, d.Q, pert.rational()).stable
+
+
+def test_frequency_data_R_is_verified_on_dense_grid():
+    """Delay kept exact (R as frequency data): verification on the 10× denser data grid."""
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains)
+    R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3))
+    prob = qs.DesignProblem(f, R, omega=GRID)
+    d = synthesize_convex(prob, order=8)
+    assert d.accepted and not d.rs_exact and d.rs_norm <= prob.bound
+    dense = R.densified(10)
+    v = np.abs(dense.values * qs.lti.freqresp(d.Q, dense.omega))
+    keep = (dense.omega >= GRID[0]) & (dense.omega <= GRID[-1])
+    assert v[keep].max() <= prob.bound * (1 + 1e-9)

@@ -1,0 +1,129 @@
+"""Convex synthesizer (eq. 11–12 as an SOCP) and its bases."""
+
+from __future__ import annotations
+
+import control as ct
+import cvxpy as cp
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+import qsynth as qs
+from qsynth.lti import freqresp, hinf_norm, is_stable
+from qsynth.synth.basis import laguerre_basis, make_basis, pole_basis
+from qsynth.synth.convex import synthesize_convex
+from qsynth.synth.design import Status
+
+#: Tolerance of orthonormality / response identities (floating point, not a design tolerance).
+NUM_TOL = 1e-9
+#: Relative slack for "non-increasing with order": the solver stops at ~1e-8 relative accuracy.
+MONOTONE_TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def case1():
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains)
+    R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3), pade_order=3)
+    return qs.DesignProblem(f, R)
+
+
+@pytest.mark.parametrize("basis", [laguerre_basis(12, 300.0), pole_basis(12, (1.0, 1e3))])
+def test_basis_is_orthonormal_and_realization_matches(basis):
+    P = sl.solve_continuous_lyapunov(basis.A, -basis.B @ basis.B.T)
+    assert np.max(np.abs(basis.C @ P @ basis.C.T - np.eye(basis.n))) < NUM_TOL
+    w = np.logspace(-1, 4, 60)
+    Phi = basis.evaluate(w)
+    theta = np.linspace(-1, 1, basis.n)
+    Q = basis.system(theta, 0.3)
+    assert np.max(np.abs(freqresp(Q, w) - (0.3 + Phi @ theta))) < NUM_TOL
+
+
+@pytest.mark.parametrize("kind", ["laguerre", "poles"])
+def test_bases_are_nested(kind):
+    w = np.logspace(-1, 4, 50)
+    small = make_basis(kind, 8, 200.0, (1.0, 1e3)).evaluate(w)
+    big = make_basis(kind, 16, 200.0, (1.0, 1e3)).evaluate(w)
+    assert np.max(np.abs(big[:, :8] - small)) < NUM_TOL
+
+
+def test_objective_non_increasing_and_verified(case1):
+    prev = np.inf
+    pw = case1.pointwise_bound()
+    for n in (1, 2, 4, 8, 16, 32):
+        d = synthesize_convex(case1, order=n)
+        assert d.status == Status.OPTIMAL and d.accepted, d.message
+        assert d.rs_exact and d.rs_norm <= case1.bound
+        assert hinf_norm(case1.R * d.Q).value <= case1.bound * (1 + 1e-9)
+        assert is_stable(d.Q)
+        assert d.objective_grid <= prev * (1 + MONOTONE_TOL)
+        assert d.objective_grid >= pw  # the non-causal optimum is a lower bound
+        prev = d.objective_grid
+
+
+def test_order_64_solves(case1):
+    d = synthesize_convex(case1, order=64)
+    d32 = synthesize_convex(case1, order=32)
+    assert d.status == Status.OPTIMAL, d.message
+    assert d.rs_norm <= case1.bound
+    assert d.objective_grid <= d32.objective_grid * (1 + MONOTONE_TOL)
+
+
+def test_rolloff_gives_strictly_proper_q(case1):
+    p = qs.DesignProblem(case1.factors, case1.R, rolloff=True)
+    d = synthesize_convex(p, order=6)
+    assert d.accepted and abs(d.Q.D[0, 0]) == 0
+
+
+def test_hf_bound_holds(case1):
+    p = qs.DesignProblem(case1.factors, case1.R, q_hf_bound=0.3, q_hf_frequency=1e3)
+    d = synthesize_convex(p, order=8)
+    w = np.logspace(3, 6, 2000)
+    assert d.accepted
+    assert np.max(np.abs(freqresp(d.Q, w))) <= 0.3 * (1 + 1e-4)
+
+
+def test_trivial_when_R_is_huge(case1):
+    p = qs.DesignProblem(case1.factors, ct.ss([], [], [], [[1e7]]))
+    d = synthesize_convex(p, order=4)
+    assert d.status == Status.TRIVIAL and d.accepted
+    assert d.order == 0 and abs(d.Q.D[0, 0]) == 0
+    assert "only Q ≈ 0" in d.message
+
+
+def test_infeasible_structure(case1):
+    """A static gain must satisfy |R θ₀| ≤ bound where R is huge (high frequency), so it cannot
+    help at low frequency where the non-causal optimum could."""
+    R = ct.ss(ct.tf([1e6, 0], [1, 1]))
+    p = qs.DesignProblem(case1.factors, R)
+    d = synthesize_convex(p, order=0)
+    assert d.status == Status.INFEASIBLE and not d.accepted
+    assert "cannot improve" in d.message
+
+
+def test_solver_error_is_a_status(case1, monkeypatch):
+    def boom(self, *a, **k):
+        raise cp.error.SolverError("forced failure")
+
+    monkeypatch.setattr(cp.Problem, "solve", boom)
+    d = synthesize_convex(case1, order=4)
+    assert d.status == Status.SOLVER_ERROR and not d.accepted
+
+
+def test_inaccurate_is_a_status(case1, monkeypatch):
+    orig = cp.Problem.solve
+
+    def inaccurate(self, *a, **k):
+        out = orig(self, *a, **k)
+        self._status = cp.OPTIMAL_INACCURATE
+        return out
+
+    monkeypatch.setattr(cp.Problem, "solve", inaccurate)
+    d = synthesize_convex(case1, order=4)
+    assert d.status == Status.INACCURATE and not d.accepted
+
+
+@pytest.mark.parametrize("kw", [{"order": -1}, {"order": 2.5}, {"basis": "chebyshev"}, {"max_refinements": -1}])
+def test_bad_options_raise(case1, kw):
+    with pytest.raises(qs.DesignError):
+        synthesize_convex(case1, **kw)

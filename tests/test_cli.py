@@ -113,3 +113,32 @@ def test_help_reads_well(capsys):
     assert exc.value.code == 0
     out = capsys.readouterr().out
     assert "--r-model" in out and "rad/s" in out
+
+
+@pytest.mark.slow
+def test_reproduce_full(tmp_path, capsys):
+    """The main job as a user runs it: table, figures, report and results."""
+    code = main(["reproduce", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "Violation case" in out and "fixed-order 4" in out
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["violation"]["rs_norm_before"] > 1 and doc["violation"]["rs_norm_after"] <= 0.95
+    assert "limit cycle" in doc["violation"]["robot_before"] and doc["violation"]["robot_after"] == "stable"
+    report = (tmp_path / "report.md").read_text()
+    for name in ("fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "fig13"):
+        assert name in report
+    assert len(list(tmp_path.glob("*.png"))) >= 9
+
+
+def test_reproduce_quick(tmp_path, capsys):
+    code = main(["reproduce", "--quick", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    doc = json.loads((tmp_path / "results.json").read_text())
+    rows = doc["designs_joint3"]["rows"]
+    assert {r["method"] for r in rows} >= {"PID only (Q = 0)", "paper (cutoff 100)", "convex 4", "fixed-order 2"}
+    for r in rows:
+        if r["status"] in ("optimal", "feasible"):
+            assert r["rs_norm"] <= 0.95 * (1 + 1e-9)
+    assert (tmp_path / "report.md").exists() and (tmp_path / "fig09_step_disturbance.png").exists()

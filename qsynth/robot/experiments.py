@@ -334,6 +334,7 @@ def violation_case(
     torque: float = 0.2,
     n_samples: int = 5000,
     seed: int = 0,
+    realizations: int = 8,
 ) -> ViolationResult:
     """The stability condition violated by the robot's own physics.
 
@@ -350,7 +351,7 @@ def violation_case(
 
     params = replace(paper_robot(), calibration_payload=float(tool_mass), payload_mass=0.0)
     setup = RobotSetup(params=params)
-    ident = identify(setup, seed=seed)
+    ident = identify(setup, seed=seed, realizations=realizations)
     problem = DesignProblem(setup.factors(3), ident.data[3])
     before = synthesize(problem, "paper", cutoff=cutoff, gain=1.0)
     after = synthesize(problem, "paper", cutoff=cutoff)

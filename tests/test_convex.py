@@ -75,12 +75,18 @@ def test_rolloff_gives_strictly_proper_q(case1):
     assert d.accepted and abs(d.Q.D[0, 0]) == 0
 
 
-def test_hf_bound_holds(case1):
+def test_hf_bound_holds_on_the_constraint_grid(case1):
+    """The |Q| bound is a grid constraint (not verified between points, unlike ‖RQ‖∞): it holds
+    on every constraint frequency of the design, guards included, and it costs objective."""
     p = qs.DesignProblem(case1.factors, case1.R, q_hf_bound=0.3, q_hf_frequency=1e3)
     d = synthesize_convex(p, order=8)
-    w = np.logspace(3, 6, 2000)
+    free = synthesize_convex(case1, order=8)
     assert d.accepted
-    assert np.max(np.abs(freqresp(d.Q, w))) <= 0.3 * (1 + 1e-4)
+    w = p.with_extra_frequencies(d.steps["refinement_frequencies"]).constraint_omega
+    w = w[p.hf_mask(w)]
+    assert w.max() > 1e5
+    assert np.max(np.abs(freqresp(d.Q, w))) <= 0.3
+    assert d.objective_grid > free.objective_grid
 
 
 def test_trivial_when_R_is_huge(case1):
@@ -94,7 +100,7 @@ def test_trivial_when_R_is_huge(case1):
 def test_infeasible_structure(case1):
     """A static gain must satisfy |R θ₀| ≤ bound where R is huge (high frequency), so it cannot
     help at low frequency where the non-causal optimum could."""
-    R = ct.ss(ct.tf([1e6, 0], [1, 1]))
+    R = ct.ss(ct.tf([1e4, 0, 0, 0], [1, 3e3, 3e6, 1e9]))  # 1e4 (s/(s+1e3))³: tiny mid-band, huge above
     p = qs.DesignProblem(case1.factors, R)
     d = synthesize_convex(p, order=0)
     assert d.status == Status.INFEASIBLE and not d.accepted

@@ -28,10 +28,10 @@ from typing import Callable
 import control as ct
 import numpy as np
 
-from ..lti import freqresp
+from ..lti import freqresp, minreal
 from .problem import DesignProblem, RSNorm
 
-__all__ = ["RefinementResult", "refine", "scale_q", "guard_frequencies", "trivial_message", "no_gain_message", "zero_q", "POLISH_TOL", "SCALE_SAFETY"]
+__all__ = ["RefinementResult", "refine", "verify", "scale_q", "guard_frequencies", "trivial_message", "no_gain_message", "zero_q", "POLISH_TOL", "SCALE_SAFETY"]
 
 #: A verified violation below this relative size is removed by scaling, not by re-solving.
 POLISH_TOL = 1e-3
@@ -142,6 +142,20 @@ def _new_points(problem: DesignProblem, peak: float) -> list[float]:
     return [p for p in pts if lo <= p <= hi] or [float(np.clip(peak, lo, hi))]
 
 
+def verify(problem: DesignProblem, Q) -> RSNorm:
+    """``problem.rs_verified`` on Q and on its minimal realization, the larger of the two.
+
+    The Hamiltonian method is exact in exact arithmetic, but with a lightly damped R it can
+    miss the peak by a few 0.1 % on one realization of R·Q and not on another; the Design is
+    verified on the minimal realization (``make_design``), so both are checked here.
+    """
+    a = problem.rs_verified(Q)
+    if not getattr(Q, "nstates", 0):
+        return a
+    b = problem.rs_verified(minreal(Q, tol=1e-9))
+    return a if a.value >= b.value else RSNorm(b.value, b.peak_frequency, b.exact, max(a.grid_value, b.grid_value))
+
+
 def refine(
     problem: DesignProblem,
     solve: Callable[[DesignProblem], tuple],
@@ -168,7 +182,7 @@ def refine(
         Q, info = solve(prob)
         if not info.get("ok", True) or Q is None:
             return RefinementResult(Q, prob, rs, tuple(history), max(it - 1, 0) if it else 0, False, 1.0, info, True)
-        rs = prob.rs_verified(Q)
+        rs = verify(prob, Q)
         history.append({
             "iteration": it,
             "constraint_points": int(prob.constraint_omega.size),

@@ -17,6 +17,10 @@ The NLP (paper eq. 11–12 on the grid):
     minimize    Σ_k |a_k − b_k Q(jω_k)|² / Σ_k |a_k|²                (scaled so Q = 0 gives 1)
     subject to  |R(jω_i)|² |Q(jω_i)|² / bound² ≤ 1    on the constraint grid (with guards)
 
+The numerator variables are the gains of unit-DC (unit-peak) sections, c = σ(x) ⊙ x_c, and
+poles are boxed in [ω_lo/10, POLE_CEILING·ω_hi]: without the box a first-order lead drifts its
+pole above the grid, where the gridded objective no longer sees it, and IPOPT does not converge.
+
 Refinement frequencies enter as NLP parameters (spare slots with |R|² = 0 are inactive), so one
 IPOPT instance serves every refinement step.
 
@@ -24,7 +28,9 @@ Starts: the given ``starts`` (any stable Q: reduced by balanced truncation when 
 padded with inactive sections when of lower); by default the paper's Q, the convex Q of the same
 order, the convex Q of order ``reduce_from`` reduced by ``control.balred``; and ``n_random``
 random pole sets. For each start the numerator is first set by the convex program with those
-poles fixed (a feasible start on the grid). Each start is refined and verified
+poles fixed (a feasible start on the grid). All starts get a short screening solve
+(``SCREEN_ITER`` IPOPT iterations); the best ``N_POLISH`` go on to the full solve, which is
+refined and verified
 (:func:`qsynth.synth.refine.refine`); the best verified result is kept, and a start that
 already verifies at this order is itself a candidate — so the result is never worse than the
 best start.

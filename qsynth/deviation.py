@@ -29,7 +29,10 @@ from .lti import freqresp, log_grid
 from .loop import closed_loop, require_stable_loop
 from .plant import JointPlant
 
-__all__ = ["PerturbedPlant", "perturbed_plant", "deviation", "deviation_response"]
+__all__ = ["PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "NEGLIGIBLE_DELAY"]
+
+#: Delays shorter than this [s] are treated as zero in rational models (see PerturbedPlant.rational).
+NEGLIGIBLE_DELAY = 1e-9
 
 
 @dataclass(frozen=True)
@@ -49,8 +52,13 @@ class PerturbedPlant:
             raise DataError(f"delay = {self.delay!r} s must be non-negative and finite")
 
     def rational(self, pade_order: int | None = None) -> ct.TransferFunction:
-        """The plant as a transfer function; a nonzero delay needs ``pade_order`` ≥ 1."""
-        if self.delay == 0:
+        """The plant as a transfer function; a nonzero delay needs ``pade_order`` ≥ 1.
+
+        A delay below :data:`NEGLIGIBLE_DELAY` is dropped: its phase lag is under 1e-3 rad up
+        to 1e6 rad/s, while its Padé poles (at ~1/delay) would make the realization of R so
+        stiff that the Hamiltonian H∞ computation loses accuracy.
+        """
+        if self.delay < NEGLIGIBLE_DELAY:
             return self.tf
         if pade_order is None or int(pade_order) < 1:
             raise DataError(f"a plant with delay {self.delay:g} s needs a Padé order ≥ 1, got {pade_order!r}")
@@ -128,7 +136,7 @@ def deviation(factors: CoprimeFactors, perturbed, omega=None, pade_order: int | 
         perturbed = PerturbedPlant(ct.tf(perturbed), 0.0, "")
     if not isinstance(perturbed, PerturbedPlant):
         raise TypeError(f"cannot form R from a {type(perturbed).__name__}")
-    if perturbed.delay > 0 and pade_order is None:
+    if perturbed.delay >= NEGLIGIBLE_DELAY and pade_order is None:
         # Stability of the delayed loop is not checked here (it needs a Nyquist test);
         # the Padé route below checks it for a rational approximation.
         values = deviation_response(factors, perturbed.response(w), w)

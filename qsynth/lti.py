@@ -190,7 +190,11 @@ def require_proper(sys, name: str = "system", strict: bool = False) -> None:
 def hinf_norm(sys, tol: float = 1e-10) -> HinfNorm:
     """Exact ‖G‖∞ of a stable system by the Hamiltonian method (paper eq. 10).
 
-    Returns ``HinfNorm(inf, nan)`` for a system that is not stable.
+    The Hamiltonian value (SLICOT ``ab13dd``) is cross-checked against the response on a
+    log grid spanning the poles and a fine grid around the reported peak: a grid value can
+    only be a lower bound of the true supremum, so a grid value above the Hamiltonian one
+    exposes a badly conditioned realization (seen with lightly damped modes), and the larger
+    value is returned. Returns ``HinfNorm(inf, nan)`` for a system that is not stable.
     """
     G = as_ss(sys)
     if G.nstates == 0:
@@ -198,7 +202,18 @@ def hinf_norm(sys, tol: float = 1e-10) -> HinfNorm:
     if not is_stable(G):
         return HinfNorm(np.inf, np.nan)
     value, fpeak = ct.linfnorm(G, tol=tol)
-    return HinfNorm(float(value), float(fpeak))
+    value, fpeak = float(value), float(fpeak)
+    mags = np.abs(np.linalg.eigvals(G.A))
+    lo = max(min(mags.min(), 1.0) / 100, 1e-8)
+    hi = max(mags.max(), 1.0) * 100
+    w = np.logspace(np.log10(lo), np.log10(hi), 4000)
+    if np.isfinite(fpeak) and fpeak > 0:
+        w = np.concatenate([w, fpeak * np.logspace(-0.02, 0.02, 401)])
+    g = np.abs(freqresp(G, w))
+    k = int(np.argmax(g))
+    if g[k] > value:
+        return HinfNorm(float(g[k]), float(w[k]))
+    return HinfNorm(value, fpeak)
 
 
 def h2_norm(sys) -> float:

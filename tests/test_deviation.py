@@ -82,3 +82,12 @@ def test_frequency_data_interpolation_and_densify():
     assert np.max(np.abs(dense.values - freqresp(G, dense.omega))) < 2e-3
     with pytest.raises(qs.DataError, match="outside its band"):
         fd.at([1000.0])
+
+
+def test_negligible_delay_is_dropped_from_rational_models(case1):
+    """A 1e-12 s delay would put Padé poles near 1e12 rad/s and wreck the H∞ computation."""
+    plant, _, f = case1
+    pert = qs.perturbed_plant(plant, resonance=(500.0, 0.03), delay=1e-12)
+    R = qs.deviation(f, pert, pade_order=2)
+    assert np.max(np.abs(np.linalg.eigvals(R.A))) < 1e4
+    assert isinstance(qs.deviation(f, pert), type(R))  # rational even without a Padé order

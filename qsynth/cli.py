@@ -23,30 +23,27 @@ class CLIError(QsynthError, ValueError):
     """Bad command-line input."""
 
 
-def _positive(name):
+def _number(name, allow_zero: bool):
+    need = "non-negative" if allow_zero else "positive"
+
     def parse(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (np.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
+        if not (np.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
+            raise argparse.ArgumentTypeError(f"{name} must be {need}, got {text!r}")
         return v
 
     return parse
+
+
+def _positive(name):
+    return _number(name, allow_zero=False)
 
 
 def _nonnegative(name):
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (np.isfinite(v) and v >= 0):
-            raise argparse.ArgumentTypeError(f"{name} must be non-negative, got {text!r}")
-        return v
-
-    return parse
+    return _number(name, allow_zero=True)
 
 
 def _order(text):

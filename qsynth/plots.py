@@ -18,7 +18,17 @@ def _db(x):
     return 20 * np.log10(np.maximum(np.abs(x), 1e-12))
 
 
-def gain_plot(path, omega, curves: dict, *, bound: float | None = None, title: str = "", coherence=None) -> Path:
+def _save(fig, ax, path, title: str, fontsize: int = 10) -> Path:
+    ax.set_title(title, fontsize=fontsize)
+    fig.tight_layout()
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    return p
+
+
+def gain_plot(path, omega, curves: dict, *, bound: float | None = None, title: str = "") -> Path:
     """Gain [dB] against ω [rad/s] of named complex responses, e.g. R, Q, RQ."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for label, vals in curves.items():
@@ -30,13 +40,7 @@ def gain_plot(path, omega, curves: dict, *, bound: float | None = None, title: s
     ax.set_ylabel("gain [dB]")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    return p
+    return _save(fig, ax, path, title, fontsize=10)
 
 
 def response_plot(path, t, curves: dict, *, ylabel: str, title: str = "", reference=None) -> Path:
@@ -51,13 +55,7 @@ def response_plot(path, t, curves: dict, *, ylabel: str, title: str = "", refere
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    return p
+    return _save(fig, ax, path, title, fontsize=9)
 
 
 def bar_plot(path, labels, values, *, ylabel: str, title: str = "", log: bool = False) -> Path:
@@ -67,11 +65,5 @@ def bar_plot(path, labels, values, *, ylabel: str, title: str = "", log: bool = 
     if log:
         ax.set_yscale("log")
     ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
     ax.grid(True, axis="y", alpha=0.3)
-    fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    return p
+    return _save(fig, ax, path, title, fontsize=10)

@@ -193,14 +193,31 @@ def refine(
         if rs.value <= bound:
             return RefinementResult(Q, prob, rs, tuple(history), it, True, 1.0, info)
         if rs.value <= bound * (1 + polish_tol):
-            g = bound * (1 - SCALE_SAFETY) / rs.value
-            return RefinementResult(scale_q(Q, g), prob, rs, tuple(history), it, True, g, info)
+            Qs, g = _scale_to_bound(prob, Q, rs.value, bound)
+            return RefinementResult(Qs, prob, rs, tuple(history), it, True, g, info)
         if it == max_refinements or not np.isfinite(rs.peak_frequency):
             break
         new = _new_points(prob, rs.peak_frequency) + _local_peaks(prob, Q, bound)
         prob = prob.with_extra_frequencies(new)
-    g = bound * (1 - SCALE_SAFETY) / rs.value if np.isfinite(rs.value) and rs.value > 0 else 0.0
-    return RefinementResult(scale_q(Q, g), prob, rs, tuple(history), len(history) - 1, False, g, info)
+    if np.isfinite(rs.value) and rs.value > 0:
+        Qs, g = _scale_to_bound(prob, Q, rs.value, bound)
+    else:
+        Qs, g = scale_q(Q, 0.0), 0.0
+    return RefinementResult(Qs, prob, rs, tuple(history), len(history) - 1, False, g, info)
+
+
+def _scale_to_bound(problem: DesignProblem, Q, rs_value: float, bound: float, tries: int = 5):
+    """Scale Q by g = bound/‖RQ‖∞ and re-verify the scaled Q (both realizations): the exact
+    norm of a stiff realization can move by more than the safety factor between Q and g·Q,
+    so the scaling is repeated until the verified value is inside the bound."""
+    g = bound * (1 - SCALE_SAFETY) / rs_value
+    for _ in range(tries):
+        Qs = scale_q(Q, g)
+        v = verify(problem, Qs).value
+        if v <= bound:
+            return Qs, g
+        g *= bound * (1 - SCALE_SAFETY) / v
+    return scale_q(Q, g), g
 
 
 #: Relative improvement of ‖WS‖₂ over Q = 0 below which a design counts as "Q ≈ 0".

@@ -12,7 +12,7 @@ Typical use::
     design.Q, design.order, design.rs_norm, design.objective, design.status
 """
 
-from . import lti, presets
+from . import lti, presets, robot
 from .deviation import PerturbedPlant, deviation, deviation_response, perturbed_plant
 from .errors import (
     DataError,
@@ -36,7 +36,7 @@ from .synth import METHODS, Design, DesignProblem, Status, default_weight, synth
 __version__ = "0.1.0"
 
 __all__ = [
-    "lti", "presets",
+    "lti", "presets", "robot",
     "JointPlant", "PIDGains", "CoprimeFactors", "factorize", "factorize_general",
     "PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "FrequencyData",
     "ClosedLoop", "closed_loop", "TwoDOFController",

@@ -25,4 +25,5 @@ def test_notebook_executes(tmp_path):
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
     text = "\n".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "closed loop stable: True" in text
+    assert "robot disturbance IAE ratio" in text
     assert "(violated)" in text and "(feasible)" in text

@@ -3,6 +3,8 @@
 - :mod:`.params`: every physical number (:class:`RobotParams`, :func:`paper_robot`).
 - :mod:`.model`: Lagrangian dynamics in CasADi (:class:`RobotModel`), derived drive
   constants and the nominal per-joint plant (:func:`nominal_joint_plant`).
+- :mod:`.experiments`: the paper's experiments (identification, step command, step
+  disturbance, the violation case).
 - :mod:`.simulate`: the sampled-data closed loop as one CasADi graph (:class:`ClosedLoop`,
   :func:`simulate`) with Python-loop and solve_ivp references.
 """
@@ -14,6 +16,19 @@ from .model import (
     nominal_joint_plant,
     quantize,
     robot_model,
+)
+from .experiments import (
+    HANGING,
+    IdentificationResult,
+    OffsetController,
+    ResponseMetrics,
+    RobotSetup,
+    ViolationResult,
+    identify,
+    response_metrics,
+    step_command,
+    step_disturbance,
+    violation_case,
 )
 from .params import GRAVITY, NOMINAL_CONFIG, Component, JointParams, RobotParams, paper_robot
 from .simulate import (
@@ -28,6 +43,17 @@ from .simulate import (
 )
 
 __all__ = [
+    "HANGING",
+    "IdentificationResult",
+    "OffsetController",
+    "ResponseMetrics",
+    "RobotSetup",
+    "ViolationResult",
+    "identify",
+    "response_metrics",
+    "step_command",
+    "step_disturbance",
+    "violation_case",
     "GRAVITY",
     "NOMINAL_CONFIG",
     "N_SAMPLES",

@@ -44,7 +44,7 @@ import numpy as np
 
 from .errors import DesignError, ImproperError
 from .factorization import CoprimeFactors
-from .lti import as_ss, require_proper, require_stable, ss_inverse
+from .lti import as_ss, require_proper, require_stable, sampling_period, ss_inverse
 
 __all__ = ["TwoDOFController", "DiscreteBlock", "BlockCoefficients", "BLOCK_ORDER", "DEFAULT_TS"]
 
@@ -208,12 +208,7 @@ class TwoDOFController:
         UnstableError
             Q has a pole in the closed right half-plane (the message names it).
         """
-        try:
-            Ts = float(Ts)
-        except (TypeError, ValueError) as exc:
-            raise DesignError(f"sampling period Ts = {Ts!r} must be a positive number of seconds") from exc
-        if not (np.isfinite(Ts) and Ts > 0):
-            raise DesignError(f"sampling period Ts = {Ts!r} s must be positive and finite")
+        Ts = sampling_period(Ts, DesignError)
         if method not in _METHODS:
             raise DesignError(f"discretization method {method!r} is not one of {', '.join(_METHODS)}")
         if prewarp_frequency is not None and not (0 < prewarp_frequency < np.pi / Ts):

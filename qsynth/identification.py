@@ -41,7 +41,7 @@ import scipy.signal as sps
 
 from .errors import DataError, DesignError
 from .frequency_data import FrequencyData
-from .lti import freqresp
+from .lti import freqresp, sampling_period
 
 __all__ = [
     "estimate_deviation",
@@ -67,13 +67,7 @@ def _record(name: str, x) -> np.ndarray:
 
 
 def _sampling_period(Ts) -> float:
-    try:
-        t = float(Ts)
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"sampling period Ts = {Ts!r} must be a positive number of seconds") from exc
-    if not (np.isfinite(t) and t > 0):
-        raise DataError(f"sampling period Ts = {Ts!r} s must be positive and finite")
-    return t
+    return sampling_period(Ts, DataError)
 
 
 def _pair(xi, beta, Ts):

@@ -29,6 +29,7 @@ __all__ = [
     "as_ss",
     "freqresp",
     "log_grid",
+    "sampling_period",
     "quadrature_weights",
     "hinf_norm",
     "h2_norm",
@@ -113,6 +114,17 @@ def freqresp(sys, omega) -> np.ndarray:
     n = A.shape[0]
     eye = np.eye(n)
     return np.array([D[0, 0] + (C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s])
+
+
+def sampling_period(Ts, error=DataError) -> float:
+    """``Ts`` as a positive finite float [s], or ``error`` naming the value."""
+    try:
+        t = float(Ts)
+    except (TypeError, ValueError) as exc:
+        raise error(f"sampling period Ts = {Ts!r} must be a positive number of seconds") from exc
+    if not (np.isfinite(t) and t > 0):
+        raise error(f"sampling period Ts = {Ts!r} s must be positive and finite")
+    return t
 
 
 def log_grid(w_min: float = 1e-2, w_max: float | None = None, n: int = 400, *, Ts: float | None = None) -> np.ndarray:

@@ -109,7 +109,7 @@ def design_command(args) -> dict:
         "R_source": source,
         "closed_loop_stable_with_true_plant": loop_stable,
         "solve_time_s": d.solve_time,
-        "steps": {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.steps.items()},
+        "steps": d.steps.as_dict(),
         "message": d.message,
     }
     if args.bode:

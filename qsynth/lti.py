@@ -111,9 +111,12 @@ def freqresp(sys, omega) -> np.ndarray:
         wb = np.linalg.solve(V, B).ravel()
         resid = cv * wb
         return D[0, 0] + (resid[None, :] / (s[:, None] - lam[None, :])).sum(axis=1)
+    # Ill-conditioned eigenvectors (repeated or clustered poles): one batched LU solve of
+    # (s_k I − A) x_k = B for all points at once (numpy's stacked solve, no Python loop).
     n = A.shape[0]
-    eye = np.eye(n)
-    return np.array([D[0, 0] + (C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s])
+    M = s[:, None, None] * np.eye(n)[None, :, :] - A[None, :, :]
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (s.size, n, 1)))
+    return D[0, 0] + (C[None, :, :] @ X)[:, 0, 0]
 
 
 def sampling_period(Ts, error=DataError) -> float:

@@ -72,6 +72,6 @@ def paper_cases(inertia: float = 1.6, damping: float = 1.2, delay: float = 0.6e-
         qdc = float(abs(f.q_min_response([1e-2])[0]))
         for label, kw in variants:
             d = synthesize(problem, "paper", **kw)
-            rows.append(CaseRow(name, label, d.order, qdc, d.steps["gain"], d.steps["cutoff"], d.rs_norm,
+            rows.append(CaseRow(name, label, d.order, qdc, d.steps.gain, d.steps.cutoff, d.rs_norm,
                                 d.objective, j0, _distance(d.Q, published), d.status, d.zpk))
     return rows

@@ -139,7 +139,7 @@ def run(out: Path, quick: bool = False) -> dict:
             "iae_ratio": None if m is None else m.iae / base.iae,
             "peak_ratio": None if m is None else m.peak / base.peak,
             "stable_on_robot": None if m is None else m.stable,
-            "status": d.status, "solve_time": d.solve_time, "zpk": d.zpk, "steps": dict(d.steps)})
+            "status": d.status, "solve_time": d.solve_time, "zpk": d.zpk, "steps": d.steps.as_dict()})
     results["designs_joint3"] = {"weight": "W = 10/(s + 10)", "grid": problem.band, "pointwise_bound": pointwise,
                                  "pid_baseline_disturbance": {"iae": base.iae, "peak": base.peak},
                                  "rows": table_rows}
@@ -183,10 +183,10 @@ def run(out: Path, quick: bool = False) -> dict:
                                    "torque / 30 Nm": runv.torque[:, 2] / 30.0},
                                   ylabel="rad, or torque / limit", title=f"{title}\n{mv.verdict}").name
     results["violation"] = {
-        "tool_mass_kg": 3.0, "cutoff_rad_s": v.before.steps["cutoff"],
+        "tool_mass_kg": 3.0, "cutoff_rad_s": v.before.steps.cutoff,
         "rs_norm_before": v.before.rs_norm, "status_before": v.before.status,
         "robot_before": v.runs["before"][1].verdict,
-        "gain_2c": v.after.steps["gain"], "rs_norm_after": v.after.rs_norm, "status_after": v.after.status,
+        "gain_2c": v.after.steps.gain, "rs_norm_after": v.after.rs_norm, "status_after": v.after.status,
         "robot_after": v.runs["after"][1].verdict}
 
     # the table --------------------------------------------------------------------------------

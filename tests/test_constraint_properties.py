@@ -86,25 +86,45 @@ def test_every_design_meets_the_constraint_sweep(spec):
     _property(spec)
 
 
-def test_refinement_catches_resonance_between_grid_points():
-    """A mode at the log-midpoint of two grid points with ζ = 0.005: the first solve holds on
-    the grid but not exactly; refinement adds the peak and the final design is verified."""
+def _resonance_problem():
     w = qs.log_grid(1e-2, 1e4, 150)
     wr = float(np.sqrt(w[120] * w[121]))
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)
     pert = qs.perturbed_plant(plant, resonance=(wr, 0.005))
-    R = qs.deviation(f, pert)
-    prob = qs.DesignProblem(f, R, omega=w)
-    for d in (synthesize_convex(prob, order=8),
-              synthesize_fixed_order(prob, order=2, n_random=0, max_refinements=6)):
-        s = d.steps
-        assert s["first_rs_grid"] <= prob.bound * (1 + 1e-6)
-        assert s["first_rs_verified"] > 1.05 * prob.bound, d.method
-        assert s["refinements"] >= 1
-        assert any(abs(np.log(x / wr)) < 0.01 for x in s["refinement_frequencies"])
-        assert d.accepted and d.rs_exact and d.rs_norm <= prob.bound
-        assert qs.closed_loop(f, d.Q, pert.rational()).stable
+    return f, pert, wr, qs.DesignProblem(f, qs.deviation(f, pert), omega=w)
+
+
+def test_refinement_catches_resonance_between_grid_points():
+    """A mode at the log-midpoint of two grid points with ζ = 0.005: the convex program's first
+    solve holds on the grid but not exactly; refinement adds the peak and the final design is
+    verified. (The convex program has one path, so its record can be read step by step.)"""
+    f, pert, wr, prob = _resonance_problem()
+    d = synthesize_convex(prob, order=8)
+    ref = d.steps.refinement
+    assert ref.first_rs_grid <= prob.bound * (1 + 1e-6)
+    assert ref.first_rs_verified > 1.05 * prob.bound
+    assert ref.refinements >= 1 and ref.converged
+    assert any(abs(np.log(x / wr)) < 0.01 for x in ref.frequencies)
+    assert d.accepted and d.rs_exact and d.rs_norm <= prob.bound
+    assert qs.closed_loop(f, d.Q, pert.rational()).stable
+
+
+def test_fixed_order_is_verified_despite_the_resonance():
+    """The same problem for the fixed-order synthesizer. Which start wins, and whether a
+    refinement was needed, may differ from machine to machine; what holds everywhere is
+    asserted: an accepted design, verified exactly, stable with the true plant, and a
+    record whose fields are all present and consistent."""
+    f, pert, wr, prob = _resonance_problem()
+    d = synthesize_fixed_order(prob, order=2, n_random=0, max_refinements=6)
+    s = d.steps
+    assert d.accepted and d.rs_exact and d.rs_norm <= prob.bound
+    assert qs.closed_loop(f, d.Q, pert.rational()).stable
+    assert s.order == 2 and len(s.starts) >= 1 and s.best_start in {r.label for r in s.starts}
+    ref = s.refinement
+    assert len(ref.history) == (0 if s.best_is_start_as_given else ref.refinements + 1)
+    if ref.refinements:  # a refinement was needed: the resonance is among the added points
+        assert any(abs(np.log(x / wr)) < 0.01 for x in ref.frequencies)
 
 
 def test_frequency_data_R_is_verified_on_dense_grid():

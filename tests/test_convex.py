@@ -82,7 +82,7 @@ def test_hf_bound_holds_on_the_constraint_grid(case1):
     d = synthesize_convex(p, order=8)
     free = synthesize_convex(case1, order=8)
     assert d.accepted
-    w = p.with_extra_frequencies(d.steps["refinement_frequencies"]).constraint_omega
+    w = p.with_extra_frequencies(d.steps.refinement.frequencies).constraint_omega
     w = w[p.hf_mask(w)]
     assert w.max() > 1e5
     assert np.max(np.abs(freqresp(d.Q, w))) <= 0.3

@@ -79,7 +79,7 @@ def test_step_disturbance_2dof_beats_pid(robot_designs):
 def test_violation_case_goes_unstable_and_step_2c_restores_it():
     v = violation_case()
     assert v.before.status == qs.Status.VIOLATED and v.before.rs_norm > 1.0
-    assert v.after.accepted and v.after.rs_norm <= v.after.bound and v.after.steps["gain"] < 1.0
+    assert v.after.accepted and v.after.rs_norm <= v.after.bound and v.after.steps.gain < 1.0
     before, after = v.runs["before"][1], v.runs["after"][1]
     assert not before.stable and before.unstable_at is not None
     assert after.stable

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -11,11 +15,23 @@ from hypothesis import strategies as st
 import qsynth as qs
 from qsynth.lti import freqresp, is_stable
 from qsynth.synth.convex import synthesize_convex
-from qsynth.synth.fixed_order import FixedOrderNLP, synthesize_fixed_order
+from qsynth.synth.convex import SOLVE_TIGHTEN as convex_tighten
+from qsynth.synth.fixed_order import MIN_DAMPING, FixedOrderNLP, synthesize_fixed_order
+from qsynth.synth.fixed_order import START_MARGIN
 from qsynth.synth.refine import guard_frequencies
+from qsynth.synth.suite import known_optimum_problem, reference_problem
 
 #: Agreement of the CasADi (Re, Im) evaluation with the state-space Q (floating point).
 NUM_TOL = 1e-8
+#: The known optimum: the solvers' own tolerances (Clarabel and IPOPT at 1e-8 on a squared,
+#: O(1) objective) leave ~1e-8 relative on J; 1e-6 is the issue's requirement.
+KNOWN_OPT_TOL = 1e-6
+#: The Design's Q is the minimal realization (SLICOT, tol 1e-9) of the candidate the synthesizer
+#: chose; its response moves by ~1e-10 relative (measured 4e-11), so comparisons of a Design's
+#: objective with a candidate's allow 1e-9.
+REALIZATION_TOL = 1e-9
+#: Same objective across BLAS thread counts (the issue's requirement).
+DETERMINISM_TOL = 1e-6
 
 
 @pytest.fixture(scope="module")
@@ -63,20 +79,108 @@ def test_rolloff_structure(case1):
     assert d.accepted and abs(d.Q.D[0, 0]) == 0
 
 
-def test_order_2_reaches_convex_order_16():
+def test_order_4_reaches_convex_order_16():
     """The aim of issue 3 on the paper-case-1 problem (default grid): order ≤ 4 at least as good
-    as convex order 16. Order 2 already is (measured 0.0851 vs 0.0859 on the grid)."""
-    plant, gains = qs.presets.paper_case1()
-    f = qs.factorize(plant, gains)
-    R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3), pade_order=3)
-    prob = qs.DesignProblem(f, R)
+    as convex order 16, with every pole of Q at or below the grid's top (measured 0.0782 vs
+    0.0859 on the grid)."""
+    prob = reference_problem("paper-case")
     d16 = synthesize_convex(prob, order=16)
-    d2 = synthesize_fixed_order(prob, order=2)
-    assert d2.accepted and d16.accepted
-    assert d2.objective_grid <= d16.objective_grid
+    d4 = synthesize_fixed_order(prob, order=4)
+    assert d4.accepted and d16.accepted
+    assert d4.objective_grid <= d16.objective_grid
 
 
-@pytest.mark.parametrize("kw", [{"order": 0}, {"order": 1.5}, {"n_random": -1}])
+def test_monotone_in_order_and_never_worse_than_a_start():
+    """Order n is never worse than order n − 1 (the ladder start) nor than any start that
+    verifies as given, nor than any polished start's final point."""
+    prob = reference_problem("delay-1.2ms")
+    prev = np.inf
+    for n in (1, 2, 3):
+        d = synthesize_fixed_order(prob, order=n)
+        assert d.accepted and d.order <= n
+        assert d.objective_grid <= prev * (1 + REALIZATION_TOL)
+        prev = d.objective_grid
+        as_given = [r.objective_as_given for r in d.steps.starts if r.verified_as_given]
+        finals = [r.objective_final for r in d.steps.starts if r.objective_final is not None]
+        assert d.objective_grid <= min(as_given + finals) * (1 + REALIZATION_TOL)
+        if n > 1:
+            assert d.steps.lower_orders and d.steps.lower_orders[-1] >= d.objective_grid * (1 - REALIZATION_TOL)
+
+
+def test_poles_stay_below_the_band_top_and_damped():
+    """No pole of Q above the grid's top, none below its start/10, no complex pair with
+    ζ < MIN_DAMPING, on problems whose optimum pushes poles against the ceiling."""
+    for name in ("paper-case", "delay-1.2ms"):
+        prob = reference_problem(name)
+        for n in (2, 4):
+            d = synthesize_fixed_order(prob, order=n)
+            p = np.linalg.eigvals(d.Q.A)
+            top = prob.omega[-1]
+            assert np.all(np.abs(p) <= top * (1 + 1e-6)), (name, n, p)
+            assert np.all(np.abs(p) >= prob.omega[0] / 10 * (1 - 1e-6))
+            cplx = p[np.abs(p.imag) > 1e-6 * np.abs(p)]
+            assert np.all(-cplx.real / np.abs(cplx) >= MIN_DAMPING * (1 - 1e-6)), (name, n, p)
+
+
+def test_head_of_poles_projects_into_the_feasible_pole_set(nlp3):
+    """Any start poles (too fast, too slow, undamped) are moved strictly inside the set the NLP
+    allows, and the Q built from that head has its poles there."""
+    poles = np.array([-1e7, -3e5 + 2e6j, -3e5 - 2e6j])
+    x = np.concatenate([nlp3.head_of_poles(poles), np.ones(nlp3.nx - nlp3.n_log)])
+    p = np.linalg.eigvals(nlp3.q_of(x).A)
+    assert np.all(np.abs(p) <= nlp3.top * (1 + 1e-9))
+    cplx = p[np.abs(p.imag) > 1e-9 * np.abs(p)]
+    assert np.all(-cplx.real / np.abs(cplx) >= MIN_DAMPING)
+
+
+def test_known_optimum_in_closed_form():
+    """Y N⁻¹ ≡ c, R ≡ r: the optimum is the constant Q* = bound/r (suite module docstring). The
+    convex program works at bound·(1 − SOLVE_TIGHTEN), so that is the closed form it must reach."""
+    ko = known_optimum_problem()
+    _, b = ko.problem.objective_terms()
+    d = synthesize_convex(ko.problem, order=4)
+    rho = ko.problem.bound * (1 - convex_tighten)
+    j_star = (2.0 - rho) * np.sqrt(np.sum(np.abs(b) ** 2))
+    assert d.accepted
+    assert abs(d.objective_grid - j_star) <= KNOWN_OPT_TOL * j_star, (d.objective_grid, j_star)
+    # Q itself is pinned only where the objective weighs it (|b_k| ~ ω at low frequency, so
+    # Q(j0.01) is free within the constraint): compare it with Q* where |b| is within 10 % of its peak
+    _, b = ko.problem.objective_terms()
+    # — and only to first order: J within 1e-6 of J* pins the weighted mean of |Q − Q*| to
+    # about √(2·1e-6)·(c − ρ) ≈ 1.5e-3, so pointwise 1 % is the consistent check.
+    heavy = np.abs(b) >= 0.1 * np.abs(b).max()
+    assert np.max(np.abs(freqresp(d.Q, ko.problem.omega[heavy]) - rho)) <= 1e-2 * rho
+
+
+def test_known_optimum_fixed_order_is_feasible_and_close():
+    """The fixed-order synthesizer on the same problem: here |Q| = bound at every frequency at
+    once (the constraint is active on the whole axis, so IPOPT's constraint qualification
+    fails) and it keeps its best feasible start, which lies within START_MARGIN of the bound:
+    J ≤ J*·(1 + START_MARGIN·ρ/(c − ρ)) by the closed form, and never below J*."""
+    ko = known_optimum_problem()
+    d = synthesize_fixed_order(ko.problem, order=2)
+    rho = ko.problem.bound
+    assert d.accepted and d.rs_norm <= rho
+    assert d.objective_grid >= ko.objective_grid * (1 - 1e-12)
+    assert d.objective_grid <= ko.objective_grid * (1 + START_MARGIN * rho / (2.0 - rho))
+
+
+def test_deterministic_across_blas_threads():
+    """The same problem gives the same objective to 1e-6 relative with 1 and 2 BLAS threads,
+    each in a fresh process."""
+    code = ("from qsynth.synth.suite import reference_problem;"
+            "from qsynth.synth.fixed_order import synthesize_fixed_order;"
+            "d = synthesize_fixed_order(reference_problem('paper-case2'), order=3);"
+            "print(repr(d.objective_grid))")
+    vals = []
+    for threads in ("1", "2"):
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        vals.append(float(out.stdout.strip().splitlines()[-1]))
+    assert abs(vals[0] - vals[1]) <= DETERMINISM_TOL * abs(vals[0]), vals
+
+
+@pytest.mark.parametrize("kw", [{"order": 0}, {"order": 1.5}, {"order": 13}, {"n_random": -1}, {"max_refinements": -1}])
 def test_bad_options_raise(case1, kw):
     with pytest.raises(qs.DesignError):
         synthesize_fixed_order(case1, **kw)

@@ -31,7 +31,7 @@ def test_case1_with_paper_corner_is_near_paper_q(problem1):
     dist = np.max(np.abs(freqresp(d.Q, W_PAPER) - freqresp(Q_CASE1_PAPER, W_PAPER))) / 0.25
     # Not equal: Y N⁻¹ is only nearly constant (zero at B/J = 4.21, pole at Kp/(Kv + Kp τ_d) = 4.37).
     assert 0.01 < dist < 0.10
-    assert d.steps["gain"] == 1.0 and d.steps["step_2b_ok"]
+    assert d.steps.gain == 1.0 and d.steps.step_2b_ok
 
 
 def test_case2_matches_published_q3(case2, perturbed):
@@ -41,7 +41,7 @@ def test_case2_matches_published_q3(case2, perturbed):
     err = np.max(np.abs(freqresp(d.Q, W_PAPER) - freqresp(Q3_PAPER, W_PAPER))) / np.max(np.abs(freqresp(Q3_PAPER, W_PAPER)))
     assert err < 0.01
     assert d.order == 2  # the filter's extra poles at 1/τ, 1/τ_d cancel Q_min's fast zeros
-    assert d.steps["extra_poles"] == pytest.approx((500.0, 1000.0))
+    assert d.steps.extra_poles == pytest.approx((500.0, 1000.0))
 
 
 def test_design_is_stable_strictly_proper_and_verified(problem1):
@@ -59,8 +59,8 @@ def test_default_cutoff_is_the_highest_feasible(case1):
     R = qs.deviation(f, qs.perturbed_plant(plant, inertia=1.0, damping=1.0, delay=10e-3), pade_order=6)
     problem = qs.DesignProblem(f, R)
     d = qs.synthesize(problem, "paper")
-    wc = d.steps["cutoff"]
-    assert d.steps["gain"] == 1.0 and d.accepted
+    wc = d.steps.cutoff
+    assert d.steps.gain == 1.0 and d.accepted
     assert d.rs_norm == pytest.approx(problem.bound, rel=1e-6)
     above = qs.synthesize(problem, "paper", cutoff=1.01 * wc, gain=1.0)
     assert above.rs_norm > problem.bound and above.status == qs.Status.VIOLATED
@@ -74,10 +74,10 @@ def test_step_2c_finds_the_gain_exactly(case2):
     unscaled = qs.synthesize(problem, "paper", cutoff=50.0, gain=1.0)
     assert unscaled.status == qs.Status.VIOLATED and not unscaled.accepted
     d = qs.synthesize(problem, "paper", cutoff=50.0)
-    assert not d.steps["step_2b_ok"] and d.steps["gain"] < 1.0
+    assert not d.steps.step_2b_ok and d.steps.gain < 1.0
     assert d.accepted
     assert d.rs_norm == pytest.approx(problem.bound, rel=1e-6)  # exact, not a fixed step
-    assert d.steps["gain"] == pytest.approx(problem.bound / unscaled.rs_norm, rel=1e-6)
+    assert d.steps.gain == pytest.approx(problem.bound / unscaled.rs_norm, rel=1e-6)
 
 
 def test_only_q_near_zero_fits_is_trivial(case1):

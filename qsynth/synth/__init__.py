@@ -40,4 +40,6 @@ def verify(problem: DesignProblem, Q, method: str = "user") -> Design:
     """
     import time
 
-    return make_design(problem, Q, method, Status.FEASIBLE, time.perf_counter(), {"source": "given"})
+    from .records import GivenSteps
+
+    return make_design(problem, Q, method, Status.FEASIBLE, time.perf_counter(), GivenSteps("given"))

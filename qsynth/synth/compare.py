@@ -34,7 +34,7 @@ def _row(d: Design, method: str, order, bound: float) -> dict:
         "status": d.status,
         "accepted": d.accepted,
         "solve_time": d.solve_time,
-        "refinements": d.steps.get("refinements", 0),
+        "refinements": getattr(getattr(d.steps, "refinement", None), "refinements", 0),
         "design": d,
     }
 
@@ -43,9 +43,8 @@ def order_table(problem: DesignProblem, convex_orders=(1, 2, 4, 8, 16, 32, 64), 
                 paper_cutoffs=(None, 100.0), include_pid: bool = True, fixed_options: dict | None = None) -> list[dict]:
     """Design with every method and order; one dict per design (``design`` holds the Design).
 
-    The fixed-order synthesizer gets as starts the paper's Q, the convex Q of the same order
-    (if computed), the largest convex Q ≤ 16 reduced by balanced truncation, and the previous
-    fixed-order result, plus its random starts.
+    The fixed-order synthesizer runs with its default starts (the paper's Q, the convex Q of
+    order 16 reduced, random pole sets) and its ladder (order n − 1's result).
     """
     import time
 
@@ -54,29 +53,18 @@ def order_table(problem: DesignProblem, convex_orders=(1, 2, 4, 8, 16, 32, 64), 
     if include_pid:
         d0 = make_design(problem, ct.ss([], [], [], [[0.0]]), "pid", Status.FEASIBLE, time.perf_counter())
         rows.append(_row(d0, "PID only (Q = 0)", 0, pb))
-    paper_q = None
     for wc in paper_cutoffs:
         d = synthesize_paper(problem, cutoff=wc)
-        paper_q = d.Q if paper_q is None else paper_q
         rows.append(_row(d, "paper" + ("" if wc is None else f" (cutoff {wc:g})"), "-", pb))
     convex = {}
     for n in convex_orders:
         d = synthesize_convex(problem, order=int(n))
         convex[int(n)] = d
         rows.append(_row(d, "convex", int(n), pb))
-    ref = max([n for n in convex if n <= 16 and convex[n].accepted], default=None)
-    prev = None
     for n in fixed_orders:
-        starts = [paper_q]
-        if int(n) in convex and convex[int(n)].accepted:
-            starts.append(convex[int(n)].Q)
-        if ref is not None:
-            starts.append(convex[ref].Q)
-        if prev is not None:
-            starts.append(prev)
-        d = synthesize_fixed_order(problem, order=int(n), starts=starts, **(fixed_options or {}))
-        if d.accepted:
-            prev = d.Q
+        # the ladder inside the synthesizer makes order n start from order n − 1 (memoized on
+        # the problem), so the rows are monotone in n and each row's time is that order's own
+        d = synthesize_fixed_order(problem, order=int(n), **(fixed_options or {}))
         rows.append(_row(d, "fixed-order", int(n), pb))
     return rows
 

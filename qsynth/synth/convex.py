@@ -35,6 +35,7 @@ from ..lti import freqresp
 from .basis import Basis, make_basis
 from .design import Design, Status, make_design
 from .problem import DesignProblem
+from .records import ConvexSteps
 from .refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, zero_q
 
 __all__ = ["ConvexProgram", "synthesize_convex", "default_pole", "RANK_TOL"]
@@ -217,7 +218,7 @@ def synthesize_convex(
     method = "convex"
     triv = trivial_message(problem)
     if triv is not None:
-        return make_design(problem, zero_q(), method, Status.TRIVIAL, started, {"order": order}, triv)
+        return make_design(problem, zero_q(), method, Status.TRIVIAL, started, ConvexSteps(int(order)), triv)
     w = problem.omega
     a = default_pole(problem) if pole is None else float(pole)
     bnd = (10 * w[0], w[-1] / 10) if band is None else band
@@ -228,9 +229,8 @@ def synthesize_convex(
         return prog.solve(prob.extra_omega)
 
     res = refine(problem, solve, max_refinements)
-    steps = {"order": int(order), "basis": B.name, "pole": a if basis == "laguerre" else None,
-             "rank": prog.rank, "solves": prog.solves, "solver": solver,
-             "solver_status": res.info.get("solver_status"), **res.steps()}
+    steps = ConvexSteps(int(order), B.name, float(a) if basis == "laguerre" else None, int(prog.rank), int(prog.solves),
+                        str(solver), str(res.info.get("solver_status") or ""), res.record())
     if res.failed:
         st = res.info.get("status", Status.SOLVER_ERROR)
         Q = res.Q if (st == Status.INACCURATE and res.Q is not None) else zero_q()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from types import MappingProxyType
 
 import control as ct
 import numpy as np
@@ -12,6 +11,7 @@ import numpy as np
 from ..errors import ImproperError, UnstableError
 from ..lti import as_ss, is_stable, minreal, relative_degree, zpk_string
 from .problem import DesignProblem
+from .records import GivenSteps
 
 __all__ = ["Design", "Status", "make_design", "check_q"]
 
@@ -67,8 +67,9 @@ class Design:
         One of :class:`Status`.
     solve_time : float
         Wall time of the synthesis [s].
-    steps : mapping
-        What the synthesizer did (gain factor, filter, basis, iterations, solver status…).
+    steps : record
+        What the synthesizer did, a frozen record with fixed fields (:mod:`qsynth.synth.records`:
+        ``PaperSteps``, ``ConvexSteps``, ``FixedOrderSteps``, ``GivenSteps``).
     """
 
     method: str
@@ -84,7 +85,7 @@ class Design:
     status: str
     solve_time: float
     weight_band: str
-    steps: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    steps: object = field(default_factory=GivenSteps)
     message: str = ""
 
     @property
@@ -129,6 +130,6 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
         status=status,
         solve_time=elapsed,
         weight_band=problem.band,
-        steps=MappingProxyType(dict(steps or {})),
+        steps=GivenSteps() if steps is None else steps,
         message=message,
     )

@@ -1,39 +1,71 @@
 """Fixed-order Q by nonlinear programming (CasADi + IPOPT) on the shared gridded problem.
 
-Q of order n is parameterized so that *every* decision vector is a stable, proper Q:
+Parameterization
+----------------
+Q of order n is a cascade of orthonormal sections (:mod:`qsynth.synth.basis`)
 
     Q(s) = d + Σ_k c_k φ_k(s)        (d = 0 with a roll-off: relative degree 1)
 
-where φ_k are the orthonormal cascade functions of :mod:`qsynth.synth.basis` built on
-⌊n/2⌋ quadratic factors s² + e^α s + e^β and, for odd n, one real pole −e^θ. Quadratic factors
-with positive coefficients hold any pair of stable poles (complex or real, distinct or repeated),
-so this covers every stable denominator of degree n; the numerator (c, d) is free. Compared with
-free polynomial coefficients the orthonormal numerator is well scaled, and repeated poles — the
-Laguerre Q of the convex program — are exactly representable.
+on ⌊n/2⌋ quadratic factors s² + e^α s + e^β and, for odd n, one real pole −e^θ. Every decision
+vector is a stable, proper Q, and the pole set is kept where the problem is defined:
 
-CasADi has no complex numbers, so Q(jω_k) is carried as (Re, Im) through the section products.
-The NLP (paper eq. 11–12 on the grid):
+* every pole magnitude ≤ ``ω_top`` (the top of the design grid): boxes e^θ ≤ ω_top,
+  e^β ≤ ω_top², e^α ≤ 2 ω_top and the one smooth constraint e^α/ω_top − e^β/ω_top² ≤ 1, which
+  is exactly "both roots of s² + a₁ s + a₀ in the disc |s| ≤ ω_top" (for complex roots it
+  follows from a₀ ≤ ω_top²; for real roots it is p(−ω_top) ≥ 0 with the vertex inside);
+* every complex pair damped at least ``MIN_DAMPING``: a₁ ≥ 2 ζ_min √a₀, linear in (α, β);
+* every pole magnitude ≥ ω_lo/10.
 
-    minimize    Σ_k |a_k − b_k Q(jω_k)|² / Σ_k |a_k|²                (scaled so Q = 0 gives 1)
-    subject to  |R(jω_i)|² |Q(jω_i)|² / bound² ≤ 1    on the constraint grid (with guards)
+Above ω_top nothing the problem models is valid (the grid ends there), so a pole there is a
+pole nobody checked; a mode with ζ < ζ_min is a resonance of the compensator itself.
 
-The numerator variables are the gains of unit-DC (unit-peak) sections, c = σ(x) ⊙ x_c, and
-poles are boxed in [ω_lo/10, POLE_CEILING·ω_hi]: without the box a first-order lead drifts its
-pole above the grid, where the gridded objective no longer sees it, and IPOPT does not converge.
+The NLP (paper eq. 11–12 on the grid)
+-------------------------------------
+    minimize    Σ_k |a_k − b_k Q(jω_k)|² / J_s²
+    subject to  |R(jω_i)|² |Q(jω_i)|² / bound² ≤ 1     on the constraint grid (with guards)
+                |Q(jω_i)|² / q_hf² ≤ 1                   where the problem bounds |Q| (optional)
+
+Why IPOPT ran out of iterations before, and what fixed it (measured on the reference suite,
+:mod:`qsynth.synth.suite`, with ``benchmarks/fixed_order_suite.py``):
+
+* **Scale and the barrier.** The objective was normalized by Q = 0, so at the optimum it was
+  3e-3 while IPOPT's barrier started at μ = 0.1 on ~600 constraints: the first iterations
+  threw the warm start away (the objective rose 200× in two steps) and crawled back along a
+  curved valley with steps of 1e2–1e3 cut down by the line search. J_s is now the pointwise
+  (non-causal) bound of the problem, a lower bound of the optimum, so f = O(1…10) there, and
+  μ starts at ``IPOPT_DEFAULTS['mu_init']``, small because every start is strictly feasible.
+* **The pole box.** Poles drifted to 10× above the grid, where the gridded objective no longer
+  sees them and the problem is flat; the ceiling is now the grid's top, and the damping
+  floor removes the flat valley of nearly undamped modes.
+* Tried and rejected: a Gauss–Newton Hessian of the Lagrangian (positive semidefinite by
+  construction). With the scaling above it converged on 73 % of the suite's runs at orders
+  1–4 against 92 % with CasADi's exact Hessian: it drops the curvature of |RQ|² in the pole
+  parameters, which is what decides the optimum once constraints are active.
+* Building the NLP cost more than solving it (0.3 s against ~10 ms per IPOPT call): every
+  problem number is now a parameter of one structure per shape, built once per process, and
+  the screening and the full solve share it (a full solve is a sequence of chunks of
+  ``ITER_CHUNK`` iterations, each restarted from the last iterate).
+
+Starts and the guarantees they give
+-----------------------------------
+* **The ladder**: the result of order n − 1 (same problem and options, computed once and
+  memoized on the problem), with one inactive pole added. The span of the cascade depends on
+  the pole set only, so the numerator that reproduces order n − 1 exactly is found by least
+  squares; the start *is* the order-(n − 1) optimum, and that Q as given is a candidate, so
+  **order n is never worse than order n − 1**.
+* The paper's Q and the convex Q of order ``reduce_from``, reduced by balanced truncation;
+  ``n_random`` random pole sets; any ``starts`` given.
+
+For each start the numerator is the better of (a) the least-squares fit of the start Q and (b)
+the least-squares optimum of the objective, each scaled to meet the grid constraint: a
+strictly feasible start. Screening runs ``ITER_CHUNK`` IPOPT iterations from each start and
+ranks it by the better of its start point and its screened point; the best ``N_POLISH`` go on
+to the full solve with refinement. A refinement step never hands back a point worse than the
+feasible-scaled point it started from. Every start that already verifies is a candidate, so
+**the result is never worse than its best start**.
 
 Refinement frequencies enter as NLP parameters (spare slots with |R|² = 0 are inactive), so one
 IPOPT instance serves every refinement step.
-
-Starts: the given ``starts`` (any stable Q: reduced by balanced truncation when of higher order,
-padded with inactive sections when of lower); by default the paper's Q, the convex Q of the same
-order, the convex Q of order ``reduce_from`` reduced by ``control.balred``; and ``n_random``
-random pole sets. For each start the numerator is first set by the convex program with those
-poles fixed (a feasible start on the grid). All starts get a short screening solve
-(``SCREEN_ITER`` IPOPT iterations); the best ``N_POLISH`` go on to the full solve, which is
-refined and verified
-(:func:`qsynth.synth.refine.refine`); the best verified result is kept, and a start that
-already verifies at this order is itself a candidate — so the result is never worse than the
-best start.
 """
 
 from __future__ import annotations
@@ -45,91 +77,112 @@ import control as ct
 import numpy as np
 
 from ..errors import DesignError
-from ..lti import as_ss
+from ..lti import as_ss, freqresp
 from .basis import Section, gobf_basis
-from .convex import ConvexProgram, synthesize_convex
 from .design import Design, Status, make_design
 from .problem import DesignProblem
+from .records import NO_REFINEMENT, FixedOrderSteps, StartRecord
 from .refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, zero_q
 
-__all__ = ["synthesize_fixed_order", "FixedOrderNLP", "IPOPT_DEFAULTS"]
+__all__ = ["synthesize_fixed_order", "FixedOrderNLP", "IPOPT_DEFAULTS", "MIN_DAMPING", "MAX_ORDER"]
 
-#: IPOPT options used unless ``ipopt_options`` overrides them.
-IPOPT_DEFAULTS = {"print_level": 0, "sb": "yes", "max_iter": 200, "tol": 1e-9, "constr_viol_tol": 1e-10,
-                  "acceptable_tol": 1e-6}
-#: IPOPT iterations of the screening pass over all starts.
-SCREEN_ITER = 40
+#: IPOPT options used unless ``ipopt_options`` overrides them. ``mu_init`` is small because
+#: every start is strictly feasible and near a good point (module docstring); the Hessian is
+#: CasADi's exact one.
+IPOPT_DEFAULTS = {"print_level": 0, "sb": "yes", "tol": 1e-8, "acceptable_tol": 1e-6,
+                  "acceptable_iter": 10, "mu_init": 1e-4, "bound_push": 1e-8, "bound_frac": 1e-8}
+#: IPOPT iterations of one chunk: the screening pass over all starts runs one chunk per start.
+ITER_CHUNK = 25
+#: Chunks of a full solve (each restarts IPOPT from the last iterate): at most 300 iterations.
+MAX_CHUNKS = 12
 #: Starts that go on from screening to the full solve and refinement.
 N_POLISH = 2
-#: Poles and natural frequencies are kept below POLE_CEILING × the grid's top: above the grid
-#: a pole no longer changes the gridded objective, and the optimizer would drift there.
-POLE_CEILING = 10.0
+#: Smallest damping ratio of a complex pole pair of Q.
+MIN_DAMPING = 0.05
+#: Largest order accepted (the NLP has 2n + 1 variables; beyond this the convex program is the tool).
+MAX_ORDER = 12
 #: The NLP uses ``bound·(1 − SOLVE_TIGHTEN)``.
 SOLVE_TIGHTEN = 1e-6
+#: Relative margin of the NLP's pole ceiling below the band's top (see FixedOrderNLP).
+CEILING_MARGIN = 1e-3
+#: A solve whose grid objective exceeds its start's by more than this (relative) is discarded and
+#: the start kept; below it the difference is IPOPT's barrier tolerance, not a worse point.
+KEEP_TOL = 1e-7
+#: Starts are scaled to ``bound·(1 − START_MARGIN)`` on the grid: strictly inside the constraint.
+START_MARGIN = 1e-3
 
 
-class FixedOrderNLP:
-    """The order-n NLP of one problem, built once; solved from any start and refinement set."""
+def _cmul(ar, ai, br, bi):
+    return ar * br - ai * bi, ar * bi + ai * br
 
-    def __init__(self, problem: DesignProblem, order: int, n_slots: int, ipopt_options: dict | None = None):
-        self.problem = problem
+
+class _Structure:
+    """The CasADi NLP of one shape (order, roll-off, grid sizes, |Q| bound or not): every number
+    of the problem enters as a parameter, so one IPOPT instance serves every problem of that
+    shape (built once per process: building is the expensive part of a small solve).
+
+    Parameter vector: objective (ω, Re a, Im a, Re b, Im b) on ``n_obj`` points; constraint
+    (ω, |R|/bound, hf flag/q_hf) on ``n_con`` points (spare refinement slots have zeros); the
+    objective scale J_s and the pole ceiling ω_top.
+    """
+
+    def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, has_hf: bool, ipopt_options: dict):
         self.n = int(order)
-        self.rolloff = bool(problem.rolloff)
+        self.rolloff = bool(rolloff)
         self.nq, self.nr = self.n // 2, self.n % 2
         self.n_log = 2 * self.nq + self.nr
         self.nx = self.n_log + self.n + (0 if self.rolloff else 1)
-        self.n_slots = int(n_slots)
-        self.base_extra = frozenset(problem.extra_omega)
-        w = problem.omega
-        lo, hi = np.log(w[0] / 10), np.log(w[-1] * POLE_CEILING)
-        lb, ub = [], []
-        for _ in range(self.nq):  # α = log a1 (a1 = 2ζω_n), β = log ω_n²
-            lb += [np.log(1e-3) + lo, 2 * lo]
-            ub += [np.log(40.0) + hi, 2 * hi]
-        for _ in range(self.nr):
-            lb += [lo]
-            ub += [hi]
-        self.lbx = np.array(lb + [-np.inf] * (self.nx - self.n_log))
-        self.ubx = np.array(ub + [np.inf] * (self.nx - self.n_log))
-
-        a, b = problem.objective_terms()
-        j0 = float(np.sum(np.abs(a) ** 2))
+        self.n_obj, self.n_con, self.has_hf = int(n_obj), int(n_con), bool(has_hf)
+        self.np = 5 * self.n_obj + 3 * self.n_con + 2
         x = ca.SX.sym("x", self.nx)
-        qr, qi = self._q_expr(x, ca.DM(w))
-        br, bi, ar, ai = (ca.DM(v) for v in (b.real, b.imag, a.real, a.imag))
-        er = ar - (br * qr - bi * qi)
-        ei = ai - (br * qi + bi * qr)
-        f = ca.sumsqr(er) / j0 + ca.sumsqr(ei) / j0
-        wc = problem.constraint_omega
-        r2 = np.abs(problem.R_response(wc)) ** 2
-        p = ca.SX.sym("p", 2 * self.n_slots + 1)  # slot ω, slot |R|², bound²
-        cr, ci = self._q_expr(x, ca.DM(wc))
-        g_base = ca.DM(r2) * (cr**2 + ci**2) / p[-1]
-        sr, si = self._q_expr(x, p[: self.n_slots])
-        g_slot = p[self.n_slots: 2 * self.n_slots] * (sr**2 + si**2) / p[-1]
-        g = ca.vertcat(g_base, g_slot)
-        self.ng = g.shape[0]
-        opts = {**IPOPT_DEFAULTS, **(ipopt_options or {})}
-        nlp = {"x": x, "f": f, "g": g, "p": p}
-        self.solver = ca.nlpsol("fixed_order", "ipopt", nlp, {"ipopt": opts, "print_time": False, "error_on_fail": False})
-        screen = {**opts, "max_iter": min(int(opts["max_iter"]), SCREEN_ITER)}
-        self.screen_solver = ca.nlpsol("fixed_order_screen", "ipopt", nlp,
-                                       {"ipopt": screen, "print_time": False, "error_on_fail": False})
-        self.objective = ca.Function("J", [x], [f])
-        self.solves = 0
+        p = ca.SX.sym("p", self.np)
+        k = 0
 
-    # -- parameterization ---------------------------------------------------------------
-    def _q_expr(self, x, w):
+        def take(m):
+            nonlocal k
+            v = p[k: k + m]
+            k += m
+            return v
+
+        wo, ar, ai, br, bi = (take(self.n_obj) for _ in range(5))
+        wc, rc, hc = (take(self.n_con) for _ in range(3))
+        js, top = take(1), take(1)
+        qr, qi = self.q_expr(x, wo)
+        res = ca.vertcat(ar - (br * qr - bi * qi), ai - (br * qi + bi * qr)) / js
+        f = ca.sumsqr(res)
+        cr, ci = self.q_expr(x, wc)
+        # |R Q|²/bound² and, where flagged, |Q|²/q_hf² (inactive slots have zero rows)
+        amp_r, amp_i = [rc * cr], [rc * ci]
+        if self.has_hf:
+            amp_r.append(hc * cr)
+            amp_i.append(hc * ci)
+        ar_, ai_ = ca.vertcat(*amp_r), ca.vertcat(*amp_i)
+        g_amp = ar_**2 + ai_**2
+        self.n_amp = int(g_amp.shape[0])
+        log_zmin = float(np.log(2 * MIN_DAMPING))
+        g_lin, g_top = [], []
+        for j in range(self.nq):  # damping floor (linear in α, β) and the pole ceiling
+            al, be = x[2 * j], x[2 * j + 1]
+            g_lin.append(al - be / 2 - log_zmin)
+            g_top.append(ca.exp(al) / top - ca.exp(be) / top**2)
+        g = ca.vertcat(g_amp, *g_lin, *g_top)
+        self.ng = int(g.shape[0])
+        self.lbg = np.concatenate([np.full(self.n_amp, -np.inf), np.zeros(self.nq), np.full(self.nq, -np.inf)])
+        self.ubg = np.concatenate([np.ones(self.n_amp), np.full(self.nq, np.inf), np.ones(self.nq)])
+
+        opts = {**IPOPT_DEFAULTS, **(ipopt_options or {}), "max_iter": ITER_CHUNK}
+        self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p},
+                                {"print_time": False, "error_on_fail": False, "ipopt": opts})
+        self.objective = ca.Function("J", [x, p], [f])
+        self.q_numeric = None
+
+    def q_expr(self, x, w):
         """(Re Q(jω), Im Q(jω)) for a CasADi vector ω, with the sections of basis.py."""
         w2 = w * w
         chr_, chi = 1.0, 0.0  # all-pass chain
         qr, qi = 0.0, 0.0
         k = self.n_log
         i = 0
-
-        def cmul(ar, ai, br, bi):
-            return ar * br - ai * bi, ar * bi + ai * br
-
         for _ in range(self.nq):
             a1, a0 = ca.exp(x[i]), ca.exp(x[i + 1])
             i += 2
@@ -138,24 +191,101 @@ class FixedOrderNLP:
             ir, ii = dr / m, -di / m  # 1/den
             # φ_a = √(2a1) jω/den, φ_b = √(2a1a0)/den (times the chain)
             # scaled by σ_a = √(a1/2), σ_b = √(a0/(2a1)): a1 jω/den (unit peak), a0/den (unit DC)
-            far, fai = cmul(chr_, chi, *cmul(0.0, a1 * w, ir, ii))
-            fbr, fbi = cmul(chr_, chi, a0 * ir, a0 * ii)
+            far, fai = _cmul(chr_, chi, *_cmul(0.0, a1 * w, ir, ii))
+            fbr, fbi = _cmul(chr_, chi, a0 * ir, a0 * ii)
             qr, qi = qr + x[k] * far + x[k + 1] * fbr, qi + x[k] * fai + x[k + 1] * fbi
             k += 2
             apr, api = (dr * dr - di * di) / m, -2 * dr * di / m  # conj(den)/den
-            chr_, chi = cmul(chr_, chi, apr, api)
+            chr_, chi = _cmul(chr_, chi, apr, api)
         for _ in range(self.nr):
             pp = ca.exp(x[i])
             i += 1
             m = pp * pp + w2
             gr, gi = pp * pp / m, -pp * w / m  # p/(jω + p) = σ √(2p)/(jω + p), σ = √(p/2)
-            far, fai = cmul(chr_, chi, gr, gi)
+            far, fai = _cmul(chr_, chi, gr, gi)
             qr, qi = qr + x[k] * far, qi + x[k] * fai
             k += 1
-            chr_, chi = cmul(chr_, chi, (w2 - pp * pp) / m, 2 * pp * w / m)
+            chr_, chi = _cmul(chr_, chi, (w2 - pp * pp) / m, 2 * pp * w / m)
         if not self.rolloff:
             qr = qr + x[k]
         return qr, qi
+
+
+#: Built NLP structures, most recently used last (building costs ~0.3 s; solving ~10 ms).
+_STRUCTURES: dict = {}
+_MAX_STRUCTURES = 24
+
+
+def _structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options) -> _Structure:
+    key = (int(order), bool(rolloff), int(n_obj), int(n_con), bool(has_hf),
+           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())))
+    s = _STRUCTURES.pop(key, None)
+    if s is None:
+        s = _Structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {})
+    _STRUCTURES[key] = s
+    while len(_STRUCTURES) > _MAX_STRUCTURES:
+        _STRUCTURES.pop(next(iter(_STRUCTURES)))
+    return s
+
+
+class FixedOrderNLP:
+    """The order-n NLP of one problem: the shared structure with this problem's numbers.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        With its guard frequencies already added (they are part of the base constraint grid).
+    order : int
+    n_slots : int
+        Spare constraint frequencies for refinement.
+    ipopt_options : dict, optional
+        Merged into :data:`IPOPT_DEFAULTS` (``max_iter`` is per chunk: :data:`ITER_CHUNK`).
+    """
+
+    def __init__(self, problem: DesignProblem, order: int, n_slots: int, ipopt_options: dict | None = None):
+        self.problem = problem
+        self.n = int(order)
+        self.rolloff = bool(problem.rolloff)
+        self.n_slots = int(n_slots)
+        self.base_extra = frozenset(problem.extra_omega)
+        w = problem.omega
+        # the NLP's ceiling sits CEILING_MARGIN below the band's top: a double real root on the
+        # ceiling moves by √(constraint violation), so IPOPT's 1e-8 would put it 1e-4 above
+        self.band_top = float(w[-1])
+        self.top = float(w[-1]) * (1 - CEILING_MARGIN)
+        self.bottom = float(w[0] / 10)
+        self.wc = problem.constraint_omega
+        self.has_hf = problem.q_hf_bound is not None
+        self.st = _structure(self.n, self.rolloff, w.size, self.wc.size + self.n_slots, self.has_hf, ipopt_options)
+        self.nq, self.nr, self.n_log, self.nx = self.st.nq, self.st.nr, self.st.n_log, self.st.nx
+        lo, hi = np.log(self.bottom), np.log(self.top)
+        log_zmin = float(np.log(2 * MIN_DAMPING))
+        lb, ub = [], []
+        for _ in range(self.nq):  # α = log a1 (a1 = 2ζω_n), β = log a0 (a0 = ω_n²)
+            lb += [log_zmin + lo, 2 * lo]
+            ub += [np.log(2.0) + hi, 2 * hi]
+        for _ in range(self.nr):
+            lb += [lo]
+            ub += [hi]
+        self.lbx = np.array(lb + [-np.inf] * (self.nx - self.n_log))
+        self.ubx = np.array(ub + [np.inf] * (self.nx - self.n_log))
+        a, b = problem.objective_terms()
+        self.j0 = float(np.sqrt(np.sum(np.abs(a) ** 2)))
+        self.js = max(problem.pointwise_bound(), 1e-3 * self.j0, 1e-300)
+        self._p_obj = np.concatenate([w, a.real, a.imag, b.real, b.imag])
+        self._rc_base = np.abs(problem.R_response(self.wc))
+        self._p_default = self.parameters(())
+        self.solves = 0
+
+    def _q_expr(self, x, w):
+        return self.st.q_expr(x, w)
+
+    # -- parameterization ---------------------------------------------------------------
+    def sections(self, x) -> list:
+        x = np.asarray(x, float)
+        secs = [Section(float(np.exp(x[2 * j])), float(np.exp(x[2 * j + 1]))) for j in range(self.nq)]
+        secs += [Section(float(np.exp(x[2 * self.nq + j]))) for j in range(self.nr)]
+        return secs
 
     def scales(self, x) -> np.ndarray:
         """σ with c = σ ⊙ x_c: the NLP's numerator variables are the gains of unit-DC/peak
@@ -168,21 +298,10 @@ class FixedOrderNLP:
                 sig += [np.sqrt(sec.a1 / 2), np.sqrt(sec.a0 / (2 * sec.a1))]
         return np.array(sig)
 
-    def feasible_scaled(self, x, problem: DesignProblem) -> np.ndarray:
-        """``x`` with its numerator scaled so that |RQ| ≤ bound on ``problem``'s constraint grid
-        (an interior warm start after refinement added frequencies)."""
-        x = np.array(x, float)
-        v = problem.rs_grid(self.q_of(x))
-        lim = problem.bound * (1 - 1e-3)
-        if np.isfinite(v) and v > lim:
-            x[self.n_log:] *= lim / v
-        return x
-
-    def sections(self, x) -> list:
-        x = np.asarray(x, float)
-        secs = [Section(float(np.exp(x[2 * j])), float(np.exp(x[2 * j + 1]))) for j in range(self.nq)]
-        secs += [Section(float(np.exp(x[2 * self.nq + j]))) for j in range(self.nr)]
-        return secs
+    def columns(self, x, omega) -> np.ndarray:
+        """Q(jω) = columns @ x[n_log:] for the poles of ``x``: shape (len(ω), nx − n_log)."""
+        P = gobf_basis(self.sections(x)).evaluate(omega) * self.scales(x)[None, :]
+        return P if self.rolloff else np.hstack([P, np.ones((P.shape[0], 1), complex)])
 
     def q_of(self, x) -> ct.StateSpace:
         x = np.asarray(x, float)
@@ -191,47 +310,143 @@ class FixedOrderNLP:
         d = 0.0 if self.rolloff else float(x[-1])
         return basis.system(c, d)
 
-    def log_params(self, poles) -> np.ndarray:
-        """Decision-vector head for ``poles`` (n of them, stable, conjugate-closed)."""
+    def objective_grid(self, x) -> float:
+        """‖WS‖₂ on the grid at ``x`` (the NLP objective, unscaled)."""
+        f = float(self.st.objective(np.asarray(x, float), self._p_default))
+        return float(np.sqrt(max(f, 0.0)) * self.js)
+
+    def constraint_peak(self, x, problem: DesignProblem) -> float:
+        """max over ``problem``'s constraint grid of |RQ|/bound and |Q|/q_hf (≤ 1: feasible)."""
+        Q = self.q_of(x)
+        wc = problem.constraint_omega
+        qv = freqresp(Q, wc)
+        v = np.max(np.abs(problem.R_response(wc) * qv)) / problem.bound
+        if problem.q_hf_bound is not None:
+            m = problem.hf_mask(wc)
+            if m.any():
+                v = max(v, float(np.max(np.abs(qv[m]))) / problem.q_hf_bound)
+        return float(v)
+
+    def feasible_scaled(self, x, problem: DesignProblem) -> np.ndarray:
+        """``x`` with its numerator scaled so that it is strictly inside ``problem``'s grid
+        constraints (scaling is exact: |R g Q| = g |R Q|)."""
+        x = np.array(x, float)
+        v = self.constraint_peak(x, problem)
+        if np.isfinite(v) and v > 1 - START_MARGIN:
+            x[self.n_log:] *= (1 - START_MARGIN) / v
+        elif not np.isfinite(v):
+            x[self.n_log:] = 0.0
+        return x
+
+    def head_of_poles(self, poles) -> np.ndarray:
+        """Decision-vector head for ``poles`` (n of them, conjugate-closed), moved strictly
+        inside the feasible pole set (box, ceiling, damping floor)."""
         p = np.asarray(poles, complex)
-        cplx = sorted([z for z in p if z.imag > 1e-9 * abs(z)], key=abs)
-        real = sorted([-z.real for z in p if abs(z.imag) <= 1e-9 * abs(z)])
-        quads = [(-2 * z.real, abs(z) ** 2) for z in cplx]
-        single = []
-        if self.nr:
-            single = [real.pop()]  # the fastest real pole stands alone
+        lo, hi = self.bottom * 1.001, self.top * 0.999
+        cplx, real = [], []
+        for z in p:
+            if z.imag > 1e-9 * abs(z):
+                wn = float(np.clip(abs(z), lo, hi))
+                zeta = float(np.clip(-z.real / abs(z), MIN_DAMPING * 1.01, 0.999))
+                cplx.append((wn, zeta))
+            elif abs(z.imag) <= 1e-9 * abs(z):
+                real.append(float(np.clip(abs(z.real), lo, hi)))
+        real.sort()
+        quads = [(2 * zeta * wn, wn * wn) for wn, zeta in sorted(cplx)]
+        single = [real.pop()] if self.nr else []  # the fastest real pole stands alone
         while len(real) >= 2:
             p1, p2 = real.pop(0), real.pop(0)
             quads.append((p1 + p2, p1 * p2))
         head = [v for a1, a0 in quads for v in (np.log(a1), np.log(a0))] + [np.log(s) for s in single]
-        return np.clip(np.array(head, float), self.lbx[: self.n_log], self.ubx[: self.n_log])
+        return np.clip(np.array(head, float), self.lbx[: self.n_log] + 1e-9, self.ubx[: self.n_log] - 1e-9)
+
+    # -- starts ---------------------------------------------------------------------------
+    def start_point(self, Q0: ct.StateSpace, poles) -> np.ndarray:
+        """A strictly feasible x with the poles ``poles``: the better (on the grid objective) of
+        the least-squares fit of ``Q0`` and the least-squares optimum of the objective, each
+        scaled into the grid constraint."""
+        pb = self.problem
+        head = self.head_of_poles(poles)
+        x = np.concatenate([head, np.zeros(self.nx - self.n_log)])
+        w, wc = pb.omega, pb.constraint_omega
+        a, b = pb.objective_terms()
+        Pw, Pc = self.columns(x, w), self.columns(x, wc)
+        rc = pb.R_response(wc) / pb.bound
+        # (a) fit Q0 where the objective and the constraint look
+        q0w, q0c = freqresp(Q0, w), freqresp(Q0, wc)
+        M = np.vstack([b[:, None] * Pw, rc[:, None] * Pc])
+        y = np.concatenate([b * q0w, rc * q0c])
+        cands = [_lstsq(M, y)]
+        # (b) the unconstrained optimum of the objective for these poles
+        cands.append(_lstsq(b[:, None] * Pw, a))
+        best, bestJ = None, np.inf
+        for c in cands:
+            xc = self.feasible_scaled(np.concatenate([head, c]), pb)
+            J = self.objective_grid(xc)
+            if J < bestJ:
+                best, bestJ = xc, J
+        return best
 
     # -- solve --------------------------------------------------------------------------
-    def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:
-        """IPOPT from ``x0`` with ``extra_omega`` in the slots (``screen``: ``SCREEN_ITER`` iterations)."""
-        solver = self.screen_solver if screen else self.solver
-        extra = np.array(sorted(set(extra_omega) - self.base_extra), float)
+    def parameters(self, extra_omega=()) -> np.ndarray:
+        """The parameter vector of :class:`_Structure` with ``extra_omega`` in the spare slots."""
+        extra = np.array(sorted(set(float(v) for v in extra_omega) - self.base_extra), float)
         if extra.size > self.n_slots:
             raise DesignError(f"{extra.size} refinement frequencies exceed the {self.n_slots} constraint slots")
-        pw, pr = np.ones(self.n_slots), np.zeros(self.n_slots)
-        pw[: extra.size] = extra
-        pr[: extra.size] = np.abs(self.problem.R_response(extra)) ** 2 if extra.size else []
-        p = np.concatenate([pw, pr, [(self.problem.bound * (1 - SOLVE_TIGHTEN)) ** 2]])
+        pb = self.problem
+        ws, rs, hs = np.ones(self.n_slots), np.zeros(self.n_slots), np.zeros(self.n_slots)
+        ws[: extra.size] = extra
+        bound = pb.bound * (1 - SOLVE_TIGHTEN)
+        if extra.size:
+            rs[: extra.size] = np.abs(pb.R_response(extra))
+        hb = np.zeros(self.wc.size)
+        if self.has_hf:
+            q_hf = float(pb.q_hf_bound) * (1 - SOLVE_TIGHTEN)
+            hb = pb.hf_mask(self.wc).astype(float) / q_hf
+            if extra.size:
+                hs[: extra.size] = pb.hf_mask(extra).astype(float) / q_hf
+        return np.concatenate([self._p_obj, self.wc, ws, self._rc_base / bound, rs / bound, hb, hs,
+                               [self.js, self.top]])
+
+    def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:
+        """IPOPT from ``x0`` with ``extra_omega`` in the slots: one chunk of :data:`ITER_CHUNK`
+        iterations when ``screen``, else chunks until IPOPT reports convergence (at most
+        :data:`MAX_CHUNKS`; each chunk restarts from the last iterate)."""
+        solver = self.st.solver
+        p = self.parameters(extra_omega)
         t0 = time.perf_counter()
-        self.solves += 1
-        try:
-            sol = solver(x0=np.clip(x0, self.lbx, self.ubx), lbx=self.lbx, ubx=self.ubx,
-                              lbg=-np.inf, ubg=1.0, p=p)
-        except RuntimeError as exc:
-            return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": "exception",
-                                           "message": f"IPOPT failed: {exc}", "time": time.perf_counter() - t0}
-        st = solver.stats()
-        x = np.array(sol["x"]).ravel()
-        ok = bool(np.all(np.isfinite(x)))
-        return x, {"ok": ok, "ipopt": st.get("return_status"), "success": bool(st.get("success")),
-                   "iterations": st.get("iter_count"), "time": time.perf_counter() - t0,
-                   "status": Status.OPTIMAL if ok else Status.SOLVER_ERROR,
-                   "message": "" if ok else f"IPOPT returned a non-finite point ({st.get('return_status')})"}
+        x = np.clip(np.asarray(x0, float), self.lbx, self.ubx)
+        iterations, status, success = 0, "", False
+        for _ in range(1 if screen else MAX_CHUNKS):
+            self.solves += 1
+            try:
+                sol = solver(x0=x, lbx=self.lbx, ubx=self.ubx, lbg=self.st.lbg, ubg=self.st.ubg, p=p)
+            except RuntimeError as exc:
+                return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": "exception",
+                                               "success": False, "iterations": iterations,
+                                               "message": f"IPOPT failed: {exc}", "time": time.perf_counter() - t0}
+            st = solver.stats()
+            xn = np.array(sol["x"]).ravel()
+            iterations += int(st.get("iter_count", 0))
+            status, success = str(st.get("return_status")), bool(st.get("success"))
+            if not np.all(np.isfinite(xn)):
+                return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": status,
+                                               "success": False, "iterations": iterations,
+                                               "message": f"IPOPT returned a non-finite point ({status})",
+                                               "time": time.perf_counter() - t0}
+            x = xn
+            if success or status != "Maximum_Iterations_Exceeded":
+                break
+        return x, {"ok": True, "ipopt": status, "success": success, "iterations": iterations,
+                   "time": time.perf_counter() - t0, "status": Status.OPTIMAL, "message": ""}
+
+
+def _lstsq(M: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Real least squares of a complex system (stacked real and imaginary parts)."""
+    A = np.vstack([M.real, M.imag])
+    rhs = np.concatenate([y.real, y.imag])
+    sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+    return sol
 
 
 def _reduce(Q: ct.StateSpace, n: int) -> ct.StateSpace | None:
@@ -247,25 +462,34 @@ def _reduce(Q: ct.StateSpace, n: int) -> ct.StateSpace | None:
     return Q
 
 
-def _start_poles(Q: ct.StateSpace, n: int, fill: float) -> np.ndarray:
+def _start_poles(Q: ct.StateSpace, n: int, top: float) -> np.ndarray:
+    """Q's poles padded to n with inactive ones between its fastest pole and the ceiling."""
     p = np.linalg.eigvals(Q.A) if Q.nstates else np.array([])
     p = p[p.real < 0]
     extra = n - p.size
     if extra > 0:
-        top = max([fill] + list(np.abs(p)))
-        p = np.concatenate([p, -top * 3.0 ** np.arange(1, extra + 1)])
+        fast = max([1.0] + list(np.abs(p)))
+        base = np.sqrt(min(fast, top) * top)
+        p = np.concatenate([p, -base * 0.7 ** np.arange(extra)])
     return p
+
+
+def _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options):
+    ipo = tuple(sorted((k, str(v)) for k, v in (ipopt_options or {}).items()))
+    st = None if starts is None else tuple(id(q) for q in starts)
+    return ("fixed-order", int(order), st, int(n_random), int(seed), int(max_refinements), int(reduce_from), ipo)
 
 
 def synthesize_fixed_order(
     problem: DesignProblem,
     order: int = 2,
     starts=None,
-    n_random: int = 4,
+    n_random: int = 2,
     seed: int = 0,
     max_refinements: int = 6,
     reduce_from: int = 16,
     ipopt_options: dict | None = None,
+    ladder: bool = True,
 ) -> Design:
     """Best stable Q of McMillan degree ≤ ``order`` for eq. 11–12 on the grid, by IPOPT.
 
@@ -273,46 +497,60 @@ def synthesize_fixed_order(
     ----------
     problem : DesignProblem
     order : int
-        n ≥ 1; Q has relative degree 0 (1 with ``problem.rolloff``).
+        1 ≤ n ≤ :data:`MAX_ORDER`; Q has relative degree 0 (1 with ``problem.rolloff``).
     starts : sequence of LTI, optional
-        Start Q's. Default: the paper's Q, the convex Q of order n, and the convex Q of order
-        ``reduce_from`` reduced to n. Given starts replace these defaults.
+        Start Q's (reduced by balanced truncation when of higher order, padded with inactive
+        poles when of lower). Default: the paper's Q and the convex Q of order ``reduce_from``
+        reduced to n. Given starts replace these defaults.
     n_random : int
         Random pole sets added to the starts (log-uniform over the grid), drawn with ``seed``.
     max_refinements : int
         Re-solves allowed per start by grid refinement.
     ipopt_options : dict, optional
         Merged into :data:`IPOPT_DEFAULTS`.
+    ladder : bool
+        Use the result of order n − 1 (same options; memoized on ``problem``) as a start, which
+        makes the result monotone in n (module docstring).
 
     Returns
     -------
     Design
-        OPTIMAL (IPOPT converged and verified: a local optimum), FEASIBLE (the best candidate is a
-        start, or a refinement limit was hit and Q scaled to the bound), TRIVIAL, INFEASIBLE
-        (order n cannot improve on Q = 0), or SOLVER_ERROR when no start produced a Q.
+        OPTIMAL (IPOPT reported success on the last solve, and the point is verified),
+        FEASIBLE (the best candidate is a start as given, the last solve kept its start, or a
+        refinement limit was hit and Q scaled to the bound), TRIVIAL, INFEASIBLE (order n cannot
+        improve on Q = 0), or SOLVER_ERROR when no start produced a Q. ``steps`` is a
+        :class:`~qsynth.synth.records.FixedOrderSteps`.
     """
     started = time.perf_counter()
-    if not (isinstance(order, (int, np.integer)) and order >= 1):
-        raise DesignError(f"fixed order = {order!r} must be an integer ≥ 1")
+    if not (isinstance(order, (int, np.integer)) and 1 <= order <= MAX_ORDER):
+        raise DesignError(f"fixed order = {order!r} must be an integer from 1 to {MAX_ORDER}")
     if not (isinstance(n_random, (int, np.integer)) and n_random >= 0):
         raise DesignError(f"n_random = {n_random!r} must be a non-negative integer")
+    if not (isinstance(max_refinements, (int, np.integer)) and max_refinements >= 0):
+        raise DesignError(f"max_refinements = {max_refinements!r} must be a non-negative integer")
+    if not (isinstance(reduce_from, (int, np.integer)) and reduce_from >= 1):
+        raise DesignError(f"reduce_from = {reduce_from!r} must be a positive integer")
+    key = _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options)
+    if ladder and key in problem._cache:
+        return problem._cache[key]
     method = "fixed-order"
     n = int(order)
     triv = trivial_message(problem)
     if triv is not None:
-        return make_design(problem, zero_q(), method, Status.TRIVIAL, started, {"order": n}, triv)
+        return make_design(problem, zero_q(), method, Status.TRIVIAL, started, FixedOrderSteps(n), triv)
     gp = problem.with_extra_frequencies(guard_frequencies(problem))
     w = problem.omega
 
     named = []
+    lower = []
+    if ladder and n > 1:
+        prev = synthesize_fixed_order(problem, n - 1, starts, n_random, seed, max_refinements, reduce_from,
+                                      ipopt_options, ladder)
+        lower = list(prev.steps.lower_orders) + [prev.objective_grid] if prev.accepted else list(prev.steps.lower_orders)
+        if prev.accepted and prev.Q.nstates:
+            named.append((f"order {n - 1} optimum", prev.Q))
     if starts is None:
-        from .paper import synthesize_paper
-
-        named.append(("paper", synthesize_paper(problem).Q))
-        for m, label in ((n, f"convex {n}"), (reduce_from, f"convex {reduce_from} reduced")):
-            d = synthesize_convex(problem, order=m)
-            if d.status in (Status.OPTIMAL, Status.FEASIBLE):
-                named.append((label, d.Q))
+        named += _default_starts(problem, reduce_from)
     else:
         named += [(f"start {i}", as_ss(q)) for i, q in enumerate(starts)]
     rng = np.random.default_rng(seed)
@@ -321,68 +559,127 @@ def synthesize_fixed_order(
         named.append((f"random {i}", ct.ss(np.diag(poles), np.ones((n, 1)), np.zeros((1, n)), [[0.0]])))
 
     nlp = FixedOrderNLP(gp, n, POINTS_PER_REFINEMENT * max_refinements, ipopt_options)
-    candidates, log, screened = [], [], []
-    fill = float(np.sqrt(w[0] * w[-1]))
-    for label, Q0 in named:
+    records: dict[int, dict] = {}
+    candidates = []  # (objective_grid, index, Q, RefinementResult or None, info or None)
+    screened = []
+    for idx, (label, Q0) in enumerate(named):
+        rec = {"label": label}
+        records[idx] = rec
         Qr = _reduce(Q0, n)
         if Qr is None:
-            log.append({"start": label, "skipped": "balred failed"})
+            rec["failure"] = "balanced truncation failed"
             continue
         v = gp.rs_verified(Qr)
-        if v.value <= problem.bound and (not problem.rolloff or abs(Qr.D[0, 0]) == 0):
-            candidates.append((problem.objective_grid(Qr), Qr, None, label + " (as given)", None))
-        head = nlp.log_params(_start_poles(Qr, n, fill))
-        x0 = np.concatenate([head, np.zeros(nlp.nx - nlp.n_log)])
-        # numerator of the start: the convex program with these poles fixed (feasible on the grid)
-        prog = ConvexProgram(gp, gobf_basis(nlp.sections(x0)), n_slots=1)
-        Qc, _ = prog.solve()
-        if Qc is not None:
-            theta = prog.T @ prog.eta.value
-            c, d = (theta, []) if nlp.rolloff else (theta[1:], [theta[0]])
-            x0[nlp.n_log:] = np.concatenate([c / nlp.scales(x0), d])
-        x1, info = nlp.solve(x0, screen=True)  # screening pass
-        J1 = float(nlp.objective(x1)) if info["ok"] else np.inf
-        screened.append((J1, label, x1 if info["ok"] else x0))
-        log.append({"start": label, "screen_objective_grid": float(np.sqrt(J1) * problem.objective_grid(zero_q()))
-                    if np.isfinite(J1) else None, "screen_ipopt": info.get("ipopt")})
-    for J1, label, x1 in sorted(screened, key=lambda c: c[0])[:N_POLISH]:
-        state = {"x": x1}
+        if v.value <= problem.bound and (not problem.rolloff or abs(Qr.D[0, 0]) == 0) and _hf_holds(gp, Qr):
+            Jg = problem.objective_grid(Qr)
+            rec.update(verified_as_given=True, objective_as_given=Jg)
+            candidates.append((Jg, idx, Qr, None, None))
+        x0 = nlp.start_point(Qr, _start_poles(Qr, n, nlp.top))
+        J0 = nlp.objective_grid(x0)
+        x1, info = nlp.solve(x0, screen=True)
+        J1, x1f = np.inf, x1
+        if info["ok"]:
+            x1f = nlp.feasible_scaled(x1, gp)
+            J1 = nlp.objective_grid(x1f)
+        rec.update(objective_start=J0, objective_screened=J1, screen_status=info.get("ipopt", ""),
+                   rank_objective=min(J0, J1))
+        screened.append((min(J0, J1), idx, x1f if J1 < J0 else x0))
+    for _, idx, xs in sorted(screened, key=lambda c: (c[0], c[1]))[:N_POLISH]:
+        rec = records[idx]
+        rec["polished"] = True
+        state = {"x": xs, "iterations": 0}
 
         def solve(prob, state=state):
             x0 = nlp.feasible_scaled(state["x"], prob)
+            J0 = nlp.objective_grid(x0)
             x, info = nlp.solve(x0, prob.extra_omega)
+            state["iterations"] += int(info.get("iterations", 0))
+            keep = not info["ok"]
+            if info["ok"]:
+                xf = nlp.feasible_scaled(x, prob)
+                keep = nlp.objective_grid(xf) > J0 * (1 + KEEP_TOL)
+                x = xf
+            if keep:  # never hand back a point worse than the feasible-scaled start
+                x = x0
+                info = {**info, "ok": True, "kept_start": True, "success": False}
             state["x"] = x
             return nlp.q_of(x), info
 
         res = refine(gp, solve, max_refinements)
-        entry = {"start": label, "ipopt": res.info.get("ipopt"), "refinements": res.refinements,
-                 "converged": res.converged}
+        rec.update(final_status=res.info.get("ipopt", ""), iterations=state["iterations"],
+                   refinements=res.refinements)
         if res.failed or res.Q is None:
-            log.append({**entry, "failed": res.info.get("message", "")})
+            rec["failure"] = res.info.get("message", "") or "solver failure"
             continue
-        J = res.problem.objective_grid(res.Q)
-        entry["objective_grid"] = J
-        log.append(entry)
-        candidates.append((J, res.Q, res, label, res.info))
-    steps = {"order": n, "starts": tuple(log), "solves": nlp.solves}
+        J = problem.objective_grid(res.Q)
+        rec["objective_final"] = J
+        candidates.append((J, idx, res.Q, res, res.info))
+
+    start_records = tuple(StartRecord(**records[i]) for i in range(len(named)))
+    base = dict(order=n, starts=start_records, solves=nlp.solves, lower_orders=tuple(lower),
+                pole_ceiling=nlp.band_top, min_damping=MIN_DAMPING)
     if not candidates:
-        return make_design(problem, zero_q(), method, Status.SOLVER_ERROR, started, steps,
-                           f"no start of order {n} produced a Q (IPOPT failed from all {len(named)} starts)")
-    J, Q, res, label, info = min(candidates, key=lambda c: c[0])
-    steps["best_start"] = label
-    final_problem = res.problem if res is not None else gp
+        d = make_design(problem, zero_q(), method, Status.SOLVER_ERROR, started, FixedOrderSteps(**base),
+                        f"no start of order {n} produced a Q (IPOPT failed from all {len(named)} starts)")
+        return _memo(problem, key, d, ladder)
+    J, idx, Q, res, info = min(candidates, key=lambda c: (c[0], c[1]))
+    label = named[idx][0]
     if res is not None:
-        steps.update(res.steps())
-        steps["ipopt"] = info.get("ipopt")
-        ok = res.converged and info.get("success", False)
-        status = Status.OPTIMAL if ok else Status.FEASIBLE
-        msg = "" if res.converged else (f"refinement limit of {max_refinements} reached; Q scaled by "
-                                        f"{res.scale:.4g} to meet the bound")
-        if res.converged and not info.get("success", False):
-            msg = f"IPOPT ended with {info.get('ipopt')!r}; the verified point is kept"
+        success = bool(info.get("success", False)) and not info.get("kept_start", False)
+        steps = FixedOrderSteps(**base, best_start=label, best_is_start_as_given=False,
+                                ipopt_status=str(info.get("ipopt", "")), ipopt_success=success,
+                                ipopt_iterations=int(records[idx].get("iterations", 0)), refinement=res.record())
+        final_problem = res.problem
+        if not res.converged:
+            status, msg = Status.FEASIBLE, (f"refinement limit of {max_refinements} reached; Q scaled by "
+                                            f"{res.scale:.4g} to meet the bound")
+        elif info.get("kept_start", False):
+            status, msg = Status.FEASIBLE, ("the last IPOPT solve did not improve on its feasible start "
+                                            f"({info.get('ipopt')!s}); the start is kept")
+        elif not success:
+            status, msg = Status.FEASIBLE, f"IPOPT ended with {info.get('ipopt')!s}; the verified point is kept"
+        else:
+            status, msg = Status.OPTIMAL, ""
     else:
-        status, msg = Status.FEASIBLE, f"the start '{label}' is the best verified Q of order {n}"
+        steps = FixedOrderSteps(**base, best_start=label, best_is_start_as_given=True, refinement=NO_REFINEMENT)
+        final_problem = gp
+        status, msg = Status.FEASIBLE, f"the start '{label}' as given is the best verified Q of order ≤ {n}"
     ng = no_gain_message(problem, Q, f"a fixed-order Q of order {n}")
     if ng is not None:
-        return make_design(final_problem, zero_q(), method, Status.INFEASIBLE, started, steps, ng)
-    return make_design(final_problem, Q, method, status, started, steps, msg)
+        d = make_design(final_problem, zero_q(), method, Status.INFEASIBLE, started, steps, ng)
+    else:
+        d = make_design(final_problem, Q, method, status, started, steps, msg)
+    return _memo(problem, key, d, ladder)
+
+
+def _hf_holds(problem: DesignProblem, Q) -> bool:
+    """The optional |Q| bound on the constraint grid (a start that breaks it is not a candidate)."""
+    if problem.q_hf_bound is None:
+        return True
+    wc = problem.constraint_omega
+    m = problem.hf_mask(wc)
+    return not m.any() or float(np.max(np.abs(freqresp(Q, wc[m])))) <= problem.q_hf_bound
+
+
+def _default_starts(problem: DesignProblem, reduce_from: int) -> list:
+    """The paper's Q and the convex Q of order ``reduce_from`` (memoized on the problem)."""
+    key = ("fixed-order starts", int(reduce_from))
+    if key not in problem._cache:
+        from .convex import synthesize_convex
+        from .paper import synthesize_paper
+
+        out = []
+        dp = synthesize_paper(problem)
+        if dp.accepted and dp.Q.nstates:
+            out.append(("paper", dp.Q))
+        dc = synthesize_convex(problem, order=int(reduce_from))
+        if dc.accepted and dc.Q.nstates:
+            out.append((f"convex {reduce_from} reduced", dc.Q))
+        problem._cache[key] = tuple(out)
+    return list(problem._cache[key])
+
+
+def _memo(problem: DesignProblem, key, d: Design, ladder: bool) -> Design:
+    if ladder:
+        problem._cache[key] = d
+    return d

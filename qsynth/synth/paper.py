@@ -29,6 +29,7 @@ from ..errors import DesignError
 from ..lti import freqresp, relative_degree
 from .design import Design, Status, make_design
 from .problem import DesignProblem
+from .records import PaperSteps
 
 __all__ = ["synthesize_paper", "paper_filter", "TRIVIAL_GAIN"]
 
@@ -161,6 +162,7 @@ def synthesize_paper(
         steps["gain_rule"] = "given"
     Q = _q(qmin, g, cutoff, ex)
     steps["gain"] = float(g)
+    steps = PaperSteps(**{**steps, "extra_poles": tuple(float(p) for p in ex)})
     if g < TRIVIAL_GAIN:
         return make_design(problem, ct.ss(Q), "paper", Status.TRIVIAL, started, steps,
                            f"R is so large that only Q ≈ 0 fits: the gain of Q_min had to fall to {g:.3g}")

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..lti import freqresp, minreal
 from .problem import DesignProblem, RSNorm
+from .records import RefinementRecord, RefinementStep
 
 __all__ = ["RefinementResult", "refine", "verify", "scale_q", "guard_frequencies", "trivial_message", "no_gain_message", "zero_q", "POLISH_TOL", "SCALE_SAFETY"]
 
@@ -51,7 +52,7 @@ class RefinementResult:
         The problem with every refinement frequency that was added.
     verified : RSNorm or None
         Verification of the *unscaled* last Q.
-    history : tuple of dict
+    history : tuple of RefinementStep
         Per solve: iteration, constraint points, ‖RQ‖∞ on the grid and verified, peak ω.
     refinements : int
         Number of re-solves after added frequencies.
@@ -75,18 +76,18 @@ class RefinementResult:
     info: dict
     failed: bool = False
 
-    def steps(self) -> dict:
-        """The record that goes into ``Design.steps``."""
-        first = self.history[0] if self.history else {}
-        return {
-            "refinements": self.refinements,
-            "refinement_converged": self.converged,
-            "refinement_frequencies": tuple(self.problem.extra_omega),
-            "refinement_history": self.history,
-            "first_rs_grid": first.get("rs_grid"),
-            "first_rs_verified": first.get("rs_verified"),
-            "scale": self.scale,
-        }
+    def record(self) -> RefinementRecord:
+        """The frozen record that goes into a Design's steps."""
+        first = self.history[0] if self.history else None
+        return RefinementRecord(
+            refinements=int(self.refinements),
+            converged=bool(self.converged),
+            frequencies=tuple(float(x) for x in self.problem.extra_omega),
+            history=tuple(self.history),
+            first_rs_grid=None if first is None else float(first.rs_grid),
+            first_rs_verified=None if first is None else float(first.rs_verified),
+            scale=float(self.scale),
+        )
 
 
 def scale_q(Q: ct.StateSpace, g: float) -> ct.StateSpace:
@@ -183,13 +184,8 @@ def refine(
         if not info.get("ok", True) or Q is None:
             return RefinementResult(Q, prob, rs, tuple(history), max(it - 1, 0) if it else 0, False, 1.0, info, True)
         rs = verify(prob, Q)
-        history.append({
-            "iteration": it,
-            "constraint_points": int(prob.constraint_omega.size),
-            "rs_grid": rs.grid_value,
-            "rs_verified": rs.value,
-            "peak_frequency": rs.peak_frequency,
-        })
+        history.append(RefinementStep(it, int(prob.constraint_omega.size), float(rs.grid_value), float(rs.value),
+                                      float(rs.peak_frequency), bool(info.get("kept_start", False))))
         if rs.value <= bound:
             return RefinementResult(Q, prob, rs, tuple(history), it, True, 1.0, info)
         if rs.value <= bound * (1 + polish_tol):

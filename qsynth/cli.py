@@ -1,29 +1,52 @@
 """Command line: ``qsynth reproduce | design | identify``.
 
-Every failure a user can cause ends with one line ``qsynth: error: …`` and exit status 2.
+Every failure a user can cause ends with one line ``qsynth: error: …``. Exit status: 0 when
+the job succeeded (for ``design``: the design is usable), 1 when a design was computed but is
+not usable (a status other than optimal/feasible, or the loop with the true plant is
+unstable) or a solver failed, 2 for bad input, 130 when interrupted (Ctrl-C).
+
+This module imports only the standard library and :mod:`qsynth.errors` /
+:mod:`qsynth.limits`: ``--help`` and argument checks must not pay for python-control, SciPy,
+cvxpy, CasADi or matplotlib, which the subcommands import when they run.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import math
+import os
+import re
+import signal
 import sys
+import warnings
 from pathlib import Path
 
-import numpy as np
+from .errors import QsynthError, SolverFailure
+from .limits import ORDER_RANGES, TS_RANGE
 
-from .errors import QsynthError
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_NOT_USABLE", "EXIT_USAGE", "EXIT_INTERRUPTED"]
 
-__all__ = ["main"]
-
+EXIT_OK = 0
+EXIT_NOT_USABLE = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+EXIT_EPILOG = (
+    "exit status: 0 success (design: a usable design), 1 design not usable (status not "
+    "optimal/feasible, or unstable with the true plant) or solver failure, 2 bad input, "
+    "130 interrupted (Ctrl-C)."
+)
 
 
 class CLIError(QsynthError, ValueError):
     """Bad command-line input."""
 
 
-def _number(name, allow_zero: bool):
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def _number(name, allow_zero: bool, hint: str = ""):
     need = "non-negative" if allow_zero else "positive"
 
     def parse(text):
@@ -31,34 +54,102 @@ def _number(name, allow_zero: bool):
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (np.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
-            raise argparse.ArgumentTypeError(f"{name} must be {need}, got {text!r}")
+        if not (math.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
+            raise argparse.ArgumentTypeError(f"{name} must be {need}{hint}, got {text!r}")
         return v
 
     return parse
 
 
-def _positive(name):
-    return _number(name, allow_zero=False)
+def _positive(name, hint=""):
+    return _number(name, allow_zero=False, hint=hint)
 
 
-def _nonnegative(name):
-    return _number(name, allow_zero=True)
+def _nonnegative(name, hint=""):
+    return _number(name, allow_zero=True, hint=hint)
 
 
-def _order(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"order must be an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"order must be at least 1, got {v}")
+def _sampling_period(text):
+    v = _positive("Ts")(text)
+    lo, hi = TS_RANGE
+    if not lo <= v <= hi:
+        raise argparse.ArgumentTypeError(
+            f"Ts = {_fmt(v)} s is outside the range of controller sampling periods qsynth accepts, "
+            f"{_fmt(lo)}–{_fmt(hi)} s (the paper samples at 400e-6 s)")
     return v
 
 
+def _fraction(name):
+    def parse(text):
+        v = _nonnegative(name)(text)
+        if not v < 1:
+            raise argparse.ArgumentTypeError(f"{name} must lie in [0, 1), got {text!r}")
+        return v
+
+    return parse
+
+
+def _count(name, low=1):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"{name} must be at least {low}, got {v}")
+        return v
+
+    return parse
+
+
+def _order(text):
+    """Q order: an integer in the union of the methods' ranges; the method's own range is
+    checked once the method is known (:func:`_check_args`)."""
+    lo = min(r[0] for r in ORDER_RANGES.values())
+    hi = max(r[1] for r in ORDER_RANGES.values())
+    v = _count("order", low=lo)(text)
+    if v > hi:
+        raise argparse.ArgumentTypeError(f"order must be at most {hi}, got {v}")
+    return v
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Shows the default of every option that does not state it in its help text."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default is argparse.SUPPRESS or "default" in text or action.option_strings == []:
+            return text
+        if isinstance(action, (argparse._StoreTrueAction, argparse._HelpAction)):
+            return text
+        d = action.default
+        shown = "none" if d is None else (_fmt(d) if isinstance(d, float) else str(d))
+        return f"{text} (default: {shown})" if text else f"(default: {shown})"
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Formatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, exit 2, as for every other bad input
         self.exit(EXIT_USAGE, f"qsynth: error: {message}\n")
+
+
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
+def _join_negative_values(argv):
+    """``--delay -1e-3`` → ``--delay=-1e-3``: argparse reads a value that starts with '-' and is
+    not a plain integer or decimal as an option ("expected one argument"); joined, it reaches
+    the option's type check, which says what is wrong with it."""
+    out = []
+    for tok in argv:
+        if out and _NEGATIVE_NUMBER.match(tok) and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -66,90 +157,284 @@ def build_parser() -> argparse.ArgumentParser:
         prog="qsynth",
         description="Design the free parameter Q of a PID-extended 2-DOF compensator with robust "
         "stability ‖R Q‖∞ < 1 (Shin et al.), verify it exactly, and prove it on a simulated robot.",
+        epilog=EXIT_EPILOG,
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     r = sub.add_parser("reproduce", help="the main job: the paper's cases, all synthesizers, the robot experiments",
                        description="Reproduce the paper end to end and write a report folder "
-                       "(figures, report.md, results.json).")
-    r.add_argument("--out", type=Path, default=Path("qsynth-report"), help="output folder (default ./qsynth-report/)")
+                       "(figures, report.md, results.json).", epilog=EXIT_EPILOG)
+    r.add_argument("--out", type=Path, default=Path("qsynth-report"),
+                   help="output folder, created if missing; its parent must exist (default: ./qsynth-report/)")
     r.add_argument("--quick", action="store_true", help="fewer orders and shorter runs (for smoke tests)")
 
+    (clo, chi), (flo, fhi) = ORDER_RANGES["convex"], ORDER_RANGES["fixed-order"]
     d = sub.add_parser("design", help="design Q for your own axis",
                        description="Design Q for a joint P = Kt/((J s + B) s) (or any transfer function) and "
-                       "PID gains; R from a perturbation of the plant, a frequency-data CSV or a fitted model.")
+                       "PID gains; R from a perturbation of the plant, a frequency-data CSV or a fitted model.\n"
+                       "Prints Q as zeros/poles/gain and, discretized by Tustin at --ts, as second-order "
+                       "sections and as a direct form.",
+                       epilog=EXIT_EPILOG)
     g = d.add_argument_group("plant (units: Kt per unit command, J kg m², B N m s/rad)")
     g.add_argument("--kt", type=_positive("Kt"), default=1.0, help="torque constant (default 1: per-unit)")
     g.add_argument("--J", dest="J", type=_positive("J"), default=0.0375, help="inertia (default 0.0375, the paper's)")
-    g.add_argument("--B", dest="B", type=_nonnegative("B"), default=0.158, help="viscous damping (default 0.158)")
+    g.add_argument("--B", dest="B", type=_nonnegative("B"), default=0.158,
+                   help="viscous damping, > 0 (a frictionless joint: a small B such as 1e-3) (default 0.158)")
     g.add_argument("--plant-tf", metavar="NUM;DEN", help="instead of Kt, J, B: plant numerator and denominator "
-                   "coefficients, e.g. '1;0.0375,0.158,0'")
+                   "coefficients, e.g. '1;0.0375,0.158,0' (default: none, use Kt, J, B)")
     g = d.add_argument_group("PID gains (the paper's case 1 by default)")
-    g.add_argument("--kp", type=_positive("Kp"), default=0.632)
-    g.add_argument("--ki", type=_nonnegative("Ki"), default=0.0)
-    g.add_argument("--kv", type=_nonnegative("Kv"), default=0.144)
+    g.add_argument("--kp", type=_positive("Kp"), default=0.632, help="proportional gain")
+    g.add_argument("--ki", type=_nonnegative("Ki"), default=0.0, help="integral gain")
+    g.add_argument("--kv", type=_nonnegative("Kv"), default=0.144, help="derivative (velocity) gain")
     g.add_argument("--tau-d", type=_nonnegative("tau_d"), default=1e-3, help="derivative filter [s] (default 1e-3)")
     g.add_argument("--tau", type=_positive("tau"), default=2e-3, help="factor time constant [s] (default 2e-3)")
     g = d.add_argument_group("plant deviation R")
-    g.add_argument("--inertia", type=_positive("inertia factor"), default=None, help="true J / nominal J (default 1.6)")
-    g.add_argument("--damping", type=_positive("damping factor"), default=None, help="true B / nominal B (default 1.2)")
-    g.add_argument("--delay", type=_nonnegative("delay"), default=0.6e-3, help="true plant delay [s] (default 0.6e-3)")
-    g.add_argument("--pade", type=_order, default=3, help="Padé order of the delay for exact verification (default 3)")
-    g.add_argument("--r-data", type=Path, help="CSV of R frequency data (omega_rad_s,re,im[,coherence]), e.g. from identify")
-    g.add_argument("--r-model", type=Path, help="JSON model of R written by 'qsynth identify'")
+    g.add_argument("--inertia", type=_positive("inertia factor"), default=None,
+                   help="true J / nominal J (default 1.6; 1 with --plant-tf)")
+    g.add_argument("--damping", type=_positive("damping factor"), default=None,
+                   help="true B / nominal B (default 1.2; 1 with --plant-tf)")
+    g.add_argument("--delay", type=_nonnegative("delay", " (the true plant's dead time in seconds)"), default=0.6e-3,
+                   help="true plant delay [s] (default 0.6e-3)")
+    g.add_argument("--pade", type=_count("Padé order"), default=3,
+                   help="Padé order of the delay for exact verification (default 3)")
+    g.add_argument("--r-data", type=Path, help="CSV of R frequency data (omega_rad_s,re,im[,coherence]), e.g. from "
+                   "identify (default: none, R from --inertia/--damping/--delay)")
+    g.add_argument("--r-model", type=Path, help="JSON model of R written by 'qsynth identify' (default: none)")
     g = d.add_argument_group("design")
-    g.add_argument("--method", choices=["paper", "convex", "fixed-order"], default="paper")
-    g.add_argument("--order", type=_order, help="order of Q (convex, fixed-order)")
+    g.add_argument("--method", choices=["paper", "convex", "fixed-order"], default="paper", help="synthesizer")
+    g.add_argument("--order", type=_order,
+                   help=f"order of Q: convex {clo}–{chi} (default 8), fixed-order {flo}–{fhi} (default 2); "
+                   "the paper's method picks its own")
     g.add_argument("--cutoff", type=_positive("cutoff"), help="paper: filter corner [rad/s] (default: highest feasible)")
-    g.add_argument("--gain", type=_positive("gain"), help="paper: fix the gain factor of step 2c")
-    g.add_argument("--margin", type=_nonnegative("margin"), default=0.05, help="‖RQ‖∞ ≤ 1 − margin (default 0.05)")
-    g.add_argument("--ts", type=_positive("Ts"), default=400e-6, help="sampling period for the coefficients [s] (default 400e-6)")
+    g.add_argument("--gain", type=_positive("gain"), help="paper: fix the gain factor of step 2c (default: computed)")
+    g.add_argument("--margin", type=_fraction("margin"), default=0.05, help="‖RQ‖∞ ≤ 1 − margin (default 0.05)")
+    g.add_argument("--ts", type=_sampling_period, default=400e-6,
+                   help=f"sampling period for the coefficients [s], {_fmt(TS_RANGE[0])}–{_fmt(TS_RANGE[1])} "
+                   "and with π/Ts above the loop bandwidth (default 400e-6)")
     d.add_argument("--json", action="store_true", help="print the result as JSON")
-    d.add_argument("--bode", type=Path, metavar="PNG", help="write a gain plot of R, Q and RQ")
+    d.add_argument("--bode", type=Path, metavar="PNG",
+                   help="write a gain plot of R, Q and RQ; the folder must exist (default: none)")
 
     i = sub.add_parser("identify", help="estimate R from a CSV of recorded (xi, beta) pairs",
                        description="Estimate the plant deviation R = beta/xi (recorded with Q = 0) as frequency "
-                       "data with coherence (H1, Welch) and as a stable rational model.")
+                       "data with coherence (H1, Welch) and as a stable rational model.", epilog=EXIT_EPILOG)
     i.add_argument("record", type=Path, help="CSV with columns xi and beta, one sample a row")
-    i.add_argument("--ts", type=_positive("Ts"), default=400e-6, help="sampling period [s] (default 400e-6)")
+    i.add_argument("--ts", type=_sampling_period, default=400e-6, help="sampling period [s] (default 400e-6)")
     i.add_argument("--excitation", choices=["broadband", "step"], default="broadband",
                    help="broadband: H1 with Welch averaging; step: ETFE of the increments")
-    i.add_argument("--nperseg", type=_order, help="Welch segment length (default: n/4 rounded to a power of 2)")
-    i.add_argument("--fit-order", type=_order, default=4, help="order of the rational fit (default 4)")
-    i.add_argument("--min-coherence", type=float, default=0.9, help="fit only where coherence exceeds this (default 0.9)")
-    i.add_argument("--out", type=Path, default=Path("."), help="folder for R.csv and R_model.json (default .)")
+    i.add_argument("--nperseg", type=_count("nperseg", low=8),
+                   help="Welch segment length (default: n/4 rounded to a power of 2)")
+    i.add_argument("--fit-order", type=_count("fit order"), default=4, help="order of the rational fit (default 4)")
+    i.add_argument("--min-coherence", type=_fraction("min-coherence"), default=0.9,
+                   help="fit only where coherence exceeds this (default 0.9)")
+    i.add_argument("--out", type=Path, default=Path("."),
+                   help="folder for R.csv and R_model.json, created if missing; its parent must exist (default .)")
     return p
 
 
+def _input_file(option: str, path: Path | None) -> None:
+    if path is None:
+        return
+    if path.is_dir():
+        raise CLIError(f"{option} {str(path)!r} is a directory, not a file")
+    if not path.exists():
+        raise CLIError(f"{option} {str(path)!r} does not exist")
+
+
+def _output_file(option: str, path: Path | None) -> None:
+    if path is None:
+        return
+    if path.is_dir():
+        raise CLIError(f"{option} {str(path)!r} is a directory; name a file in it, e.g. {str(path / 'bode.png')!r}")
+    parent = path.parent
+    if not parent.is_dir():
+        what = "is a file" if parent.exists() else "does not exist"
+        raise CLIError(f"{option} {str(path)!r}: its folder {str(parent)!r} {what}; create the folder first")
+
+
+def _output_dir(option: str, path: Path) -> None:
+    if path.exists() and not path.is_dir():
+        raise CLIError(f"{option} {str(path)!r} is a file, not a folder; name a new or existing folder")
+    if not path.exists() and not path.parent.is_dir():
+        raise CLIError(f"{option} {str(path)!r}: its parent folder {str(path.parent)!r} does not exist")
+
+
+def _check_args(args) -> None:
+    """Checks that need no numerics, before any heavy import."""
+    if args.command == "reproduce":
+        _output_dir("--out", args.out)
+    elif args.command == "identify":
+        _input_file("record", args.record)
+        _output_dir("--out", args.out)
+    elif args.command == "design":
+        _input_file("--r-data", args.r_data)
+        _input_file("--r-model", args.r_model)
+        _output_file("--bode", args.bode)
+        if args.r_data and args.r_model:
+            raise CLIError("give R as --r-data or --r-model, not both")
+        if args.B == 0 and not args.plant_tf:
+            raise CLIError(
+                "--B 0 (a frictionless joint) is not supported: the PID factorization (paper eq. 15) needs B > 0 "
+                "for N = Kt/(J s + B) to be stable, and the general factorization of the double integrator "
+                "Kt/(J s²) fails its Bezout check numerically; give a small damping instead, e.g. --B 1e-3")
+        if args.method == "paper":
+            if args.order is not None:
+                raise CLIError("--order applies to the convex and fixed-order methods; the paper's algorithm "
+                               "picks its own")
+        else:
+            if args.cutoff is not None or args.gain is not None:
+                raise CLIError(f"--cutoff/--gain apply to the paper's method, not '{args.method}'")
+            if args.order is not None:
+                lo, hi = ORDER_RANGES[args.method]
+                if not lo <= args.order <= hi:
+                    raise CLIError(f"--order {args.order} is outside the {args.method} range {lo}–{hi}")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+class _Interrupts:
+    """Ctrl-C that ends the run even inside CasADi/IPOPT.
+
+    CasADi's IPOPT interface polls for signals between iterations and, on KeyboardInterrupt,
+    stops IPOPT, prints a warning and *returns* (the exception does not reach Python), so the
+    synthesizer would go on with its next start. Here the first SIGINT therefore (1) raises
+    KeyboardInterrupt as usual, (2) silences file descriptor 2 so that native libraries do not
+    print their own interruption notices, and (3) arms a 50 ms interval timer whose handler raises
+    KeyboardInterrupt again, so the exception lands as soon as Python code runs again.
+    cvxpy's solver (Clarabel) does not poll: the interrupt lands when the current solve returns.
+    """
+
+    def __init__(self):
+        self.hit = False
+        self._saved_fd = None
+        self._old = {}
+        self._timer = hasattr(signal, "setitimer") and hasattr(signal, "SIGALRM")
+
+    def __enter__(self):
+        try:
+            self._old[signal.SIGINT] = signal.signal(signal.SIGINT, self._on_sigint)
+            if self._timer:
+                self._old[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._on_alarm)
+        except ValueError:  # not the main thread: leave Python's default handling
+            self._old.clear()
+        return self
+
+    def _on_sigint(self, signum, frame):
+        if not self.hit:
+            self.hit = True
+            try:
+                sys.stderr.flush()
+                self._saved_fd = os.dup(2)
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, 2)
+                os.close(devnull)
+            except OSError:  # pragma: no cover - no usable fd 2
+                self._saved_fd = None
+            if self._timer:
+                signal.setitimer(signal.ITIMER_REAL, 0.05, 0.05)
+        raise KeyboardInterrupt
+
+    def _on_alarm(self, signum, frame):
+        if self.hit:
+            raise KeyboardInterrupt
+
+    def restore(self):
+        """Stop the timer, give fd 2 back, reinstate the previous handlers (idempotent)."""
+        while True:  # the timer may fire once more while this runs
+            try:
+                if self._timer:
+                    signal.setitimer(signal.ITIMER_REAL, 0, 0)
+                for sig, handler in self._old.items():
+                    signal.signal(sig, handler)
+                self._old.clear()
+                if self._saved_fd is not None:
+                    sys.stderr.flush()
+                    os.dup2(self._saved_fd, 2)
+                    os.close(self._saved_fd)
+                    self._saved_fd = None
+                return
+            except KeyboardInterrupt:
+                continue
+
+    def __exit__(self, *exc):
+        self.restore()
+        return False
+
+
+def _warning_sentence(caught) -> str | None:
+    """One sentence for the warnings that numerical libraries raised during a command."""
+    if not caught:
+        return None
+    first = caught[0]
+    text = str(first.message).strip().splitlines()[0] if str(first.message).strip() else ""
+    more = f" and {len(caught) - 1} more" if len(caught) > 1 else ""
+    return (f"qsynth: note: a numerical library warned during this run ({first.category.__name__}: {text}{more}); "
+            "the printed verification (‖RQ‖∞ and the closed-loop poles) is computed independently of it")
+
+
+def _run(args) -> int:
+    _check_args(args)
+    if args.command == "reproduce":
+        from .reproduce import run
+
+        run(args.out, quick=args.quick)
+        return EXIT_OK
+    if args.command == "design":
+        from .commands import design_command
+
+        out = design_command(args)
+        return EXIT_OK if out.get("usable", True) else EXIT_NOT_USABLE
+    from .commands import identify_command
+
+    identify_command(args)
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2, already printed)
         if exc.code == 0:
             raise
         return EXIT_USAGE
+    interrupts = _Interrupts()
+    code, message, caught = EXIT_OK, None, []
     try:
-        if args.command == "reproduce":
-            from .reproduce import run
-
-            run(args.out, quick=args.quick)
-        elif args.command == "design":
-            from .commands import design_command
-
-            design_command(args)
-        elif args.command == "identify":
-            from .commands import identify_command
-
-            identify_command(args)
-    except (QsynthError, ValueError, OSError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"qsynth: error: {msg}", file=sys.stderr)
-        return EXIT_USAGE
+        with interrupts, warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")
+            code = _run(args)
     except KeyboardInterrupt:
-        print("qsynth: interrupted", file=sys.stderr)
-        return 130
-    return 0
+        code, message = EXIT_INTERRUPTED, "qsynth: interrupted"
+    except SolverFailure as exc:
+        code, message = EXIT_NOT_USABLE, f"qsynth: error: {_one_line(exc)}"
+    except (QsynthError, ValueError, OSError) as exc:
+        if interrupts.hit:  # a library turned the interrupt into its own error
+            code, message = EXIT_INTERRUPTED, "qsynth: interrupted"
+        else:
+            code, message = EXIT_USAGE, f"qsynth: error: {_one_line(exc)}"
+    except Exception as exc:
+        if interrupts.hit:
+            code, message = EXIT_INTERRUPTED, "qsynth: interrupted"
+        elif os.environ.get("QSYNTH_TRACEBACK"):
+            raise
+        else:
+            code = EXIT_NOT_USABLE
+            message = (f"qsynth: error: internal error ({type(exc).__name__}: {_one_line(exc)}); "
+                       "set QSYNTH_TRACEBACK=1 for the traceback")
+    finally:
+        interrupts.restore()
+    if message is not None:
+        print(message, file=sys.stderr)
+    else:
+        note = _warning_sentence(caught)
+        if note:
+            print(note, file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

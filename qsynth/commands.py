@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import control as ct
@@ -18,7 +19,8 @@ from .loop import closed_loop
 from .plant import JointPlant, PIDGains
 from .synth import DesignProblem, synthesize
 
-__all__ = ["design_command", "identify_command", "discrete_coefficients"]
+__all__ = ["design_command", "identify_command", "discrete_coefficients", "discrete_zpk", "second_order_sections",
+           "sos_response", "loop_bandwidth"]
 
 
 def _parse_tf(text: str) -> ct.TransferFunction:
@@ -33,16 +35,149 @@ def _parse_tf(text: str) -> ct.TransferFunction:
     return ct.tf(num, den)
 
 
+def _check_discrete(Qd) -> ct.StateSpace:
+    if not (isinstance(Qd, ct.StateSpace) and Qd.dt is not None and Qd.dt is not True and Qd.dt > 0):
+        raise DataError("a discrete-time Q is needed: a control.StateSpace with a sampling period dt > 0")
+    if Qd.ninputs != 1 or Qd.noutputs != 1:
+        raise DataError(f"Q must be single-input single-output, not {Qd.noutputs}×{Qd.ninputs}")
+    return Qd
+
+
+def discrete_zpk(Qd) -> tuple[np.ndarray, np.ndarray, float]:
+    """Zeros, poles and gain k of a discrete SISO Q(z) = k Π(z − zᵢ) / Π(z − pᵢ).
+
+    The poles are the eigenvalues of A (a minimal realization is assumed), the zeros the
+    transmission zeros, and k the first non-zero Markov parameter: D when Q has as many zeros
+    as poles, else C A^(r−1) B for relative degree r.
+    """
+    Qd = _check_discrete(Qd)
+    A, B, C, D = (np.asarray(M, float) for M in (Qd.A, Qd.B, Qd.C, Qd.D))
+    n = A.shape[0]
+    p = np.linalg.eigvals(A) if n else np.array([], complex)
+    z = np.asarray(Qd.zeros(), complex) if n else np.array([], complex)
+    r = n - z.size
+    if r == 0:
+        k = float(D[0, 0])
+    else:
+        k = float((C @ np.linalg.matrix_power(A, r - 1) @ B)[0, 0])
+    if k == 0.0:
+        return np.array([], complex), np.array([], complex), 0.0
+    return z, p, k
+
+
+def _peak_gain(b, a, n_grid: int = 4096) -> float:
+    """max over the unit circle of |b(z)/a(z)| for one section (grid plus the pole angles)."""
+    w = np.linspace(0.0, np.pi, n_grid)
+    poles = np.roots(a) if np.any(a[1:]) else np.array([])
+    w = np.concatenate([w, np.abs(np.angle(poles))]) if poles.size else w
+    zi = np.exp(-1j * w)
+    h = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
+    return float(np.max(np.abs(h)))
+
+
+def second_order_sections(Qd) -> dict:
+    """Q(z) as a cascade of second-order sections, the DSP convention.
+
+    ``Qd`` is a discrete SISO ``control.StateSpace`` (dt > 0). Returns ``{"gain": g,
+    "sos": [[b0, b1, b2, 1, a1, a2], …]}`` with Q(z) = g Π_i (b0 + b1 z⁻¹ + b2 z⁻²)/(1 + a1 z⁻¹ +
+    a2 z⁻²). Sections come from :func:`scipy.signal.zpk2sos` (poles paired with their nearest
+    zeros) and each section's numerator is normalized so that its peak gain on the unit circle
+    is 1 (the overflow-safe scaling of a fixed-point cascade); the overall gain is ``g``.
+    """
+    from scipy.signal import zpk2sos
+
+    Qd = _check_discrete(Qd)
+    z, p, k = discrete_zpk(Qd)
+    if k == 0.0:
+        return {"gain": 0.0, "sos": [[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]], "Ts": float(Qd.dt)}
+    sos = zpk2sos(z, p, k, pairing="nearest") if (z.size or p.size) else np.array([[k, 0, 0, 1, 0, 0]], float)
+    gain = 1.0
+    rows = []
+    for row in np.atleast_2d(sos):
+        b, a = row[:3].astype(float), row[3:].astype(float)
+        peak = _peak_gain(b, a)
+        if not (math.isfinite(peak) and peak > 0):
+            raise DataError(f"a second-order section of Q has peak gain {float(peak):g}; cannot normalize it")
+        gain *= peak
+        rows.append([*(b / peak).tolist(), *a.tolist()])
+    return {"gain": float(gain), "sos": rows, "Ts": float(Qd.dt)}
+
+
+def sos_response(sos: dict, omega) -> np.ndarray:
+    """Frequency response of a cascade from :func:`second_order_sections` at ω [rad/s]."""
+    zi = np.exp(-1j * np.asarray(omega, float) * sos["Ts"])
+    h = np.full(zi.shape, sos["gain"], complex)
+    for b0, b1, b2, a0, a1, a2 in sos["sos"]:
+        h *= (b0 + b1 * zi + b2 * zi**2) / (a0 + a1 * zi + a2 * zi**2)
+    return h
+
+
+def _ss_response(Qd, omega) -> np.ndarray:
+    """Q(e^{jωTs}) of a discrete state-space Q, from its matrices."""
+    A, B, C, D = (np.asarray(M, float) for M in (Qd.A, Qd.B, Qd.C, Qd.D))
+    z = np.exp(1j * np.asarray(omega, float) * Qd.dt)
+    if A.shape[0] == 0:
+        return np.full(z.shape, D[0, 0], complex)
+    eye = np.eye(A.shape[0])
+    return np.array([(C @ np.linalg.solve(zk * eye - A, B))[0, 0] + D[0, 0] for zk in z])
+
+
 def discrete_coefficients(Q, Ts: float) -> dict:
-    """Q(z) by Tustin at ``Ts``: coefficients of b(z⁻¹)/a(z⁻¹) with a₀ = 1."""
-    Qd = ct.sample_system(ct.tf(Q), Ts, method="tustin")
-    num = np.asarray(Qd.num[0][0], float)
-    den = np.asarray(Qd.den[0][0], float)
-    num = np.concatenate([np.zeros(den.size - num.size), num])
-    return {"Ts": Ts, "method": "tustin", "b": (num / den[0]).tolist(), "a": (den / den[0]).tolist()}
+    """Q(z) by Tustin at ``Ts``: second-order sections (:func:`second_order_sections`) and the
+    direct form b(z⁻¹)/a(z⁻¹) with a₀ = 1, which loses accuracy beyond a few orders;
+    ``direct_form_rel_error`` says how much (max relative error of its response on 200
+    frequencies up to Nyquist, against the state-space Q(z))."""
+    Qd = ct.sample_system(ct.ss(Q), Ts, method="tustin")
+    z, p, k = discrete_zpk(Qd)
+    a = np.real(np.poly(p)) if p.size else np.array([1.0])
+    b = k * np.real(np.poly(z)) if z.size else np.array([k])
+    b = np.concatenate([np.zeros(a.size - b.size), b])
+    w = np.logspace(-2, math.log10(math.pi / Ts), 200)
+    ref = _ss_response(Qd, w)
+    zi = np.exp(-1j * w * Ts)
+    direct = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
+    scale = np.maximum(np.abs(ref), 1e-300)
+    err = float(np.max(np.abs(direct - ref) / scale)) if k != 0.0 else 0.0
+    return {"Ts": Ts, "method": "tustin", "b": b.tolist(), "a": a.tolist(),
+            "direct_form_rel_error": err, "sos": second_order_sections(Qd)}
+
+
+def loop_bandwidth(factors, Q=0.0) -> float:
+    """Bandwidth [rad/s] of the nominal loop with ``Q`` (default Q = 0, the PID loop): the
+    highest frequency where the complementary sensitivity |T(jω)| is at least 1/√2."""
+    w = log_grid(1e-2, 1e7, 2000)
+    T = np.abs(freqresp(factors.complementary(Q), w))
+    above = np.flatnonzero(T >= 1 / math.sqrt(2))
+    return float(w[above[-1]]) if above.size else float(w[0])
+
+
+def _ts_check(Ts: float, factors) -> None:
+    """Reject a Ts whose Nyquist frequency π/Ts lies below the bandwidth of the PID loop (Q = 0)."""
+    bw = loop_bandwidth(factors)
+    nyquist = math.pi / Ts
+    if nyquist < bw:
+        raise DataError(f"--ts {Ts:g} s puts the Nyquist frequency π/Ts = {nyquist:.4g} rad/s below the bandwidth "
+                        f"{bw:.4g} rad/s of the PID loop (Q = 0), so a controller sampled this slowly cannot even "
+                        f"realize the PID loop; use Ts ≤ {math.pi / (10 * bw):.3g} s")
+
+
+def _ts_note(Ts: float, bandwidth: float) -> str | None:
+    """A sentence when the loop with the designed Q reaches within 10× of the Nyquist frequency."""
+    nyquist = math.pi / Ts
+    if nyquist >= 10 * bandwidth:
+        return None
+    where = "above" if bandwidth > nyquist else "within 10× of"
+    return (f"the loop with this Q has bandwidth {bandwidth:.4g} rad/s, {where} the Nyquist frequency "
+            f"π/Ts = {nyquist:.4g} rad/s: the controller sampled at Ts = {Ts:g} s will not reproduce the "
+            f"continuous design there (Ts ≤ {math.pi / (10 * bandwidth):.3g} s would)")
+
+
+def _fmt_row(xs, digits: int = 8) -> str:
+    return "[" + ", ".join(f"{float(x):.{digits}g}" for x in xs) + "]"
 
 
 def design_command(args) -> dict:
+    """Run ``qsynth design``; prints the result and returns it (``usable`` decides the exit status)."""
     gains = PIDGains(Kp=args.kp, Ki=args.ki, Kv=args.kv, tau_d=args.tau_d)
     if args.plant_tf:
         P = _parse_tf(args.plant_tf)
@@ -52,6 +187,8 @@ def design_command(args) -> dict:
         plant = JointPlant(args.kt, args.J, args.B)
         f = factorize(plant, gains, tau=args.tau)
         nominal = plant.tf
+    notes = []
+    _ts_check(args.ts, f)
     if args.r_data and args.r_model:
         raise DataError("give R as --r-data or --r-model, not both")
     true_plant = None
@@ -82,21 +219,33 @@ def design_command(args) -> dict:
         opts = {k: v for k, v in (("cutoff", args.cutoff), ("gain", args.gain)) if v is not None}
     else:
         if args.cutoff is not None or args.gain is not None:
-            raise DataError(f"--cutoff/--gain apply to the paper's method, not {args.method!r}")
+            raise DataError(f"--cutoff/--gain apply to the paper's method, not '{args.method}'")
         if args.order is not None:
             opts["order"] = args.order
     d = synthesize(problem, args.method, **opts)
     loop_stable = None
     if true_plant is not None and d.accepted:
         loop_stable = closed_loop(f, d.Q, true_plant).stable
+    usable = bool(d.accepted and loop_stable is not False)
+    bandwidth = loop_bandwidth(f, d.Q)
+    note = _ts_note(args.ts, bandwidth)
+    if note:
+        notes.append(note)
+    if d.order:
+        fastest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(d.Q.A, float)))))
+        if fastest > 0.5 * math.pi / args.ts:
+            notes.append(f"Q has a pole at {fastest:.4g} rad/s, above half the Nyquist frequency "
+                         f"{math.pi / args.ts:.4g} rad/s: Tustin at Ts = {args.ts:g} s warps it")
     lower = problem.pointwise_bound()
+    coeffs = discrete_coefficients(d.Q, args.ts)
     out = {
         "method": d.method,
         "status": d.status,
         "accepted": d.accepted,
+        "usable": usable,
         "order": d.order,
         "Q_zpk": d.zpk,
-        "Q_discrete": discrete_coefficients(d.Q, args.ts),
+        "Q_discrete": coeffs,
         "rs_norm": d.rs_norm,
         "rs_norm_exact": d.rs_exact,
         "rs_peak_frequency_rad_s": d.rs_peak_frequency,
@@ -107,10 +256,12 @@ def design_command(args) -> dict:
         "ratio_to_pointwise_bound": d.objective / lower if lower > 0 else None,
         "weight": f"W = 10/(s + 10), band {problem.band}",
         "R_source": source,
+        "loop_bandwidth_rad_s": bandwidth,
         "closed_loop_stable_with_true_plant": loop_stable,
         "solve_time_s": d.solve_time,
         "steps": {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.steps.items()},
         "message": d.message,
+        "notes": notes,
     }
     if args.bode:
         from .plots import gain_plot
@@ -120,24 +271,43 @@ def design_command(args) -> dict:
         gain_plot(args.bode, w, {"R": Rw, "Q": Qw, "RQ": Rw * Qw}, bound=d.bound, title=f"{d.method}: |R|, |Q|, |RQ|")
         out["bode"] = str(args.bode)
     if args.json:
-        print(json.dumps(out, indent=1, default=float))
+        print(json.dumps(out, indent=1, default=_json_default))
     else:
         how = "exact (Hamiltonian)" if d.rs_exact else "dense grid (10× the data)"
-        print(f"method        {d.method}   status {d.status}{'' if d.accepted else '  (NOT a usable design)'}")
+        verdict = "" if usable else "  (NOT a usable design)"
+        print(f"method        {d.method}   status {d.status}{verdict}")
         print(f"R             {source}")
         print(f"Q             order {d.order}: {d.zpk}")
-        qd = out["Q_discrete"]
-        print(f"Q(z), Ts={args.ts:g} s (Tustin): b = {np.array2string(np.array(qd['b']), precision=6)}")
-        print(f"                               a = {np.array2string(np.array(qd['a']), precision=6)}")
+        sos = coeffs["sos"]
+        print(f"Q(z), Ts={args.ts:g} s (Tustin), second-order sections [b0 b1 b2 1 a1 a2], gain {sos['gain']:.8g}:")
+        for row in sos["sos"]:
+            print(f"              {_fmt_row(row)}")
+        bad = coeffs["direct_form_rel_error"] > 1e-6
+        warn = f", INACCURATE: relative error {coeffs['direct_form_rel_error']:.2g}, use the sections" if bad else ""
+        print(f"Q(z) direct form b(z⁻¹)/a(z⁻¹){warn}:")
+        print(f"              b = {_fmt_row(coeffs['b'])}")
+        print(f"              a = {_fmt_row(coeffs['a'])}")
         print(f"‖RQ‖∞         {d.rs_norm:.4f} at {d.rs_peak_frequency:.4g} rad/s, {how}; bound {d.bound:.3g}")
         print(f"‖W S‖₂        {d.objective:.5g}  (Q = 0: {out['weighted_h2_q0']:.5g}; pointwise bound {lower:.4g})")
         if loop_stable is not None:
             print(f"closed loop   with the true plant: {'stable' if loop_stable else 'UNSTABLE'} (poles computed)")
         if d.message:
             print(f"note          {d.message}")
+        for n in notes:
+            print(f"note          {n}")
         if args.bode:
             print(f"figure        {args.bode}")
     return out
+
+
+def _json_default(x):
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating, float)):
+        return float(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
 
 
 def identify_command(args) -> dict:
@@ -149,7 +319,7 @@ def identify_command(args) -> dict:
     else:
         fd = estimate_deviation(xi, beta, args.ts, nperseg=args.nperseg)
     if not 0 <= args.min_coherence < 1:
-        raise DataError(f"--min-coherence = {args.min_coherence!r} must lie in [0, 1)")
+        raise DataError(f"--min-coherence = {float(args.min_coherence):g} must lie in [0, 1)")
     out_dir = Path(args.out)
     csv_path = write_frequency_data(out_dir / "R.csv", fd)
     fit = fit_rational(fd, args.fit_order, min_coherence=args.min_coherence)

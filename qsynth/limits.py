@@ -1,0 +1,34 @@
+"""Documented ranges of the user-facing options, in one place and without heavy imports (the
+command line checks them before loading python-control, SciPy, cvxpy or CasADi).
+
+* Q order, convex program: 0–64 basis functions, the range the benchmarks verify (order 64
+  takes about 10 s on two cores). Order 128 ran for a minute and then failed inside the
+  numerics (non-finite values), and 10 000 ran for minutes.
+* Q order, fixed-order NLP: 1–8. Each order costs several IPOPT solves from several starts;
+  the benchmarks go to 6.
+* Sampling period Ts: 1 µs – 0.1 s, a range of controller periods. The design command also
+  rejects a Ts whose Nyquist frequency π/Ts lies below the nominal loop's bandwidth.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+__all__ = ["ORDER_RANGES", "TS_RANGE", "check_order"]
+
+#: method → (lowest, highest) order of Q accepted.
+ORDER_RANGES = {"convex": (0, 64), "fixed-order": (1, 8)}
+
+#: (shortest, longest) sampling period [s] accepted for the controller coefficients and records.
+TS_RANGE = (1e-6, 0.1)
+
+
+def check_order(method: str, order, error=ValueError) -> int:
+    """``order`` as an int when it lies in the documented range of ``method``, else ``error``."""
+    lo, hi = ORDER_RANGES[method]
+    if isinstance(order, bool) or not isinstance(order, numbers.Integral):
+        raise error(f"{method} order = {order!r} must be an integer from {lo} to {hi}")
+    n = int(order)
+    if not lo <= n <= hi:
+        raise error(f"{method} order = {n} is outside the supported range {lo}–{hi}")
+    return n

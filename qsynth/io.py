@@ -23,10 +23,34 @@ from .frequency_data import FrequencyData
 __all__ = ["read_record", "write_frequency_data", "read_frequency_data", "write_model", "read_model"]
 
 
+def _require_file(p: Path, what: str = "file") -> None:
+    if p.is_dir():
+        raise DataError(f"{what} {str(p)!r} is a directory, not a file")
+    if not p.exists():
+        raise DataError(f"{what} {str(p)!r} does not exist")
+    if not p.is_file():
+        raise DataError(f"{what} {str(p)!r} is not a regular file")
+
+
+def _output_path(path) -> Path:
+    """``path`` for writing: its folder is created when missing if the folder's parent exists;
+    a directory named as the file, or a file named as the folder, is a one-line error."""
+    p = Path(path)
+    if p.is_dir():
+        raise DataError(f"cannot write {str(p)!r}: it is a directory")
+    parent = p.parent
+    if parent.exists() and not parent.is_dir():
+        raise DataError(f"cannot write {str(p)!r}: {str(parent)!r} is a file, not a folder")
+    if not parent.exists():
+        if not parent.parent.is_dir():
+            raise DataError(f"cannot write {str(p)!r}: folder {str(parent.parent)!r} does not exist")
+        parent.mkdir()
+    return p
+
+
 def _rows(path) -> tuple[list[str], list[list[str]]]:
     p = Path(path)
-    if not p.is_file():
-        raise DataError(f"file {str(p)!r} does not exist")
+    _require_file(p)
     try:
         with p.open(newline="") as fh:
             rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
@@ -51,7 +75,7 @@ def _column(path, header, rows, name) -> np.ndarray:
     bad = ~np.isfinite(out)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise DataError(f"{str(path)!r} line {k + 2}: column {name!r} holds {out[k]!r}")
+        raise DataError(f"{str(path)!r} line {k + 2}: column {name!r} holds {float(out[k])}, not a finite number")
     return out
 
 
@@ -62,8 +86,7 @@ def read_record(path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_frequency_data(path, fd: FrequencyData) -> Path:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
+    p = _output_path(path)
     cols = [fd.omega, fd.values.real, fd.values.imag]
     head = ["omega_rad_s", "re", "im"]
     if fd.coherence is not None:
@@ -83,8 +106,7 @@ def read_frequency_data(path, label: str = "") -> FrequencyData:
 
 def write_model(path, sys, **meta) -> Path:
     G = ct.ss(sys)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
+    p = _output_path(path)
     doc = {"kind": "statespace", "time": "continuous", "A": G.A.tolist(), "B": G.B.tolist(),
            "C": G.C.tolist(), "D": G.D.tolist(), **meta}
     p.write_text(json.dumps(doc, indent=1, default=float))
@@ -93,8 +115,7 @@ def write_model(path, sys, **meta) -> Path:
 
 def read_model(path) -> ct.StateSpace:
     p = Path(path)
-    if not p.is_file():
-        raise DataError(f"model file {str(p)!r} does not exist")
+    _require_file(p, "model file")
     try:
         doc = json.loads(p.read_text())
         if doc.get("kind") != "statespace":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import control as ct
@@ -12,17 +13,31 @@ from .errors import GainsError
 __all__ = ["JointPlant", "PIDGains"]
 
 
-def _positive(name: str, value: float) -> float:
-    v = float(value)
+def _real(name: str, value) -> float:
+    """``value`` as a float, or a GainsError naming it when it is not a real number (a string,
+    None, a complex number, a bool)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        if isinstance(value, str):
+            shown = f"the string {value[:40]!r}"
+        elif value is None or isinstance(value, bool):
+            shown = repr(value)
+        else:
+            shown = f"a {type(value).__name__}"
+        raise GainsError(f"{name} must be a real number, got {shown}")
+    return float(value)
+
+
+def _positive(name: str, value) -> float:
+    v = _real(name, value)
     if not (math.isfinite(v) and v > 0):
-        raise GainsError(f"{name} = {value!r} must be positive and finite")
+        raise GainsError(f"{name} = {v:g} must be positive and finite")
     return v
 
 
-def _nonnegative(name: str, value: float) -> float:
-    v = float(value)
+def _nonnegative(name: str, value) -> float:
+    v = _real(name, value)
     if not (math.isfinite(v) and v >= 0):
-        raise GainsError(f"{name} = {value!r} must be non-negative and finite")
+        raise GainsError(f"{name} = {v:g} must be non-negative and finite")
     return v
 
 
@@ -47,10 +62,10 @@ class JointPlant:
     J: float
     B: float
 
-    def __post_init__(self):
-        _positive("torque constant Kt", self.Kt)
-        _positive("inertia J", self.J)
-        _nonnegative("damping B", self.B)
+    def __post_init__(self):  # stored as plain floats (np.float64, ints and Fractions accepted)
+        object.__setattr__(self, "Kt", _positive("torque constant Kt", self.Kt))
+        object.__setattr__(self, "J", _positive("inertia J", self.J))
+        object.__setattr__(self, "B", _nonnegative("damping B", self.B))
 
     @property
     def tf(self) -> ct.TransferFunction:
@@ -79,10 +94,10 @@ class PIDGains:
     tau_d: float = 1e-3
 
     def __post_init__(self):
-        _positive("proportional gain Kp", self.Kp)
-        _nonnegative("integral gain Ki", self.Ki)
-        _nonnegative("derivative gain Kv", self.Kv)
-        _nonnegative("derivative filter tau_d", self.tau_d)
+        object.__setattr__(self, "Kp", _positive("proportional gain Kp", self.Kp))
+        object.__setattr__(self, "Ki", _nonnegative("integral gain Ki", self.Ki))
+        object.__setattr__(self, "Kv", _nonnegative("derivative gain Kv", self.Kv))
+        object.__setattr__(self, "tau_d", _nonnegative("derivative filter tau_d", self.tau_d))
 
     @property
     def tf(self) -> ct.TransferFunction:

@@ -8,12 +8,24 @@ test_paper_algorithm); this script prints the measured values.
 
 from __future__ import annotations
 
-import control as ct
-import numpy as np
+import argparse
 
-import qsynth as qs
-from qsynth.lti import freqresp, grid_h2, grid_hinf, h2_norm, hinf_norm, log_grid
-from qsynth.paper_cases import COMPARISON_BAND, PUBLISHED_Q3, PUBLISHED_Q_CASE1
+
+def _parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options; parsed before the heavy imports below, so --help answers at once."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    return ap.parse_args(argv)
+
+
+if __name__ == "__main__":
+    _parse_args()
+
+import control as ct  # noqa: E402
+import numpy as np  # noqa: E402
+
+import qsynth as qs  # noqa: E402
+from qsynth.lti import freqresp, grid_h2, grid_hinf, h2_norm, hinf_norm, log_grid  # noqa: E402
+from qsynth.paper_cases import COMPARISON_BAND, PUBLISHED_Q3, PUBLISHED_Q_CASE1  # noqa: E402
 
 
 def rel_dist(Q, Qp):

@@ -15,11 +15,25 @@ convex program first matches the best fixed-order result. Prints a table, writes
 from __future__ import annotations
 
 import argparse
-import csv
-import time
-from pathlib import Path
 
-import matplotlib
+
+def _parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options; parsed before the heavy imports below, so --help answers at once."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="convex 1–16, fixed-order 1–3")
+    ap.add_argument("--problems", nargs="+", default=["paper-case", "robot"], choices=["paper-case", "robot"],
+                    help="which problems to run (default: both)")
+    return ap.parse_args(argv)
+
+
+if __name__ == "__main__":
+    _parse_args()
+
+import csv  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -54,10 +68,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="convex 1–16, fixed-order 1–3")
-    ap.add_argument("--problems", nargs="+", default=["paper-case", "robot"], choices=["paper-case", "robot"])
-    args = ap.parse_args(argv)
+    args = _parse_args(argv)
     convex = (1, 2, 4, 8, 16) if args.quick else (1, 2, 4, 8, 16, 32, 64)
     fixed = (1, 2, 3) if args.quick else (1, 2, 3, 4, 5, 6)
     OUT.mkdir(parents=True, exist_ok=True)

@@ -9,14 +9,26 @@ those test modules, so the printed number is the one the test checks.
 
 from __future__ import annotations
 
-import itertools
-import math
-import sys
-from dataclasses import replace
-from pathlib import Path
+import argparse
 
-import numpy as np
-from scipy.integrate import solve_ivp
+
+def _parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options; parsed before the heavy imports below, so --help answers at once."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    return ap.parse_args(argv)
+
+
+if __name__ == "__main__":
+    _parse_args()
+
+import itertools  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+from dataclasses import replace  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 

@@ -17,14 +17,26 @@ Writes ``benchmarks/out/simulation.csv`` and ``benchmarks/out/simulation.png``.
 
 from __future__ import annotations
 
-import csv
-import os
-import statistics
-import sys
-import time
-from pathlib import Path
+import argparse
 
-import matplotlib
+
+def _parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options; parsed before the heavy imports below, so --help answers at once."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    return ap.parse_args(argv)
+
+
+if __name__ == "__main__":
+    _parse_args()
+
+import csv  # noqa: E402
+import os  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

@@ -6,10 +6,22 @@
 
 from __future__ import annotations
 
-import time
+import argparse
 
-import qsynth as qs
-from qsynth.synth.compare import crossing_order, format_table, order_table
+
+def _parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options; parsed before the heavy imports below, so --help answers at once."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    return ap.parse_args(argv)
+
+
+if __name__ == "__main__":
+    _parse_args()
+
+import time  # noqa: E402
+
+import qsynth as qs  # noqa: E402
+from qsynth.synth.compare import crossing_order, format_table, order_table  # noqa: E402
 
 
 def problem():

@@ -405,8 +405,7 @@ def main(argv=None) -> int:
     interrupts = _Interrupts()
     code, message, caught = EXIT_OK, None, []
     try:
-        with interrupts, warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("default")
+        with interrupts, warnings.catch_warnings(record=True) as caught:  # the filters in force decide
             code = _run(args)
     except KeyboardInterrupt:
         code, message = EXIT_INTERRUPTED, "qsynth: interrupted"

@@ -125,8 +125,8 @@ def _ss_response(Qd, omega) -> np.ndarray:
 def discrete_coefficients(Q, Ts: float) -> dict:
     """Q(z) by Tustin at ``Ts``: second-order sections (:func:`second_order_sections`) and the
     direct form b(z⁻¹)/a(z⁻¹) with a₀ = 1, which loses accuracy beyond a few orders;
-    ``direct_form_rel_error`` says how much (max relative error of its response on 200
-    frequencies up to Nyquist, against the state-space Q(z))."""
+    ``direct_form_rel_error`` says how much: max |direct − Q(z)| / max |Q(z)| on 200 frequencies
+    up to Nyquist, against the state-space Q(z)."""
     Qd = ct.sample_system(ct.ss(Q), Ts, method="tustin")
     z, p, k = discrete_zpk(Qd)
     a = np.real(np.poly(p)) if p.size else np.array([1.0])
@@ -136,8 +136,7 @@ def discrete_coefficients(Q, Ts: float) -> dict:
     ref = _ss_response(Qd, w)
     zi = np.exp(-1j * w * Ts)
     direct = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
-    scale = np.maximum(np.abs(ref), 1e-300)
-    err = float(np.max(np.abs(direct - ref) / scale)) if k != 0.0 else 0.0
+    err = float(np.max(np.abs(direct - ref)) / np.max(np.abs(ref))) if k != 0.0 else 0.0
     return {"Ts": Ts, "method": "tustin", "b": b.tolist(), "a": a.tolist(),
             "direct_form_rel_error": err, "sos": second_order_sections(Qd)}
 

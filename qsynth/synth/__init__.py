@@ -9,6 +9,7 @@ import inspect
 import textwrap
 from importlib import import_module
 from importlib.util import find_spec
+from pathlib import Path
 
 from ..errors import DesignError
 from ..limits import ORDER_RANGES, check_order
@@ -72,7 +73,7 @@ def _source_options(method: str) -> list[tuple[str, str, str]]:
     mod, fn = METHODS[method]
     try:
         spec = find_spec(mod)
-        tree = ast.parse(open(spec.origin, encoding="utf-8").read())
+        tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
     except (OSError, AttributeError, SyntaxError, ValueError):  # pragma: no cover - source missing
         return []
     node = next((n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == fn), None)

@@ -40,9 +40,9 @@ def test_design_writes_bode(tmp_path, capsys):
         (["design", "--kv", "abc"], "Kv must be a number, got 'abc'"),
         (["design", "--ki", "10"], "do not stabilize"),
         (["design", "--tau-d", "0"], "not unimodular"),
-        (["design", "--method", "convex", "--order", "0"], "order must be at least 1, got 0"),
+        (["design", "--method", "fixed-order", "--order", "0"], "--order 0 is outside the fixed-order range 1–8"),
         (["design", "--r-data", "/nonexistent/R.csv"], "does not exist"),
-        (["design", "--margin", "1.5"], "margin = 1.5"),
+        (["design", "--margin", "1.5"], "margin must lie in [0, 1), got '1.5'"),
         (["identify", "/nonexistent/rec.csv"], "does not exist"),
         (["frobnicate"], "invalid choice"),
     ],
@@ -142,3 +142,288 @@ def test_reproduce_quick(tmp_path, capsys):
         if r["status"] in ("optimal", "feasible"):
             assert r["rs_norm"] <= 0.95 * (1 + 1e-9)
     assert (tmp_path / "report.md").exists() and (tmp_path / "fig09_step_disturbance.png").exists()
+
+
+# --- issue 11: messages, exit status, orders, help -------------------------------------------
+
+
+def one_line_error(code, err, expected_code=2):
+    lines = err.strip().splitlines()
+    assert code == expected_code, err
+    assert len(lines) == 1 and lines[0].startswith("qsynth: error:"), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["design", "--method", "convex", "--order", "65"], "order must be at most 64 (convex 0–64, fixed-order 1–8)"),
+        (["design", "--method", "convex", "--order", "10000"], "order must be at most 64 (convex 0–64, fixed-order 1–8), got 10000"),
+        (["design", "--method", "fixed-order", "--order", "9"], "outside the fixed-order range 1–8"),
+        (["design", "--method", "fixed-order", "--order", "50"], "outside the fixed-order range 1–8"),
+        (["design", "--order", "4"], "--order applies to the convex and fixed-order methods"),
+        (["design", "--method", "convex", "--order", "2.5"], "order must be an integer, got '2.5'"),
+    ],
+)
+def test_orders_bounded(argv, needle, capsys):
+    code, _, err = run(argv, capsys)
+    assert needle in one_line_error(code, err)
+
+
+def test_convex_order_zero_is_a_static_gain(capsys):
+    """The lower end of the documented convex range works."""
+    code, out, err = run(["design", "--method", "convex", "--order", "0", "--json"], capsys)
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["order"] == 0 and doc["accepted"] and doc["rs_norm"] <= doc["bound"] * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("argv", [["design", "--delay", "-1e-3"], ["design", "--delay=-1e-3"], ["design", "--delay", "-.5"]])
+def test_negative_delay_says_what_is_wrong(argv, capsys):
+    code, _, err = run(argv, capsys)
+    line = one_line_error(code, err)
+    assert "delay must be non-negative" in line and "expected one argument" not in line
+
+
+def test_negative_number_for_a_positive_option(capsys):
+    code, _, err = run(["design", "--kt", "-2e3"], capsys)
+    assert "Kt must be positive, got '-2e3'" in one_line_error(code, err)
+
+
+def test_nan_in_data_is_printed_as_a_plain_number(tmp_path, capsys):
+    nan = _write(tmp_path / "nan.csv", "omega_rad_s,re,im\n1,1,0\n2,nan,0\n")
+    code, _, err = run(["design", "--r-data", str(nan)], capsys)
+    line = one_line_error(code, err)
+    assert "line 3: column 're' holds nan" in line and "np.float64" not in line
+
+
+@pytest.mark.parametrize("option", ["--r-data", "--r-model"])
+def test_directory_given_as_a_file(option, tmp_path, capsys):
+    code, _, err = run(["design", option, str(tmp_path)], capsys)
+    line = one_line_error(code, err)
+    assert "is a directory, not a file" in line and "does not exist" not in line
+
+
+def test_identify_record_is_a_directory(tmp_path, capsys):
+    code, _, err = run(["identify", str(tmp_path)], capsys)
+    assert "is a directory, not a file" in one_line_error(code, err)
+
+
+def test_identify_out_names_an_existing_file(tmp_path, capsys):
+    rec = _write(tmp_path / "rec.csv", "xi,beta\n1,2\n3,4\n")
+    target = _write(tmp_path / "taken", "")
+    code, _, err = run(["identify", str(rec), "--out", str(target)], capsys)
+    line = one_line_error(code, err)
+    assert "is a file, not a folder" in line and "Errno" not in line
+
+
+def test_reproduce_out_names_an_existing_file(tmp_path, capsys):
+    target = _write(tmp_path / "taken", "")
+    code, _, err = run(["reproduce", "--quick", "--out", str(target)], capsys)
+    assert "is a file, not a folder" in one_line_error(code, err)
+
+
+def test_bode_into_a_missing_folder_creates_nothing(tmp_path, capsys):
+    missing = tmp_path / "nonexistent_dir"
+    code, _, err = run(["design", "--bode", str(missing / "fig.png")], capsys)
+    line = one_line_error(code, err)
+    assert "does not exist" in line and "nonexistent_dir" in line
+    assert not missing.exists()
+
+
+def test_bode_names_a_directory(tmp_path, capsys):
+    code, _, err = run(["design", "--bode", str(tmp_path)], capsys)
+    assert "is a directory" in one_line_error(code, err)
+
+
+def test_sampling_period_out_of_range(capsys):
+    code, _, err = run(["design", "--ts", "1"], capsys)
+    line = one_line_error(code, err)
+    assert "Ts = 1 s is outside the range" in line and "0.1 s" in line
+
+
+def test_sampling_period_below_the_pid_loop_bandwidth(capsys):
+    """Stiff gains make the PID loop fast: Ts = 50 ms puts Nyquist (63 rad/s) below it."""
+    code, _, err = run(["design", "--kp", "200", "--kv", "5", "--ts", "0.05"], capsys)
+    line = one_line_error(code, err)
+    assert "Nyquist frequency" in line and "below the bandwidth" in line
+
+
+def test_sampling_period_near_the_designed_loop_is_noted(capsys):
+    code, out, err = run(["design", "--ts", "0.01", "--json"], capsys)
+    assert code == 0, err
+    doc = json.loads(out)
+    bw = doc["loop_bandwidth_rad_s"]
+    assert np.pi / 0.01 < 10 * bw  # the premise: Nyquist within 10× of the loop with Q
+    assert any("Nyquist" in n and "will not reproduce" in n for n in doc["notes"])
+
+
+def test_frictionless_joint_is_rejected_with_the_reason(capsys):
+    code, _, err = run(["design", "--B", "0"], capsys)
+    line = one_line_error(code, err)
+    assert "frictionless" in line and "B > 0" in line and "--B 1e-3" in line
+
+
+def test_small_damping_works(capsys):
+    """The remedy the --B 0 message gives."""
+    code, out, err = run(["design", "--B", "1e-3", "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["usable"] is True
+
+
+def test_no_system_repr_in_messages(capsys):
+    """An unstabilized plant: the message names the pole, not a `<TransferFunction>` object."""
+    code, _, err = run(["design", "--plant-tf", "1;1,-1"], capsys)
+    line = one_line_error(code, err)
+    assert "<" not in line and "sys[" not in line and "np.float64" not in line
+
+
+def test_violated_design_exits_1(capsys):
+    code, out, err = run(["design", "--gain", "50"], capsys)
+    assert code == 1, err
+    assert "NOT a usable design" in out and "status violated" in out
+
+
+def test_unstable_with_the_true_plant_exits_1(capsys, monkeypatch):
+    """The exit status follows the printed verdict (the closed-loop check is stubbed to fail)."""
+    import qsynth.commands as commands
+
+    class Unstable:
+        stable = False
+
+    monkeypatch.setattr(commands, "closed_loop", lambda *a, **k: Unstable())
+    code, out, err = run(["design", "--cutoff", "100"], capsys)
+    assert code == 1
+    assert "UNSTABLE" in out and "NOT a usable design" in out
+
+
+def test_library_warnings_become_one_sentence(capsys, monkeypatch):
+    import warnings
+
+    import qsynth.commands as commands
+
+    real = commands.synthesize
+
+    def noisy(*a, **k):
+        warnings.warn("Badly conditioned filter coefficients", RuntimeWarning)
+        warnings.warn("second", RuntimeWarning)
+        return real(*a, **k)
+
+    monkeypatch.setattr(commands, "synthesize", noisy)
+    code, out, err = run(["design", "--cutoff", "100"], capsys)
+    assert code == 0
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("qsynth: note:"), err
+    assert "RuntimeWarning: Badly conditioned filter coefficients and 1 more" in lines[0]
+    assert ".py:" not in err  # no raw "file.py:123: RuntimeWarning" line
+
+
+def test_help_shows_every_default():
+    import argparse
+
+    from qsynth.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        fmt = p._get_formatter()
+        for action in p._actions:
+            if not action.option_strings or isinstance(action, (argparse._HelpAction, argparse._StoreTrueAction)):
+                continue
+            text = fmt._get_help_string(action)
+            assert "default" in text, (name, action.option_strings, text)
+
+
+def test_help_states_the_exit_codes(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    for piece in ("0 success", "1 design not usable", "2 bad input", "130 interrupted"):
+        assert piece in " ".join(out.split()), out
+
+
+def test_design_prints_sections_beside_the_direct_form(capsys):
+    code, out, err = run(["design", "--method", "convex", "--order", "8"], capsys)
+    assert code == 0, err
+    assert "second-order sections [b0 b1 b2 1 a1 a2]" in out and "direct form" in out
+    code, out, err = run(["design", "--method", "convex", "--order", "8", "--json"], capsys)
+    sos = json.loads(out)["Q_discrete"]["sos"]
+    assert len(sos["sos"]) == 4 and all(row[3] == 1.0 for row in sos["sos"]) and sos["Ts"] == 400e-6
+
+
+@pytest.mark.parametrize("J,needle", [("0.05", "the string '0.05'"), (None, "got None"), (1j, "got a complex")])
+def test_joint_plant_with_a_non_number(J, needle):
+    import qsynth as qs
+
+    with pytest.raises(qs.GainsError) as exc:
+        qs.JointPlant(1, J, 0.2)
+    assert "inertia J must be a real number" in str(exc.value) and needle in str(exc.value)
+
+
+def test_joint_plant_stores_floats():
+    import qsynth as qs
+
+    p = qs.JointPlant(np.float64(1.0), 2, 0.5)
+    assert type(p.Kt) is float and type(p.J) is float
+    assert str(p) == "P(s) = 1 / ((2 s + 0.5) s)"
+    with pytest.raises(qs.GainsError, match=r"inertia J = nan must be positive"):
+        qs.JointPlant(1, np.float64("nan"), 0.2)
+
+
+@pytest.fixture(scope="module")
+def paper_problem():
+    import qsynth as qs
+
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains)
+    return qs.DesignProblem(f, qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2)))
+
+
+@pytest.mark.parametrize(
+    "method,options,needles",
+    [
+        ("paper", {"order": 3}, ["method 'paper' has no option 'order'", "it is an option of convex, fixed-order",
+                                 "its options are cutoff, gain"]),
+        ("paper", {"cutof": 100.0}, ["no option 'cutof' (did you mean 'cutoff'?)"]),
+        ("convex", {"ordr": 3}, ["no option 'ordr' (did you mean 'order'?)", "basis, pole"]),
+        ("fixed-order", {"n_randm": 2}, ["did you mean 'n_random'?"]),
+        ("convex", {"order": 65}, ["convex order = 65 is outside the supported range 0–64"]),
+        ("fixed-order", {"order": 2.5}, ["fixed-order order = 2.5 must be an integer from 1 to 8"]),
+        ("Paper", {}, ["unknown synthesis method 'Paper'; choose one of paper, convex, fixed-order"]),
+    ],
+)
+def test_synthesize_names_the_bad_option(paper_problem, method, options, needles):
+    import qsynth as qs
+
+    with pytest.raises(qs.DesignError) as exc:
+        qs.synthesize(paper_problem, method, **options)
+    for n in needles:
+        assert n in str(exc.value)
+
+
+def test_synthesize_positional_option(paper_problem):
+    import qsynth as qs
+
+    with pytest.raises(qs.DesignError, match="go by keyword"):
+        qs.synthesize(paper_problem, "convex", 4)
+    with pytest.raises(qs.DesignError, match="must be a DesignProblem"):
+        qs.synthesize("problem", "paper")
+
+
+def test_synthesize_docstring_lists_every_option_of_every_method():
+    """Checked against the synthesizers' real signatures (the docstring is built from source)."""
+    import inspect
+    from importlib import import_module
+
+    import qsynth as qs
+
+    doc = qs.synthesize.__doc__
+    for method, (mod, fn) in qs.METHODS.items():
+        f = getattr(import_module(mod), fn)
+        section = doc.split(f'method="{method}"')[1].split('method="')[0]
+        params = list(inspect.signature(f).parameters.values())[1:]
+        assert params, method
+        for p in params:
+            assert f"    {p.name} = {p.default!r}" in section, (method, p.name)
+    assert "cutoff" in doc and "n_random" in doc and "basis" in doc

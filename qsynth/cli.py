@@ -107,9 +107,10 @@ def _order(text):
     checked once the method is known (:func:`_check_args`)."""
     lo = min(r[0] for r in ORDER_RANGES.values())
     hi = max(r[1] for r in ORDER_RANGES.values())
+    ranges = ", ".join(f"{m} {a}–{b}" for m, (a, b) in ORDER_RANGES.items())
     v = _count("order", low=lo)(text)
     if v > hi:
-        raise argparse.ArgumentTypeError(f"order must be at most {hi}, got {v}")
+        raise argparse.ArgumentTypeError(f"order must be at most {hi} ({ranges}), got {v}")
     return v
 
 

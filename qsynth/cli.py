@@ -18,6 +18,7 @@ import os
 import re
 import signal
 import sys
+import textwrap
 import warnings
 from pathlib import Path
 
@@ -31,11 +32,10 @@ EXIT_NOT_USABLE = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
-EXIT_EPILOG = (
-    "exit status: 0 success (design: a usable design), 1 design not usable (status not "
-    "optimal/feasible, or unstable with the true plant) or solver failure, 2 bad input, "
-    "130 interrupted (Ctrl-C)."
-)
+EXIT_EPILOG = textwrap.fill(
+    "exit status: 0 success (design: a usable design), 1 design not usable (a status other than "
+    "optimal, feasible or trivial, the verified ‖RQ‖∞ above the bound, or unstable with the true "
+    "plant) or a solver failure, 2 bad input, 130 interrupted (Ctrl-C).", width=88)
 
 
 class CLIError(QsynthError, ValueError):

@@ -14,7 +14,7 @@ from .errors import DataError
 from .factorization import factorize, factorize_general
 from .frequency_data import FrequencyData
 from .io import read_frequency_data, read_model, read_record, write_frequency_data, write_model
-from .lti import freqresp, log_grid, zpk_string
+from .lti import freqresp, is_stable, log_grid, zpk_string
 from .loop import closed_loop
 from .plant import JointPlant, PIDGains
 from .synth import DesignProblem, synthesize
@@ -171,6 +171,10 @@ def _ts_note(Ts: float, bandwidth: float) -> str | None:
             f"continuous design there (Ts ≤ {math.pi / (10 * bandwidth):.3g} s would)")
 
 
+def _complex(z: complex) -> str:
+    return f"{z.real:.6g}" if z.imag == 0 else f"{z.real:.6g}{z.imag:+.6g}j"
+
+
 def _fmt_row(xs, digits: int = 8) -> str:
     return "[" + ", ".join(f"{float(x):.{digits}g}" for x in xs) + "]"
 
@@ -196,6 +200,11 @@ def design_command(args) -> dict:
         source = f"frequency data {args.r_data}"
     elif args.r_model:
         R = read_model(args.r_model)
+        if R.nstates and not is_stable(R):
+            worst = np.linalg.eigvals(np.asarray(R.A, float))
+            worst = complex(worst[np.argmax(worst.real)])
+            raise DataError(f"the model of R in {str(args.r_model)!r} has a pole at {_complex(worst)}, not in the open "
+                            "left half-plane; R must be stable (fit it again with 'qsynth identify')")
         source = f"model {args.r_model}"
     else:
         if args.plant_tf:
@@ -286,7 +295,8 @@ def design_command(args) -> dict:
         print(f"Q(z) direct form b(z⁻¹)/a(z⁻¹){warn}:")
         print(f"              b = {_fmt_row(coeffs['b'])}")
         print(f"              a = {_fmt_row(coeffs['a'])}")
-        print(f"‖RQ‖∞         {d.rs_norm:.4f} at {d.rs_peak_frequency:.4g} rad/s, {how}; bound {d.bound:.3g}")
+        at = f" at {d.rs_peak_frequency:.4g} rad/s" if math.isfinite(d.rs_peak_frequency) else ""
+        print(f"‖RQ‖∞         {d.rs_norm:.4f}{at}, {how}; bound {d.bound:.3g}")
         print(f"‖W S‖₂        {d.objective:.5g}  (Q = 0: {out['weighted_h2_q0']:.5g}; pointwise bound {lower:.4g})")
         if loop_stable is not None:
             print(f"closed loop   with the true plant: {'stable' if loop_stable else 'UNSTABLE'} (poles computed)")

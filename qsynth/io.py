@@ -113,16 +113,43 @@ def write_model(path, sys, **meta) -> Path:
     return p
 
 
+def _matrix(p: Path, doc: dict, key: str, shape: tuple[int, int]) -> np.ndarray:
+    raw = doc[key]
+    try:
+        M = np.array(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{str(p)!r}: {key} is not a matrix of numbers") from None
+    if M.size == 0 and 0 in shape:
+        return np.zeros(shape)
+    if M.ndim == 1 and M.size == shape[0] * shape[1] and 1 in shape:
+        M = M.reshape(shape)
+    if M.shape != shape:
+        raise DataError(f"{str(p)!r}: {key} has shape {'×'.join(map(str, M.shape)) or 'scalar'}, "
+                        f"expected {shape[0]}×{shape[1]} for a single-input single-output model with {len(doc['A'])} states")
+    if not np.all(np.isfinite(M)):
+        raise DataError(f"{str(p)!r}: {key} holds a non-finite entry")
+    return M
+
+
 def read_model(path) -> ct.StateSpace:
+    """A continuous-time SISO state-space model written by :func:`write_model`."""
     p = Path(path)
     _require_file(p, "model file")
     try:
         doc = json.loads(p.read_text())
-        if doc.get("kind") != "statespace":
-            raise DataError(f"{str(p)!r} is not a qsynth state-space model (kind = {doc.get('kind')!r})")
-        A, B, C, D = (np.array(doc[k], dtype=float).reshape(-1, s) if doc[k] else np.zeros((0, s))
-                      for k, s in (("A", max(len(doc["A"]), 1)), ("B", 1), ("C", max(len(doc["A"]), 1)), ("D", 1)))
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise DataError(f"{str(p)!r} is not a valid model file: {exc}") from exc
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{str(p)!r} is not a valid model file: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("kind") != "statespace":
+        kind = doc.get("kind") if isinstance(doc, dict) else type(doc).__name__
+        raise DataError(f"{str(p)!r} is not a qsynth state-space model (kind = {kind!r})")
+    missing = [k for k in ("A", "B", "C", "D") if k not in doc]
+    if missing:
+        raise DataError(f"{str(p)!r} lacks {', '.join(missing)}")
+    if not isinstance(doc["A"], list):
+        raise DataError(f"{str(p)!r}: A is not a matrix of numbers")
     n = len(doc["A"])
-    return ct.ss(A.reshape(n, n), B.reshape(n, 1), C.reshape(1, n), D.reshape(1, 1))
+    A = _matrix(p, doc, "A", (n, n))
+    B = _matrix(p, doc, "B", (n, 1))
+    C = _matrix(p, doc, "C", (1, n))
+    D = _matrix(p, doc, "D", (1, 1))
+    return ct.ss(A, B, C, D)

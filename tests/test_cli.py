@@ -427,3 +427,26 @@ def test_synthesize_docstring_lists_every_option_of_every_method():
         for p in params:
             assert f"    {p.name} = {p.default!r}" in section, (method, p.name)
     assert "cutoff" in doc and "n_random" in doc and "basis" in doc
+
+
+def test_unstable_r_model_is_refused(tmp_path, capsys):
+    model = _write(tmp_path / "R_model.json", '{"kind": "statespace", "A": [[1.0]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]]}')
+    code, _, err = run(["design", "--r-model", str(model)], capsys)
+    line = one_line_error(code, err)
+    assert "has a pole at 1, not in the open left half-plane" in line
+
+
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        ('{"kind": "statespace", "A": [[-1.0, 2]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]]}', "A has shape 1×2, expected 1×1"),
+        ('{"kind": "statespace", "A": [[-1.0]], "B": [[1.0]], "C": [[1.0]]}', "lacks D"),
+        ('{"kind": "statespace", "A": [[-1.0]], "B": [["x"]], "C": [[1.0]], "D": [[0]]}', "B is not a matrix of numbers"),
+        ('[1, 2]', "is not a qsynth state-space model"),
+        ('{"kind": "statespace", "A": [[-1.0]]', "is not a valid model file"),
+    ],
+)
+def test_malformed_model_file(text, needle, tmp_path, capsys):
+    model = _write(tmp_path / "R_model.json", text)
+    code, _, err = run(["design", "--r-model", str(model)], capsys)
+    assert needle in one_line_error(code, err)

@@ -403,6 +403,9 @@ def main(argv=None) -> int:
         if exc.code == 0:
             raise
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("qsynth: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     interrupts = _Interrupts()
     code, message, caught = EXIT_OK, None, []
     try:

@@ -30,14 +30,14 @@ def _real(name: str, value) -> float:
 def _positive(name: str, value) -> float:
     v = _real(name, value)
     if not (math.isfinite(v) and v > 0):
-        raise GainsError(f"{name} = {v:g} must be positive and finite")
+        raise GainsError(f"{name} = {v!r} must be positive and finite")  # v is a float: no np.float64(...)
     return v
 
 
 def _nonnegative(name: str, value) -> float:
     v = _real(name, value)
     if not (math.isfinite(v) and v >= 0):
-        raise GainsError(f"{name} = {v:g} must be non-negative and finite")
+        raise GainsError(f"{name} = {v!r} must be non-negative and finite")
     return v
 
 

@@ -292,9 +292,18 @@ def _check_args(args) -> None:
                     raise CLIError(f"--order {args.order} is outside the {args.method} range {lo}–{hi}")
 
 
+_SYSTEM_REPR = re.compile(r"<(TransferFunction|StateSpace|LinearIOSystem|NonlinearIOSystem)>:?\s*(sys\[\d+\]|\S+)?")
+_NUMPY_SCALAR = re.compile(r"np\.(float|int|complex|bool_)\d*\(([^()]*)\)")
+
+
 def _one_line(exc: BaseException) -> str:
+    """The first line of an error's message, with library object reprs made readable: a
+    python-control system printed as ``<TransferFunction>: sys[29]`` becomes "a transfer
+    function", ``np.float64(nan)`` becomes ``nan``."""
     text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
+    line = text.splitlines()[0] if text else type(exc).__name__
+    line = _SYSTEM_REPR.sub(lambda m: "a transfer function" if m.group(1) == "TransferFunction" else "a system", line)
+    return _NUMPY_SCALAR.sub(r"\2", line)
 
 
 class _Interrupts:

@@ -450,3 +450,15 @@ def test_malformed_model_file(text, needle, tmp_path, capsys):
     model = _write(tmp_path / "R_model.json", text)
     code, _, err = run(["design", "--r-model", str(model)], capsys)
     assert needle in one_line_error(code, err)
+
+
+def test_library_reprs_are_made_readable(capsys, monkeypatch):
+    """A message from a library that prints a system or a numpy scalar by repr."""
+    import qsynth.commands as commands
+
+    def fail(args):
+        raise ValueError("<TransferFunction>: sys[29] has gain np.float64(nan) at np.float64(1.5)\nsecond line")
+
+    monkeypatch.setattr(commands, "design_command", fail)
+    code, _, err = run(["design"], capsys)
+    assert one_line_error(code, err) == "qsynth: error: a transfer function has gain nan at 1.5"

@@ -32,7 +32,7 @@ EXIT_NOT_USABLE = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
-EXIT_EPILOG = textwrap.fill(
+EXIT_EPILOG = textwrap.fill(  # the help keeps line breaks (RawDescriptionHelpFormatter)
     "exit status: 0 success (design: a usable design), 1 design not usable (a status other than "
     "optimal, feasible or trivial, the verified ‖RQ‖∞ above the bound, or unstable with the true "
     "plant) or a solver failure, 2 bad input, 130 interrupted (Ctrl-C).", width=88)
@@ -153,29 +153,34 @@ def _join_negative_values(argv):
     return out
 
 
+def _wrap(text: str) -> str:
+    """Paragraphs (one per line) filled to the terminal-friendly width the help uses."""
+    return "\n".join(textwrap.fill(par, width=88) for par in text.split("\n"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="qsynth",
-        description="Design the free parameter Q of a PID-extended 2-DOF compensator with robust "
-        "stability ‖R Q‖∞ < 1 (Shin et al.), verify it exactly, and prove it on a simulated robot.",
+        description=_wrap("Design the free parameter Q of a PID-extended 2-DOF compensator with robust "
+                          "stability ‖RQ‖∞ < 1 (Shin et al.), verify it exactly, and prove it on a simulated robot."),
         epilog=EXIT_EPILOG,
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     r = sub.add_parser("reproduce", help="the main job: the paper's cases, all synthesizers, the robot experiments",
-                       description="Reproduce the paper end to end and write a report folder "
-                       "(figures, report.md, results.json).", epilog=EXIT_EPILOG)
+                       description=_wrap("Reproduce the paper end to end and write a report folder "
+                                         "(figures, report.md, results.json)."), epilog=EXIT_EPILOG)
     r.add_argument("--out", type=Path, default=Path("qsynth-report"),
                    help="output folder, created if missing; its parent must exist (default: ./qsynth-report/)")
     r.add_argument("--quick", action="store_true", help="fewer orders and shorter runs (for smoke tests)")
 
     (clo, chi), (flo, fhi) = ORDER_RANGES["convex"], ORDER_RANGES["fixed-order"]
     d = sub.add_parser("design", help="design Q for your own axis",
-                       description="Design Q for a joint P = Kt/((J s + B) s) (or any transfer function) and "
-                       "PID gains; R from a perturbation of the plant, a frequency-data CSV or a fitted model.\n"
-                       "Prints Q as zeros/poles/gain and, discretized by Tustin at --ts, as second-order "
-                       "sections and as a direct form.",
+                       description=_wrap("Design Q for a joint P = Kt/((J s + B) s) (or any transfer function) and "
+                                         "PID gains; R from a perturbation of the plant, a frequency-data CSV or a "
+                                         "fitted model.\nPrints Q as zeros/poles/gain and, discretized by Tustin at "
+                                         "--ts, as second-order sections and as a direct form."),
                        epilog=EXIT_EPILOG)
     g = d.add_argument_group("plant (units: Kt per unit command, J kg m², B N m s/rad)")
     g.add_argument("--kt", type=_positive("Kt"), default=1.0, help="torque constant (default 1: per-unit)")
@@ -218,8 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write a gain plot of R, Q and RQ; the folder must exist (default: none)")
 
     i = sub.add_parser("identify", help="estimate R from a CSV of recorded (xi, beta) pairs",
-                       description="Estimate the plant deviation R = beta/xi (recorded with Q = 0) as frequency "
-                       "data with coherence (H1, Welch) and as a stable rational model.", epilog=EXIT_EPILOG)
+                       description=_wrap("Estimate the plant deviation R = beta/xi (recorded with Q = 0) as "
+                                         "frequency data with coherence (H1, Welch) and as a stable rational model."),
+                       epilog=EXIT_EPILOG)
     i.add_argument("record", type=Path, help="CSV with columns xi and beta, one sample a row")
     i.add_argument("--ts", type=_sampling_period, default=400e-6, help="sampling period [s] (default 400e-6)")
     i.add_argument("--excitation", choices=["broadband", "step"], default="broadband",

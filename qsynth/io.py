@@ -23,10 +23,34 @@ from .frequency_data import FrequencyData
 __all__ = ["read_record", "write_frequency_data", "read_frequency_data", "write_model", "read_model"]
 
 
+def _require_file(p: Path, what: str = "file") -> None:
+    if p.is_dir():
+        raise DataError(f"{what} {str(p)!r} is a directory, not a file")
+    if not p.exists():
+        raise DataError(f"{what} {str(p)!r} does not exist")
+    if not p.is_file():
+        raise DataError(f"{what} {str(p)!r} is not a regular file")
+
+
+def _output_path(path) -> Path:
+    """``path`` for writing: its folder is created when missing if the folder's parent exists;
+    a directory named as the file, or a file named as the folder, is a one-line error."""
+    p = Path(path)
+    if p.is_dir():
+        raise DataError(f"cannot write {str(p)!r}: it is a directory")
+    parent = p.parent
+    if parent.exists() and not parent.is_dir():
+        raise DataError(f"cannot write {str(p)!r}: {str(parent)!r} is a file, not a folder")
+    if not parent.exists():
+        if not parent.parent.is_dir():
+            raise DataError(f"cannot write {str(p)!r}: folder {str(parent.parent)!r} does not exist")
+        parent.mkdir()
+    return p
+
+
 def _rows(path) -> tuple[list[str], list[list[str]]]:
     p = Path(path)
-    if not p.is_file():
-        raise DataError(f"file {str(p)!r} does not exist")
+    _require_file(p)
     try:
         with p.open(newline="") as fh:
             rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
@@ -51,7 +75,7 @@ def _column(path, header, rows, name) -> np.ndarray:
     bad = ~np.isfinite(out)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise DataError(f"{str(path)!r} line {k + 2}: column {name!r} holds {out[k]!r}")
+        raise DataError(f"{str(path)!r} line {k + 2}: column {name!r} holds {float(out[k])}, not a finite number")
     return out
 
 
@@ -62,8 +86,7 @@ def read_record(path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_frequency_data(path, fd: FrequencyData) -> Path:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
+    p = _output_path(path)
     cols = [fd.omega, fd.values.real, fd.values.imag]
     head = ["omega_rad_s", "re", "im"]
     if fd.coherence is not None:
@@ -83,25 +106,50 @@ def read_frequency_data(path, label: str = "") -> FrequencyData:
 
 def write_model(path, sys, **meta) -> Path:
     G = ct.ss(sys)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
+    p = _output_path(path)
     doc = {"kind": "statespace", "time": "continuous", "A": G.A.tolist(), "B": G.B.tolist(),
            "C": G.C.tolist(), "D": G.D.tolist(), **meta}
     p.write_text(json.dumps(doc, indent=1, default=float))
     return p
 
 
+def _matrix(p: Path, doc: dict, key: str, shape: tuple[int, int]) -> np.ndarray:
+    raw = doc[key]
+    try:
+        M = np.array(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{str(p)!r}: {key} is not a matrix of numbers") from None
+    if M.size == 0 and 0 in shape:
+        return np.zeros(shape)
+    if M.ndim == 1 and M.size == shape[0] * shape[1] and 1 in shape:
+        M = M.reshape(shape)
+    if M.shape != shape:
+        raise DataError(f"{str(p)!r}: {key} has shape {'×'.join(map(str, M.shape)) or 'scalar'}, "
+                        f"expected {shape[0]}×{shape[1]} for a single-input single-output model with {len(doc['A'])} states")
+    if not np.all(np.isfinite(M)):
+        raise DataError(f"{str(p)!r}: {key} holds a non-finite entry")
+    return M
+
+
 def read_model(path) -> ct.StateSpace:
+    """A continuous-time SISO state-space model written by :func:`write_model`."""
     p = Path(path)
-    if not p.is_file():
-        raise DataError(f"model file {str(p)!r} does not exist")
+    _require_file(p, "model file")
     try:
         doc = json.loads(p.read_text())
-        if doc.get("kind") != "statespace":
-            raise DataError(f"{str(p)!r} is not a qsynth state-space model (kind = {doc.get('kind')!r})")
-        A, B, C, D = (np.array(doc[k], dtype=float).reshape(-1, s) if doc[k] else np.zeros((0, s))
-                      for k, s in (("A", max(len(doc["A"]), 1)), ("B", 1), ("C", max(len(doc["A"]), 1)), ("D", 1)))
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise DataError(f"{str(p)!r} is not a valid model file: {exc}") from exc
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{str(p)!r} is not a valid model file: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("kind") != "statespace":
+        kind = doc.get("kind") if isinstance(doc, dict) else type(doc).__name__
+        raise DataError(f"{str(p)!r} is not a qsynth state-space model (kind = {kind!r})")
+    missing = [k for k in ("A", "B", "C", "D") if k not in doc]
+    if missing:
+        raise DataError(f"{str(p)!r} lacks {', '.join(missing)}")
+    if not isinstance(doc["A"], list):
+        raise DataError(f"{str(p)!r}: A is not a matrix of numbers")
     n = len(doc["A"])
-    return ct.ss(A.reshape(n, n), B.reshape(n, 1), C.reshape(1, n), D.reshape(1, 1))
+    A = _matrix(p, doc, "A", (n, n))
+    B = _matrix(p, doc, "B", (n, 1))
+    C = _matrix(p, doc, "C", (1, n))
+    D = _matrix(p, doc, "D", (1, 1))
+    return ct.ss(A, B, C, D)

@@ -16,7 +16,7 @@ import qsynth as qs
 from qsynth.lti import freqresp, is_stable
 from qsynth.synth.convex import synthesize_convex
 from qsynth.synth.convex import SOLVE_TIGHTEN as convex_tighten
-from qsynth.synth.fixed_order import MIN_DAMPING, FixedOrderNLP, synthesize_fixed_order
+from qsynth.synth.fixed_order import MAX_ORDER, MIN_DAMPING, FixedOrderNLP, synthesize_fixed_order
 from qsynth.synth.fixed_order import START_MARGIN
 from qsynth.synth.refine import guard_frequencies
 from qsynth.synth.suite import known_optimum_problem, reference_problem
@@ -180,7 +180,7 @@ def test_deterministic_across_blas_threads():
     assert abs(vals[0] - vals[1]) <= DETERMINISM_TOL * abs(vals[0]), vals
 
 
-@pytest.mark.parametrize("kw", [{"order": 0}, {"order": 1.5}, {"order": 13}, {"n_random": -1}, {"max_refinements": -1}])
+@pytest.mark.parametrize("kw", [{"order": 0}, {"order": 1.5}, {"order": MAX_ORDER + 1}, {"n_random": -1}, {"max_refinements": -1}])
 def test_bad_options_raise(case1, kw):
     with pytest.raises(qs.DesignError):
         synthesize_fixed_order(case1, **kw)

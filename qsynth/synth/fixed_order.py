@@ -77,6 +77,7 @@ import control as ct
 import numpy as np
 
 from ..errors import DesignError
+from ..limits import ORDER_RANGES
 from ..lti import as_ss, freqresp
 from .basis import Section, gobf_basis
 from .design import Design, Status, make_design
@@ -99,8 +100,8 @@ MAX_CHUNKS = 12
 N_POLISH = 2
 #: Smallest damping ratio of a complex pole pair of Q.
 MIN_DAMPING = 0.05
-#: Largest order accepted (the NLP has 2n + 1 variables; beyond this the convex program is the tool).
-MAX_ORDER = 12
+#: Largest order accepted (the documented range, :data:`qsynth.limits.ORDER_RANGES`).
+MAX_ORDER = ORDER_RANGES["fixed-order"][1]
 #: The NLP uses ``bound·(1 − SOLVE_TIGHTEN)``.
 SOLVE_TIGHTEN = 1e-6
 #: Relative margin of the NLP's pole ceiling below the band's top (see FixedOrderNLP).

@@ -14,15 +14,47 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run"]
+__all__ = ["run", "joint3_design", "Joint3Design", "PAPER_CUTOFF"]
 
 CONVEX_ORDERS = (2, 4, 8, 16)
 FIXED_ORDERS = (2, 4)
 QUICK_CONVEX, QUICK_FIXED = (4,), (2,)
+#: Filter corner [rad/s] of the paper-algorithm design of joint 3 that the report runs against
+#: the PID (Fig. 7–9) and that ``qsynth export`` writes: the paper's case-1 Q_filter.
+PAPER_CUTOFF = 100.0
+#: Identification runs of 12 500 pairs (``--quick``: fewer).
+ID_REALIZATIONS, QUICK_ID_REALIZATIONS = 8, 2
+
+
+@dataclass(frozen=True, eq=False)
+class Joint3Design:
+    """The joint-3 design of the report: robot setup, identification, problem, the paper's Q."""
+
+    setup: object
+    ident: object
+    problem: object
+    design: object
+    cutoff: float
+    realizations: int
+
+
+def joint3_design(quick: bool = False, setup=None, ident=None) -> Joint3Design:
+    """Identify R on the robot (Q = 0) and design joint 3 by the paper's algorithm at
+    :data:`PAPER_CUTOFF`: the same steps and settings as :func:`run` (its "paper (cutoff 100)" row)."""
+    import qsynth as qs
+    from qsynth.robot.experiments import RobotSetup, identify
+    from qsynth.synth.paper import synthesize_paper
+
+    n_real = QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS
+    setup = RobotSetup() if setup is None else setup
+    ident = identify(setup, realizations=n_real) if ident is None else ident
+    problem = qs.DesignProblem(setup.factors(3), ident.fits[3].model)
+    return Joint3Design(setup, ident, problem, synthesize_paper(problem, cutoff=PAPER_CUTOFF), PAPER_CUTOFF, n_real)
 
 
 class _Progress:
@@ -90,7 +122,7 @@ def run(out: Path, quick: bool = False) -> dict:
     # 2. identification -----------------------------------------------------------------------
     setup = RobotSetup()
     say("2/5 identification on the robot: Q = 0, joints 2 and 3 together, multisine, 8 × 12 500 pairs")
-    ident = identify(setup, realizations=2 if quick else 8)
+    ident = identify(setup, realizations=QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS)
     step_ident = identify(setup, excitation="step", amplitude=0.5)
     results["identification"] = {
         f"joint {j}": {"points": len(ident.data[j]), "band_rad_s": [ident.data[j].omega[0], ident.data[j].omega[-1]],
@@ -114,7 +146,7 @@ def run(out: Path, quick: bool = False) -> dict:
     say(f"3/5 designs for joint 3 on the fitted R: paper, convex {QUICK_CONVEX if quick else CONVEX_ORDERS}, "
         f"fixed-order {QUICK_FIXED if quick else FIXED_ORDERS}")
     rows = order_table(problem, convex_orders=QUICK_CONVEX if quick else CONVEX_ORDERS,
-                       fixed_orders=QUICK_FIXED if quick else FIXED_ORDERS, paper_cutoffs=(100.0, None))
+                       fixed_orders=QUICK_FIXED if quick else FIXED_ORDERS, paper_cutoffs=(PAPER_CUTOFF, None))
     pointwise = problem.pointwise_bound()
 
     # 4. simulations ------------------------------------------------------------------------------
@@ -143,7 +175,7 @@ def run(out: Path, quick: bool = False) -> dict:
     results["designs_joint3"] = {"weight": "W = 10/(s + 10)", "grid": problem.band, "pointwise_bound": pointwise,
                                  "pid_baseline_disturbance": {"iae": base.iae, "peak": base.peak},
                                  "rows": table_rows}
-    paper_label = "paper (cutoff 100)"
+    paper_label = f"paper (cutoff {PAPER_CUTOFF:g})"
     cmd = step_command(setup, {"PID baseline (Kp 0.76, Kv 0.18, Ki 0.1)": (None, baseline_gains),
                                "2-DOF, paper's algorithm, 100 rad/s": (designs[paper_label][0], None)})
     (r_pid, m_pid), (r_2dof, m_2dof) = cmd.values()

@@ -42,6 +42,19 @@ def discrete_coefficients(Q, Ts: float) -> dict:
     return {"Ts": Ts, "method": "tustin", "b": (num / den[0]).tolist(), "a": (den / den[0]).tolist()}
 
 
+def _controller_fields(args, gains: PIDGains, Q) -> dict:
+    """What ``qsynth export --design`` needs to rebuild the discrete controller."""
+    Qs = ct.ss(Q)
+    if args.plant_tf:
+        P = _parse_tf(args.plant_tf)
+        plant = {"plant_tf": [np.asarray(P.num[0][0], float).tolist(), np.asarray(P.den[0][0], float).tolist()]}
+    else:
+        plant = {"plant": {"Kt": args.kt, "J": args.J, "B": args.B}}
+    return {**plant, "gains": {"Kp": gains.Kp, "Ki": gains.Ki, "Kv": gains.Kv, "tau_d": gains.tau_d},
+            "tau": args.tau, "Ts": args.ts,
+            "Q": {"dt": float(Qs.dt or 0.0), **{k: np.asarray(getattr(Qs, k), float).tolist() for k in "ABCD"}}}
+
+
 def design_command(args) -> dict:
     gains = PIDGains(Kp=args.kp, Ki=args.ki, Kv=args.kv, tau_d=args.tau_d)
     if args.plant_tf:
@@ -111,6 +124,7 @@ def design_command(args) -> dict:
         "solve_time_s": d.solve_time,
         "steps": {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.steps.items()},
         "message": d.message,
+        "controller": _controller_fields(args, gains, d.Q),
     }
     if args.bode:
         from .plots import gain_plot

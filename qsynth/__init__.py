@@ -26,6 +26,7 @@ from .errors import (
 )
 from .factorization import CoprimeFactors, factorize, factorize_general
 from .controller import TwoDOFController
+from .export import export_c
 from .frequency_data import FrequencyData
 from .identification import RationalFit, estimate_deviation, estimate_deviation_step, fit_rational, multisine, prbs
 from .lti import h2_norm, hinf_norm, log_grid
@@ -39,7 +40,7 @@ __all__ = [
     "lti", "presets", "robot",
     "JointPlant", "PIDGains", "CoprimeFactors", "factorize", "factorize_general",
     "PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "FrequencyData",
-    "ClosedLoop", "closed_loop", "TwoDOFController",
+    "ClosedLoop", "closed_loop", "TwoDOFController", "export_c",
     "estimate_deviation", "estimate_deviation_step", "fit_rational", "RationalFit", "multisine", "prbs", "DesignProblem", "Design", "Status", "default_weight",
     "synthesize", "verify", "METHODS", "hinf_norm", "h2_norm", "log_grid",
     "QsynthError", "GainsError", "FactorizationError", "UnstableError", "ImproperError",

@@ -1,4 +1,4 @@
-"""Command line: ``qsynth reproduce | design | identify``.
+"""Command line: ``qsynth reproduce | design | identify | export``.
 
 Every failure a user can cause ends with one line ``qsynth: error: …`` and exit status 2.
 """
@@ -119,6 +119,17 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--fit-order", type=_order, default=4, help="order of the rational fit (default 4)")
     i.add_argument("--min-coherence", type=float, default=0.9, help="fit only where coherence exceeds this (default 0.9)")
     i.add_argument("--out", type=Path, default=Path("."), help="folder for R.csv and R_model.json (default .)")
+
+    # export (issue 13): the code lives in qsynth/export.py
+    x = sub.add_parser("export", help="C99 code of the discrete 2-DOF controller, with test vectors",
+                       description="Write C99 code (double and float) of the controller's per-sample step, "
+                       "test vectors from the Python controller and a C test driver. Without --design: the "
+                       "joint-3 design of 'qsynth reproduce' (identification on the robot, the paper's algorithm).")
+    x.add_argument("--c", dest="c", type=Path, required=True, metavar="DIR", help="output folder for the C code")
+    x.add_argument("--design", type=Path, metavar="JSON", help="a design written by 'qsynth design --json'")
+    x.add_argument("--name", default="qsynth_ctrl", help="C prefix of files and symbols (default qsynth_ctrl)")
+    x.add_argument("--vectors", type=_order, default=None, help="samples of test vectors (default 10000)")
+    x.add_argument("--quick", action="store_true", help="without --design: a shorter identification (smoke tests)")
     return p
 
 
@@ -142,6 +153,10 @@ def main(argv=None) -> int:
             from .commands import identify_command
 
             identify_command(args)
+        elif args.command == "export":
+            from .export import export_command
+
+            export_command(args)
     except (QsynthError, ValueError, OSError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"qsynth: error: {msg}", file=sys.stderr)

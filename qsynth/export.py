@@ -52,7 +52,7 @@ __all__ = [
     "coefficient_vector",
     "write_coefficients",
     "parametric_step",
-    "test_vectors",
+    "make_test_vectors",
     "controller_from_design_json",
     "DEFAULT_VECTORS",
 ]
@@ -145,6 +145,7 @@ def _as_float32(x) -> np.ndarray:
 def _float_block(blk) -> tuple:
     """The block's A, B, C, D rounded to float32 so that its DC gain survives the rounding.
 
+    Blocks with a pole at z = 1 (an integrator, Ki > 0 in C_PID) are rounded plainly.
     Rounding alone moves G(1) by up to (|D| + |C (I−A)⁻¹ B|)·2⁻²⁴ plus the pole shift, i.e. by
     ~1e-5 relative for N, whose pole sits 1.7e-3 from z = 1. That matters: with Q(0) = Y(0)/N(0)
     the loop Y⁻¹ Q N has DC gain exactly 1, which is the disturbance observer's integral action
@@ -153,10 +154,11 @@ def _float_block(blk) -> tuple:
     closer after rounding again (plain rounding is kept when neither helps).
     """
     A, B, C, D = (np.asarray(getattr(blk, m), float) for m in _MATRICES)
-    target = _dc_gain(A, B, C, D)
     A2, B2, C2, D2 = (_as_float32(m) for m in (A, B, C, D))
-    if abs(target) == 0.0 and A2.shape[0] == 0:
+    n = A.shape[0]
+    if n and not np.linalg.cond(np.eye(n) - A) < 1e10:  # a pole at z = 1 (e.g. Ki > 0): no finite DC gain
         return A2, B2, C2, D2
+    target = _dc_gain(A, B, C, D)
     best = (abs(_dc_gain(A2, B2, C2, D2) - target), C2, D2)
     if blk.name != "N":  # N's D is not read by the step (strictly proper)
         D3 = _as_float32([[target - _dc_gain(A2, B2, C2, np.zeros((1, 1)))]])
@@ -259,7 +261,7 @@ def _check_consistency(controller: TwoDOFController, f: ca.Function, pvec: np.nd
 
 
 # -- test vectors ---------------------------------------------------------------------------------
-def test_vectors(controller: TwoDOFController, n: int = DEFAULT_VECTORS, seed: int = 0) -> dict:
+def make_test_vectors(controller: TwoDOFController, n: int = DEFAULT_VECTORS, seed: int = 0) -> dict:
     """Inputs and outputs of :meth:`TwoDOFController.step` on a closed loop, ``n`` samples.
 
     The loop: the controller's nominal plant ``N D⁻¹`` sampled by ZOH with 20 % less gain
@@ -857,7 +859,7 @@ def export_c(controller: TwoDOFController, directory, *, name: str = "qsynth_ctr
     description : str, optional
         Free text for the header (e.g. what R the certificate is against, which joint).
     n_vectors : int
-        Samples in the test-vector CSV (:func:`test_vectors`).
+        Samples in the test-vector CSV (:func:`make_test_vectors`).
     seed : int
         Seed of the test vectors' multisine phases.
 
@@ -892,7 +894,7 @@ def export_c(controller: TwoDOFController, directory, *, name: str = "qsynth_ctr
     for nm, real in ((name, "double"), (name + "_f32", "float")):
         files += _generate(controller, directory, nm, real, f, coefficient_vector(controller, real=real), cert,
                            description, layout)
-    vec = test_vectors(controller, n_vectors, seed)
+    vec = make_test_vectors(controller, n_vectors, seed)
     vpath = directory / f"{name}_vectors.csv"
     _write_vectors(vpath, vec)
     dpath = directory / "test_driver.c"

@@ -20,6 +20,7 @@ from qsynth.export import (
     ExportError,
     _dc_gain,
     _float_block,
+    coefficient_layout,
     coefficient_vector,
     compile_command,
     export_c,
@@ -300,6 +301,21 @@ def test_float_rounding_keeps_dc_gain(designs):
         g, g32 = _dc_gain(blk.A, blk.B, blk.C, blk.D), _dc_gain(A, B, C, D)
         scale = abs(float(blk.D[0, 0])) + abs(g) + 1e-300
         assert abs(g32 - g) <= DC_REL_TOL * scale, name
+
+
+def test_float_rounding_with_an_integrator(case1):
+    """Ki > 0 puts a pole at z = 1 in Y⁻¹ (no finite DC gain): its block is rounded plainly."""
+    plant, _, _ = case1
+    _, gains = qs.presets.paper_pid_baseline()  # Ki = 0.1
+    ctrl = qs.TwoDOFController.from_factors(qs.factorize(plant, gains, tau=qs.presets.TAU), ct.tf([0.1], [0.01, 1]))
+    p32 = coefficient_vector(ctrl, real="float")
+    assert np.all(p32.astype(np.float32).astype(float) == p32)
+    lay = coefficient_layout(ctrl)
+    p64 = coefficient_vector(ctrl)
+    for m in ("A", "B", "C", "D"):
+        off, rows, cols = lay[f"{m}_Yinv"]
+        sl = slice(off, off + rows * cols)
+        assert np.all(p32[sl] == p64[sl].astype(np.float32).astype(float))
 
 
 # -- errors --------------------------------------------------------------------------------------------

@@ -142,32 +142,83 @@ def _as_float32(x) -> np.ndarray:
     return np.asarray(x, dtype=float).astype(np.float32).astype(float)
 
 
+def _ulp_step(x: float, k: int) -> float:
+    """``x`` (a float32 value, ≠ 0) moved by ``k`` float32 units in the last place, away from 0 for k > 0."""
+    bits = np.array([x], dtype=np.float32).view(np.int32)[0]
+    return float(np.array([bits + k], dtype=np.int32).view(np.float32)[0])
+
+
+#: Float32 coefficient search: each of two coefficients moves by at most this many units in the
+#: last place (≤ 64 · 2⁻²³ ≈ 8e-6 relative: far below any effect on the block's dynamics).
+_ULP_RANGE = 64
+
+
 def _float_block(blk) -> tuple:
     """The block's A, B, C, D rounded to float32 so that its DC gain survives the rounding.
 
-    Blocks with a pole at z = 1 (an integrator, Ki > 0 in C_PID) are rounded plainly.
-    Rounding alone moves G(1) by up to (|D| + |C (I−A)⁻¹ B|)·2⁻²⁴ plus the pole shift, i.e. by
-    ~1e-5 relative for N, whose pole sits 1.7e-3 from z = 1. That matters: with Q(0) = Y(0)/N(0)
-    the loop Y⁻¹ Q N has DC gain exactly 1, which is the disturbance observer's integral action
-    (design.md §6); a 1e-5 error turns that integrator into a slow leak or a slow growth. After
-    rounding, D is re-solved from the double-precision G(1), or C rescaled, whichever lands G(1)
-    closer after rounding again (plain rounding is kept when neither helps).
+    Rounding alone moves G(1) = D + C (I − A)⁻¹ B by up to (|D| + |C (I−A)⁻¹ B|)·2⁻²⁴ plus the
+    pole shift: ~1e-5 relative for N (pole 1.7e-3 from z = 1) and for Y⁻¹ = C_PID (its DC gain
+    Kp is the difference of two terms ~190× larger). That matters: with Q(0) = Y(0)/N(0) the loop
+    Y⁻¹ Q N has DC gain exactly 1, which is the disturbance observer's integral action
+    (design.md §6); a 1e-5 error turns that integrator into a slow leak or a slow growth, and
+    ξ, β drift off the double controller by ~1e-2 of their range over 1e5 samples.
+
+    So after rounding, the non-zero entry of D, B or C with the most authority over G(1) (not
+    N's D, which the step does not read) takes the whole correction (a change of the order of the
+    rounding's DC error, ~1e-5 relative); then pairs of those entries are moved jointly by up to
+    ``_ULP_RANGE`` float32 ulps to the values whose G(1), evaluated in double, is closest to
+    the double-precision G(1). A stays plainly rounded (its rounding sets the poles); structural
+    zeros stay zero. Blocks with a pole at z = 1 (Ki > 0 in C_PID: no finite DC gain) are rounded
+    plainly.
     """
     A, B, C, D = (np.asarray(getattr(blk, m), float) for m in _MATRICES)
     A2, B2, C2, D2 = (_as_float32(m) for m in (A, B, C, D))
     n = A.shape[0]
-    if n and not np.linalg.cond(np.eye(n) - A) < 1e10:  # a pole at z = 1 (e.g. Ki > 0): no finite DC gain
+    if n and not np.linalg.cond(np.eye(n) - A) < 1e10:
         return A2, B2, C2, D2
     target = _dc_gain(A, B, C, D)
-    best = (abs(_dc_gain(A2, B2, C2, D2) - target), C2, D2)
-    if blk.name != "N":  # N's D is not read by the step (strictly proper)
-        D3 = _as_float32([[target - _dc_gain(A2, B2, C2, np.zeros((1, 1)))]])
-        best = min(best, (abs(_dc_gain(A2, B2, C2, D3) - target), C2, D3), key=lambda t: t[0])
-    g_dyn = _dc_gain(A2, B2, C2, np.zeros((1, 1)))
-    if A2.shape[0] and g_dyn != 0.0:
-        C3 = _as_float32(C2 * ((target - float(D2[0, 0])) / g_dyn))
-        best = min(best, (abs(_dc_gain(A2, B2, C3, D2) - target), C3, D2), key=lambda t: t[0])
-    return A2, B2, best[1], best[2]
+    g_plain = _dc_gain(A2, B2, C2, D2)
+    out = {"B": B2.copy(), "C": C2.copy(), "D": D2.copy()}
+
+    def free_coefficients():
+        # G(1) is affine in each entry of D, B, C: (matrix, index, value, dG/dvalue) at the current point.
+        h = np.linalg.solve(np.eye(n) - A2, out["B"]) if n else np.zeros((0, 1))  # (I − A)⁻¹ B
+        v = out["C"] @ np.linalg.inv(np.eye(n) - A2) if n else np.zeros((1, 0))  # C (I − A)⁻¹
+        fr = [("D", (0, 0), out["D"][0, 0], 1.0)] if (blk.name != "N" and out["D"][0, 0] != 0.0) else []
+        for i in range(n):
+            if out["C"][0, i] != 0.0:
+                fr.append(("C", (0, i), out["C"][0, i], h[i, 0]))
+            if out["B"][i, 0] != 0.0:
+                fr.append(("B", (i, 0), out["B"][i, 0], v[0, i]))
+        return fr
+
+    free = free_coefficients()
+    if not free:
+        return A2, B2, C2, D2
+    # 1. coarse: the coefficient with the most authority over G(1) takes the whole correction.
+    m, pos, val, sens = max(free, key=lambda t: abs(t[2] * t[3]))
+    if sens != 0.0:
+        out[m][pos] = float(np.float32(val + (target - g_plain) / sens))
+    # 2. fine: pairs of coefficients moved by up to ±_ULP_RANGE ulps, searched jointly.
+    free = free_coefficients()
+    g0 = _dc_gain(A2, out["B"], out["C"], out["D"])
+    best = (abs(g0 - target), ())
+    k = np.arange(-_ULP_RANGE, _ULP_RANGE + 1)
+    steps = [np.array([_ulp_step(val, int(j)) for j in k]) - val for _, _, val, _ in free]
+    for a in range(len(free)):
+        for b in range(a, len(free)):
+            da = free[a][3] * steps[a][:, None]
+            db = free[b][3] * steps[b][None, :] if b != a else 0.0
+            err = np.abs(g0 + da + db - target)
+            ia, ib = np.unravel_index(np.argmin(err), err.shape)
+            if err[ia, ib] < best[0]:
+                best = (float(err[ia, ib]), ((a, k[ia]),) if b == a else ((a, k[ia]), (b, k[ib])))
+    for idx, kk in best[1]:
+        m, pos, val, _ = free[idx]
+        out[m][pos] = _ulp_step(val, int(kk))
+    if not abs(_dc_gain(A2, out["B"], out["C"], out["D"]) - target) <= abs(g_plain - target):
+        return A2, B2, C2, D2  # the affine prediction misled (cross terms): keep plain rounding
+    return A2, out["B"], out["C"], out["D"]
 
 
 def coefficient_vector(controller: TwoDOFController, like: TwoDOFController | None = None,

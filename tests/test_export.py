@@ -43,15 +43,19 @@ F64_ABS_TOL = 1e-9
 #: ~1600× by the slow modes (issue 13's spec).
 F32_REL_TOL = 1e-4
 #: Float, ξ and β, regression guard (not a spec): these are computed as small differences
-#: (β = D q − N u, ξ = r − Q β) through the observer's integrator, and float32 rounding of the
-#: coefficients leaves them ~1e-3 off the double controller. Measured on this design: plain
-#: round-to-nearest of the coefficients gives 6.0e-3 (ξ) and 1.3e-2 (β), and 1.25e-4 for u, over the
-#: spec; the export's DC-preserving rounding gives 1.2e-3, 2.6e-3 and 2.7e-5. The guard sits
-#: between the two, so it fails if that rounding is lost or the code degrades.
-F32_INTERNAL_GUARD = 4e-3
-#: The DC-preserving rounding keeps each block's DC gain to this relative error (float32 rounding
-#: of the one corrected coefficient: ≤ 2⁻²⁴ relative, times |term|/|G(1)| ≤ 200 for C_PID).
-DC_REL_TOL = 2e-5
+#: (β = D q − N u, ξ = r − Q β) through the observer's integrator (Q(0) = Y(0)/N(0) puts a pole
+#: of the lumped controller at z = 1), so float32 leaves them further off the double controller
+#: than u. Measured on this design, max error / max |signal| over 1e5 samples: plain
+#: round-to-nearest of the coefficients gives u 1.25e-4 (over the spec), ξ 6.0e-3, β 1.3e-2; the
+#: export's DC-preserving rounding gives u 1.1e-5, ξ 3.8e-4, β 8.2e-4 (of which ~3e-4 is the
+#: coefficients' pole shifts and the rest float32 arithmetic). The guard sits between the two, so
+#: it fails if that rounding is lost or the code degrades.
+F32_INTERNAL_GUARD = 2e-3
+#: The DC-preserving rounding lands each block's DC gain within this fraction of |D| + |G(1)|.
+#: One float32 ulp of that scale is 2⁻²⁴ ≈ 6e-8 (plain rounding: ~1e-8 to 1e-5); the joint
+#: search over pairs of coefficients resolves G(1) ~100× finer (measured ≤ 2.2e-10), so a
+#: rounding without the search fails this.
+DC_REL_TOL = 1e-9
 
 
 @pytest.fixture(scope="module")
@@ -156,7 +160,7 @@ def test_float32_internal_signals_guard(drivers, exported, tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 13 asks ≤ 1e-4 relative in float32 for ξ and β too; measured "
-                   "~1.2e-3 (ξ) and ~2.6e-3 (β): differences of larger terms through the observer's integrator")
+                   "~3.8e-4 (ξ) and ~8.2e-4 (β): differences of larger terms through the observer's integrator")
 def test_float32_internal_signals_within_spec(drivers, exported, tmp_path):
     exe, _ = drivers[True]
     _, y = _c_outputs(exe, exported.vectors, tmp_path)

@@ -315,12 +315,13 @@ def _check_consistency(controller: TwoDOFController, f: ca.Function, pvec: np.nd
 def make_test_vectors(controller: TwoDOFController, n: int = DEFAULT_VECTORS, seed: int = 0) -> dict:
     """Inputs and outputs of :meth:`TwoDOFController.step` on a closed loop, ``n`` samples.
 
-    The loop: the controller's nominal plant ``N D⁻¹`` sampled by ZOH with 20 % less gain
+    The loop: the controller's nominal plant ``N D⁻¹`` (sampled by ZOH if continuous) with 20 % less gain
     (a deviation, so that β and Q act), a multisine reference (8 random-phase tones
-    0.3–30 Hz, 0.1 rad each, on top of ±0.5 rad steps every 2 s), a torque disturbance (square
-    wave, 0.2 of the command scale, period 3 s) at the plant input and the angle quantized to
-    an encoder of 655 360 pulses/rev (the paper's joints 2 and 3). Every signal is bounded, so
-    the vectors exercise the arithmetic the way a drive would.
+    0.3–30 Hz, 0.1 rad each; no steps: through the PID's filtered derivative a step kicks the
+    command ~100× above its running level, which a drive's trajectory generator avoids), a
+    disturbance at the plant input (square wave between 0 and 0.2 in units of u, period 3 s) and
+    the angle quantized to an encoder of 655 360 pulses/rev (the paper's joints 2 and 3). Every
+    signal is bounded, so the vectors exercise the arithmetic the way a drive would.
 
     Returns
     -------
@@ -336,7 +337,9 @@ def make_test_vectors(controller: TwoDOFController, n: int = DEFAULT_VECTORS, se
     if n < 1:
         raise ExportError(f"the number of test vectors {n} must be at least 1")
     Ts = controller.Ts
-    P = ct.sample_system(as_ss(controller.factors.plant), Ts, method="zoh")
+    P = as_ss(controller.factors.plant)
+    if P.dt in (0, None):  # continuous factors: the plant through a ZOH; discrete factors: as given
+        P = ct.sample_system(P, Ts, method="zoh")
     Ad, Bd = np.asarray(P.A, float), np.asarray(P.B, float)
     Cd = np.asarray(P.C, float).reshape(-1)
     Bd = 0.8 * Bd
@@ -344,7 +347,6 @@ def make_test_vectors(controller: TwoDOFController, n: int = DEFAULT_VECTORS, se
     t = np.arange(n) * Ts
     freqs = np.geomspace(0.3, 30.0, 8)
     r = 0.1 * np.sin(2 * np.pi * freqs[None, :] * t[:, None] + rng.uniform(0, 2 * np.pi, 8)).sum(axis=1)
-    # r += 0.5 * np.where((t // 2.0) % 2 == 0, 1.0, -1.0) * (t >= 0.1)
     dist = 0.2 * np.where((t // 1.5) % 2 == 0, 0.0, 1.0)
     quantum = 2 * np.pi / 655360
     xp = np.zeros(Ad.shape[0])

@@ -24,6 +24,13 @@ Files written by :func:`export_c` for ``name = "qsynth_ctrl"``::
 The generated sources include ``math.h`` only (the wrapper includes nothing else), allocate
 nothing and keep no mutable static data: the state is a struct owned by the caller, so any
 number of controller instances run independently (reentrant).
+
+Accuracy against the Python controller (``tests/test_export.py``, 1e5 samples of a closed loop):
+double within ~1e-13; float within ~1e-5 of the command's range, but ξ and β only within ~1e-3
+of theirs. With Q(0) = Y(0)/N(0) the lumped controller has a pole at z = 1 (the observer's
+integral action) formed by the loop Y⁻¹ Q N, and ξ, β are small differences of larger terms
+around it: float32 arithmetic alone leaves ~7e-4 of β's range over 40 s, the rounded
+coefficients ~3e-4 (after :func:`_float_block`; plain rounding ~1e-2).
 """
 
 from __future__ import annotations

@@ -160,7 +160,8 @@ def test_float32_internal_signals_guard(drivers, exported, tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 13 asks ≤ 1e-4 relative in float32 for ξ and β too; measured "
-                   "~3.8e-4 (ξ) and ~8.2e-4 (β): differences of larger terms through the observer's integrator")
+                   "~3.8e-4 (ξ) and ~8.2e-4 (β): differences of larger terms through the observer's integrator; "
+                   "float32 arithmetic alone leaves ~7e-4 on β, so a coefficient rounding cannot close it")
 def test_float32_internal_signals_within_spec(drivers, exported, tmp_path):
     exe, _ = drivers[True]
     _, y = _c_outputs(exe, exported.vectors, tmp_path)

@@ -24,8 +24,10 @@ import time
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    class Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+        pass
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=Formatter)
     ap.add_argument("--fast", action="store_true", help="leave out the robot problem (identification run)")
     ap.add_argument("--orders", type=int, default=6, help="highest fixed order")
     ap.add_argument("--problems", nargs="*", default=None, help="names of suite problems (default: all)")

@@ -39,7 +39,7 @@ _LAZY = {
     "PerturbedPlant": ".deviation", "deviation": ".deviation", "deviation_response": ".deviation",
     "perturbed_plant": ".deviation",
     "CoprimeFactors": ".factorization", "factorize": ".factorization", "factorize_general": ".factorization",
-    "TwoDOFController": ".controller",
+    "TwoDOFController": ".controller", "export_c": ".export",
     "FrequencyData": ".frequency_data",
     "RationalFit": ".identification", "estimate_deviation": ".identification",
     "estimate_deviation_step": ".identification", "fit_rational": ".identification",
@@ -50,7 +50,7 @@ _LAZY = {
     "METHODS": ".synth", "Design": ".synth", "DesignProblem": ".synth", "Status": ".synth",
     "default_weight": ".synth", "synthesize": ".synth", "verify": ".synth",
     # submodules reachable as attributes, as when the package imported them eagerly
-    "controller": ".controller", "factorization": ".factorization", "frequency_data": ".frequency_data",
+    "controller": ".controller", "export": ".export", "factorization": ".factorization", "frequency_data": ".frequency_data",
     "identification": ".identification", "loop": ".loop", "plant": ".plant", "synth": ".synth",
 }
 
@@ -61,7 +61,7 @@ __all__ = [
     "lti", "presets", "robot",
     "JointPlant", "PIDGains", "CoprimeFactors", "factorize", "factorize_general",
     "PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "FrequencyData",
-    "ClosedLoop", "closed_loop", "TwoDOFController",
+    "ClosedLoop", "closed_loop", "TwoDOFController", "export_c",
     "estimate_deviation", "estimate_deviation_step", "fit_rational", "RationalFit", "multisine", "prbs", "DesignProblem", "Design", "Status", "default_weight",
     "synthesize", "verify", "METHODS", "hinf_norm", "h2_norm", "log_grid",
     "QsynthError", "GainsError", "FactorizationError", "UnstableError", "ImproperError",

@@ -1,4 +1,4 @@
-"""Command line: ``qsynth reproduce | design | identify``.
+"""Command line: ``qsynth reproduce | design | identify | export``.
 
 Every failure a user can cause ends with one line ``qsynth: error: …``. Exit status: 0 when
 the job succeeded (for ``design``: the design is usable), 1 when a design was computed but is
@@ -237,6 +237,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fit only where coherence exceeds this (default 0.9)")
     i.add_argument("--out", type=Path, default=Path("."),
                    help="folder for R.csv and R_model.json, created if missing; its parent must exist (default .)")
+
+    # export (issue 13): the code lives in qsynth/export.py
+    x = sub.add_parser("export", help="C99 code of the discrete 2-DOF controller, with test vectors",
+                       description="Write C99 code (double and float) of the controller's per-sample step, "
+                       "test vectors from the Python controller and a C test driver. Without --design: the "
+                       "joint-3 design of 'qsynth reproduce' (identification on the robot, the paper's algorithm).")
+    x.add_argument("--c", dest="c", type=Path, required=True, metavar="DIR", help="output folder for the C code")
+    x.add_argument("--design", type=Path, metavar="JSON", help="a design written by 'qsynth design --json'")
+    x.add_argument("--name", default="qsynth_ctrl", help="C prefix of files and symbols (default qsynth_ctrl)")
+    x.add_argument("--vectors", type=_count("vectors"), default=None, help="samples of test vectors (default 10000)")
+    x.add_argument("--quick", action="store_true", help="without --design: a shorter identification (smoke tests)")
     return p
 
 
@@ -274,6 +285,9 @@ def _check_args(args) -> None:
     elif args.command == "identify":
         _input_file("record", args.record)
         _output_dir("--out", args.out)
+    elif args.command == "export":
+        _output_dir("--c", args.c)
+        _input_file("--design", args.design)
     elif args.command == "design":
         _input_file("--r-data", args.r_data)
         _input_file("--r-model", args.r_model)
@@ -404,6 +418,11 @@ def _run(args) -> int:
 
         out = design_command(args)
         return EXIT_OK if out.get("usable", True) else EXIT_NOT_USABLE
+    if args.command == "export":
+        from .export import export_command
+
+        export_command(args)
+        return EXIT_OK
     from .commands import identify_command
 
     identify_command(args)

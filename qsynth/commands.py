@@ -179,6 +179,19 @@ def _fmt_row(xs, digits: int = 8) -> str:
     return "[" + ", ".join(f"{float(x):.{digits}g}" for x in xs) + "]"
 
 
+def _controller_fields(args, gains: PIDGains, Q) -> dict:
+    """What ``qsynth export --design`` needs to rebuild the discrete controller."""
+    Qs = ct.ss(Q)
+    if args.plant_tf:
+        P = _parse_tf(args.plant_tf)
+        plant = {"plant_tf": [np.asarray(P.num[0][0], float).tolist(), np.asarray(P.den[0][0], float).tolist()]}
+    else:
+        plant = {"plant": {"Kt": args.kt, "J": args.J, "B": args.B}}
+    return {**plant, "gains": {"Kp": gains.Kp, "Ki": gains.Ki, "Kv": gains.Kv, "tau_d": gains.tau_d},
+            "tau": args.tau, "Ts": args.ts,
+            "Q": {"dt": float(Qs.dt or 0.0), **{k: np.asarray(getattr(Qs, k), float).tolist() for k in "ABCD"}}}
+
+
 def design_command(args) -> dict:
     """Run ``qsynth design``; prints the result and returns it (``usable`` decides the exit status)."""
     gains = PIDGains(Kp=args.kp, Ki=args.ki, Kv=args.kv, tau_d=args.tau_d)
@@ -270,6 +283,7 @@ def design_command(args) -> dict:
         "steps": d.steps.as_dict(),
         "message": d.message,
         "notes": notes,
+        "controller": _controller_fields(args, gains, d.Q),
     }
     if args.bode:
         from .plots import gain_plot

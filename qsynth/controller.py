@@ -44,12 +44,10 @@ import numpy as np
 
 from .errors import DesignError, ImproperError
 from .factorization import CoprimeFactors
-from .lti import as_ss, require_proper, require_stable, sampling_period, ss_inverse
+from .lti import DEFAULT_TS, as_ss, require_proper, require_stable, sampling_period, ss_inverse
 
 __all__ = ["TwoDOFController", "DiscreteBlock", "BlockCoefficients", "BLOCK_ORDER", "DEFAULT_TS"]
 
-#: Sampling period of the paper's controller [s] (§5.2).
-DEFAULT_TS = 400e-6
 #: Order of the blocks in the controller state vector.
 BLOCK_ORDER = ("N", "D", "Q", "X", "Yinv")
 _METHODS = ("tustin", "bilinear", "zoh", "foh", "backward_diff", "forward_diff")

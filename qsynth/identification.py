@@ -67,6 +67,7 @@ def _record(name: str, x) -> np.ndarray:
 
 
 def _sampling_period(Ts) -> float:
+    """The one check of :func:`qsynth.lti.sampling_period`, raising :class:`DataError`."""
     return sampling_period(Ts, DataError)
 
 

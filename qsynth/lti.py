@@ -1,8 +1,13 @@
 """Frequency grids, evaluation, exact and gridded norms, stability and properness checks.
 
-Everything is SISO and continuous time unless a docstring says otherwise. Systems are
+Everything is SISO. A system with ``dt = 0`` (or ``None``) is continuous time and is
+evaluated at ``s = jω``; a system with a sampling period ``dt = Ts > 0`` is discrete time and
+is evaluated on the unit circle at ``z = e^{jωTs}``, ω in (0, π/Ts] (design.md §6). Systems are
 held as :class:`control.StateSpace`; long transfer-function coefficient vectors are
 avoided on purpose (design.md §4).
+
+The sampling period of the paper's controller is defined once here (:data:`DEFAULT_TS`)
+and every period a user passes is checked by :func:`sampling_period`.
 
 Norm conventions
 ----------------
@@ -13,6 +18,10 @@ Norm conventions
   value from the controllability Gramian (:func:`control.norm`); the gridded value is
   the one-sided integral by the trapezoid rule on the grid, so it omits the two tails
   outside the grid's band.
+* Discrete time (dt = Ts): ``‖G‖∞ = max over ω ∈ (0, π/Ts] of |G(e^{jωTs})|`` (SLICOT's
+  discrete ``ab13dd``), and the H2 norm in the same frequency units as the grid,
+  ``‖G‖₂² = (1/π) ∫₀^{π/Ts} |G(e^{jωTs})|² dω = (1/Ts) Σ_k g_k²`` (g_k the impulse
+  response), so that :func:`grid_h2` on a grid over (0, π/Ts] converges to it.
 """
 
 from __future__ import annotations
@@ -26,7 +35,10 @@ from .errors import DataError, ImproperError, UnstableError
 
 __all__ = [
     "HinfNorm",
+    "DEFAULT_TS",
     "as_ss",
+    "is_discrete",
+    "timebase",
     "freqresp",
     "log_grid",
     "sampling_period",
@@ -45,8 +57,13 @@ __all__ = [
     "STABILITY_TOL",
 ]
 
-#: A pole with real part above ``-STABILITY_TOL`` (rad/s) counts as not stable.
+#: A pole with real part above ``-STABILITY_TOL`` (rad/s) counts as not stable; in discrete
+#: time, a pole with modulus above ``1 - STABILITY_TOL``.
 STABILITY_TOL = 1e-9
+
+#: Sampling period of the paper's controller [s] (§5.2): 400 µs, Nyquist π/Ts = 7854 rad/s.
+#: The one definition; ``controller.DEFAULT_TS``, ``presets.TS`` and ``robot.simulate.TS`` are it.
+DEFAULT_TS = 400e-6
 
 
 @dataclass(frozen=True)
@@ -60,10 +77,22 @@ class HinfNorm:
         return float(self.value)
 
 
-def as_ss(sys) -> ct.StateSpace:
-    """Return ``sys`` as a continuous-time SISO :class:`control.StateSpace`.
+def is_discrete(sys) -> bool:
+    """True when ``sys`` is a discrete-time LTI object (``dt`` a positive number or True)."""
+    dt = getattr(sys, "dt", None)
+    return dt is not None and dt is not False and not (dt is not True and float(dt) == 0.0)
 
-    Scalars become static gains. Improper transfer functions raise
+
+def timebase(sys) -> float | None:
+    """The sampling period of ``sys`` [s], or None for continuous time and for scalars."""
+    return float(sys.dt) if is_discrete(sys) and sys.dt is not True else None
+
+
+def as_ss(sys, dt=None) -> ct.StateSpace:
+    """Return ``sys`` as a SISO :class:`control.StateSpace`, keeping its time base.
+
+    Scalars become static gains, continuous unless ``dt`` gives them a sampling period
+    (so that they combine with discrete systems). Improper transfer functions raise
     :class:`ImproperError` (a state space cannot hold them).
     """
     if isinstance(sys, ct.StateSpace):
@@ -76,7 +105,7 @@ def as_ss(sys) -> ct.StateSpace:
             )
         out = ct.ss(sys)
     elif np.isscalar(sys):
-        out = ct.ss([], [], [], [[float(sys)]])
+        out = ct.ss([], [], [], [[float(sys)]]) if dt is None else ct.ss([], [], [], [[float(sys)]], dt)
     else:
         raise TypeError(f"expected a control.StateSpace, TransferFunction or scalar, got {type(sys).__name__}")
     if out.ninputs != 1 or out.noutputs != 1:
@@ -84,27 +113,43 @@ def as_ss(sys) -> ct.StateSpace:
     return out
 
 
-def freqresp(sys, omega) -> np.ndarray:
-    """Complex frequency response ``G(jω)`` on the grid ``omega`` (rad/s), shape ``(n,)``.
+def _evaluation_points(sys, w) -> np.ndarray:
+    """``s = jω`` for a continuous system, ``z = e^{jωTs}`` for a discrete one."""
+    Ts = timebase(sys)
+    if is_discrete(sys) and Ts is None:
+        raise DataError("a discrete system with an unspecified sampling period (dt = True) cannot be evaluated in rad/s")
+    return 1j * w if Ts is None else np.exp(1j * w * Ts)
 
+
+def freqresp(sys, omega) -> np.ndarray:
+    """Complex frequency response on the grid ``omega`` (rad/s), shape ``(n,)``.
+
+    ``G(jω)`` for a continuous system, ``G(e^{jωTs})`` for a discrete one (dt = Ts).
     Transfer functions (including improper ones such as ``Q_min = Y N⁻¹``) are evaluated
     from their polynomials; state-space systems through a single eigen-decomposition when
     ``A`` is diagonalizable and well conditioned, else by one linear solve per point.
     """
     w = np.asarray(omega, dtype=float).ravel()
-    s = 1j * w
+    if np.isscalar(sys):
+        return np.full(w.shape, complex(sys))
+    s = _evaluation_points(sys, w)
     if isinstance(sys, ct.TransferFunction):
         num = np.asarray(sys.num[0][0], dtype=float)
         den = np.asarray(sys.den[0][0], dtype=float)
         return np.polyval(num, s) / np.polyval(den, s)
-    if np.isscalar(sys):
-        return np.full(w.shape, complex(sys))
     G = as_ss(sys)
     A, B, C, D = G.A, G.B, G.C, G.D
     if A.shape[0] == 0:
         return np.full(w.shape, complex(D[0, 0]))
-    # Modal evaluation, by hand because python-control evaluates point by point:
-    # G(s) = D + Σ_i (C v_i)(w_i B)/(s − λ_i) — O(n) per point after one eig.
+    # Modal evaluation, by hand, kept on measurement rather than python-control's
+    # ``G(1j*w)`` / ``ct.frequency_response`` (issue 9 asked for the comparison): on a 17-state
+    # random system and on a 16-state R (case 1, J×0.55, B×2, 1.2 ms delay as Padé 8, a
+    # 3000 rad/s mode), 400 points, python-control 0.10.2 takes 2.8 ms against 0.17 ms here,
+    # and on that R it is 2.0e-4 off (relative, at 0.01 rad/s) against the block formula
+    # (D P̃ − N)/(Y + X P̃), where this path is 9e-7 off and a per-point LU solve 6e-7.
+    # G(s) = D + Σ_i (C v_i)(w_i B)/(s − λ_i) — O(n) per point after one eig; the same sum
+    # holds with z for a discrete system. Defective A (e.g. a delay chain of poles at z = 0)
+    # fails the conditioning test and takes the per-point solve.
     lam, V = np.linalg.eig(A)
     if np.linalg.cond(V) < 1e8:
         cv = (C @ V).ravel()
@@ -136,9 +181,7 @@ def log_grid(w_min: float = 1e-2, w_max: float | None = None, n: int = 400, *, T
     if w_max is None:
         if Ts is None:
             raise DataError("log_grid needs w_max or a sampling period Ts")
-        if not Ts > 0:
-            raise DataError(f"sampling period Ts = {Ts!r} s must be positive")
-        w_max = np.pi / Ts
+        w_max = np.pi / sampling_period(Ts)
     if not (np.isfinite(w_min) and w_min > 0):
         raise DataError(f"grid start w_min = {w_min!r} rad/s must be positive and finite")
     if not (np.isfinite(w_max) and w_max > w_min):
@@ -160,12 +203,20 @@ def quadrature_weights(omega) -> np.ndarray:
     return q
 
 
+def _poles(G: ct.StateSpace) -> np.ndarray:
+    return np.linalg.eigvals(G.A) if G.nstates else np.array([], dtype=complex)
+
+
 def is_stable(sys, tol: float = STABILITY_TOL) -> bool:
-    """True when every pole has real part below ``-tol`` (a static gain is stable)."""
+    """True when every pole has real part below ``-tol`` (continuous) or modulus below
+    ``1 - tol`` (discrete); a static gain is stable."""
     G = as_ss(sys)
     if G.nstates == 0:
         return True
-    return bool(np.all(np.linalg.eigvals(G.A).real < -tol))
+    p = _poles(G)
+    if is_discrete(G):
+        return bool(np.all(np.abs(p) < 1.0 - tol))
+    return bool(np.all(p.real < -tol))
 
 
 def relative_degree(sys) -> int:
@@ -185,7 +236,12 @@ def require_stable(sys, name: str = "system", tol: float = STABILITY_TOL) -> ct.
     """Return ``sys`` as state space, or raise :class:`UnstableError` naming its worst pole."""
     G = as_ss(sys)
     if G.nstates and not is_stable(G, tol):
-        p = np.linalg.eigvals(G.A)
+        p = _poles(G)
+        if is_discrete(G):
+            worst = p[np.argmax(np.abs(p))]
+            raise UnstableError(
+                f"{name} is not stable: it has a pole at z = {worst:.6g} (|z| = {abs(worst):.6g} must be < 1)"
+            )
         worst = p[np.argmax(p.real)]
         raise UnstableError(f"{name} is not stable: it has a pole at {worst:.6g} (real part must be < 0)")
     return G
@@ -202,25 +258,38 @@ def require_proper(sys, name: str = "system", strict: bool = False) -> None:
 def hinf_norm(sys, tol: float = 1e-10) -> HinfNorm:
     """Exact ‖G‖∞ of a stable system by the Hamiltonian method (paper eq. 10).
 
-    The Hamiltonian value (SLICOT ``ab13dd``) is cross-checked against the response on a
-    log grid spanning the poles and a fine grid around the reported peak: a grid value can
-    only be a lower bound of the true supremum, so a grid value above the Hamiltonian one
-    exposes a badly conditioned realization (seen with lightly damped modes), and the larger
-    value is returned. Returns ``HinfNorm(inf, nan)`` for a system that is not stable.
+    The Hamiltonian value (SLICOT ``ab13dd``; its symplectic-pencil form for a discrete
+    system, sup over the unit circle) is cross-checked against the response on a grid —
+    a log grid spanning the poles (continuous) or a log and a linear grid over (0, π/Ts]
+    (discrete) — and a fine grid around the reported peak: a grid value can only be a lower
+    bound of the true supremum, so a grid value above the Hamiltonian one exposes a badly
+    conditioned realization (seen with lightly damped modes), and the larger value is
+    returned. The peak frequency is in rad/s in both cases. Returns ``HinfNorm(inf, nan)``
+    for a system that is not stable.
     """
     G = as_ss(sys)
     if G.nstates == 0:
         return HinfNorm(abs(float(G.D[0, 0])), 0.0)
     if not is_stable(G):
         return HinfNorm(np.inf, np.nan)
-    value, fpeak = ct.linfnorm(G, tol=tol)
+    value, fpeak = ct.linfnorm(G, tol=tol)  # python-control converts a discrete peak to rad/s
     value, fpeak = float(value), float(fpeak)
-    mags = np.abs(np.linalg.eigvals(G.A))
-    lo = max(min(mags.min(), 1.0) / 100, 1e-8)
-    hi = max(mags.max(), 1.0) * 100
-    w = np.logspace(np.log10(lo), np.log10(hi), 4000)
+    Ts = timebase(G)
+    if Ts is None:
+        mags = np.abs(np.linalg.eigvals(G.A))
+        lo = max(min(mags.min(), 1.0) / 100, 1e-8)
+        hi = max(mags.max(), 1.0) * 100
+        w = np.logspace(np.log10(lo), np.log10(hi), 4000)
+    else:
+        wn = np.pi / Ts
+        # Pole angles mark where lightly damped discrete modes peak.
+        ang = np.abs(np.angle(np.linalg.eigvals(G.A))) / Ts
+        w = np.concatenate([np.logspace(np.log10(wn) - 8, np.log10(wn), 4000), np.linspace(wn / 4000, wn, 4000),
+                            ang[(ang > 0) & (ang <= wn)]])
     if np.isfinite(fpeak) and fpeak > 0:
         w = np.concatenate([w, fpeak * np.logspace(-0.02, 0.02, 401)])
+    if Ts is not None:
+        w = w[(w > 0) & (w <= np.pi / Ts)]
     g = np.abs(freqresp(G, w))
     k = int(np.argmax(g))
     if g[k] > value:
@@ -229,11 +298,22 @@ def hinf_norm(sys, tol: float = 1e-10) -> HinfNorm:
 
 
 def h2_norm(sys) -> float:
-    """Exact ‖G‖₂ of a stable strictly proper system from its Gramian (paper eq. 13).
+    """Exact ‖G‖₂ of a stable system from its Gramian (paper eq. 13).
 
-    ``inf`` when ``G`` has a direct feedthrough or is not stable.
+    Continuous time: ``‖G‖₂² = (1/π) ∫₀^∞ |G(jω)|² dω``, ``inf`` when ``G`` has a direct
+    feedthrough or is not stable. Discrete time (dt = Ts): in the same frequency units as
+    the grid, ``‖G‖₂² = (1/π) ∫₀^{π/Ts} |G(e^{jωTs})|² dω = (1/Ts) Σ_k g_k²``, i.e. the
+    per-sample H2 norm of :func:`control.norm` divided by √Ts (a feedthrough is allowed);
+    ``inf`` when not stable.
     """
     G = as_ss(sys)
+    Ts = timebase(G)
+    if Ts is not None:
+        if not is_stable(G):
+            return np.inf
+        if G.nstates == 0:
+            return abs(float(G.D[0, 0])) / np.sqrt(Ts)
+        return float(ct.norm(G, p=2, print_warning=False)) / np.sqrt(Ts)
     if G.nstates == 0:
         return 0.0 if G.D[0, 0] == 0 else np.inf
     if abs(G.D[0, 0]) > 0 or not is_stable(G):
@@ -261,8 +341,8 @@ def ss_inverse(sys, name: str = "system") -> ct.StateSpace:
     if abs(d) < 1e-14:
         raise ImproperError(f"{name} is strictly proper (D = {d:g}); its inverse is improper")
     if G.nstates == 0:
-        return ct.ss([], [], [], [[1.0 / d]])
-    return ct.ss(G.A - G.B @ G.C / d, G.B / d, -G.C / d, [[1.0 / d]])
+        return ct.ss([], [], [], [[1.0 / d]], G.dt)
+    return ct.ss(G.A - G.B @ G.C / d, G.B / d, -G.C / d, [[1.0 / d]], G.dt)
 
 
 def minreal(sys, tol: float = 1e-8) -> ct.StateSpace:

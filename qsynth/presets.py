@@ -6,6 +6,7 @@ P(s) = 1 / ((0.0375 s + 0.158) s).
 
 from __future__ import annotations
 
+from .lti import DEFAULT_TS
 from .plant import JointPlant, PIDGains
 
 __all__ = ["paper_plant", "paper_case1", "paper_case2", "paper_pid_baseline", "TAU", "TAU_D", "TS"]
@@ -16,8 +17,8 @@ TAU = 2e-3
 #: Derivative filter τ_d [s]; not printed; 1 ms, the smallest that keeps U unimodular with
 #: margin at the 400 µs sampling period.
 TAU_D = 1e-3
-#: Sampling period of the paper's controller [s] (§5.2).
-TS = 400e-6
+#: Sampling period of the paper's controller [s] (§5.2); the one definition is lti.DEFAULT_TS.
+TS = DEFAULT_TS
 
 
 def paper_plant() -> JointPlant:

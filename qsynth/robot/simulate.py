@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..lti import DEFAULT_TS, sampling_period
 from .model import robot_model
 from .model import quantize as quantize_np
 from .params import RobotParams
@@ -53,8 +54,8 @@ __all__ = [
     "N_SAMPLES",
 ]
 
-#: Sampling period of the paper's controller [s] (§5.2).
-TS = 400e-6
+#: Sampling period of the paper's controller [s] (§5.2); the one definition is lti.DEFAULT_TS.
+TS = DEFAULT_TS
 #: Samples per run: 12 500 × 400 µs = 5 s, the paper's identification record (§5.2).
 N_SAMPLES = 12_500
 
@@ -98,8 +99,7 @@ class DiscretePID:
         for name, v in vals.items():
             if not math.isfinite(float(v)):
                 raise SimulationError(f"{name} = {v!r} must be finite")
-        if Ts <= 0:
-            raise SimulationError(f"Ts = {Ts!r} must be a positive sampling period in seconds")
+        Ts = sampling_period(Ts, SimulationError)
         if tau_d < 0:
             raise SimulationError(f"tau_d = {tau_d!r} must be non-negative")
         self.Kp, self.Ki, self.Kv, self.tau_d, self.Ts = (float(Kp), float(Ki), float(Kv),
@@ -281,9 +281,7 @@ class ClosedLoop:
         Ts = {float(c.Ts) for c in self.controllers.values()}
         if len(Ts) != 1:
             raise SimulationError(f"controllers have different sampling periods {sorted(Ts)}")
-        self.Ts = Ts.pop()
-        if not (math.isfinite(self.Ts) and self.Ts > 0):
-            raise SimulationError(f"Ts = {self.Ts!r} must be a positive sampling period")
+        self.Ts = sampling_period(Ts.pop(), SimulationError)
         self.nx = {j: int(c.nx) for j, c in self.controllers.items()}
         self.n_samples = int(n_samples)
         self.quantize = bool(quantize)

@@ -1,0 +1,85 @@
+"""Sampled-data foundation of issue 9: the exact sampled plant, discrete factors, exact
+discrete R, the controller running them, and R against the simulated robot."""
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import qsynth as qs
+from qsynth.lti import DEFAULT_TS, freqresp, log_grid
+from qsynth.sampled import sample_plant, split_delay
+
+TS = DEFAULT_TS
+#: solve_ivp (DOP853, rtol 1e-11, atol 1e-13 on states of size ~1) integrates each held
+#: piece to ~1e-11; over 60 samples the relative gap to an exact discretization stays below
+#: 1e-8, four decades above the integrator's error and far below any modelling error
+#: (a 1 µs error in the delay shows as 4e-4 here, measured).
+SIM_TOL = 1e-8
+
+
+def held_delayed_response(P, u, Ts, delay):
+    """Samples y(k Ts) of the continuous plant driven by the staircase u held over each
+    period and delayed by ``delay``: an independent route (numerical ODE solution)."""
+    G = ct.ss(P)
+    A, B, C, D = G.A, G.B, G.C, G.D
+    K = len(u)
+    frac = delay - np.floor(delay / Ts + 1e-9) * Ts  # where the held input switches inside a period
+
+    def held(t):  # u(t − delay), with u = 0 before 0
+        j = int(np.floor((t - delay) / Ts + 1e-9))
+        return u[j] if 0 <= j < K else 0.0
+
+    x = np.zeros(A.shape[0])
+    y = []
+    for k in range(K):
+        t0 = k * Ts
+        y.append(float((C @ x)[0] + D[0, 0] * held(t0 + 1e-12 * Ts)))
+        cuts = [t0, t0 + frac, t0 + Ts] if frac > 1e-9 * Ts else [t0, t0 + Ts]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            v = held(0.5 * (a + b))
+            sol = solve_ivp(lambda t, s: A @ s + B[:, 0] * v, (a, b), x, method="DOP853", rtol=1e-11, atol=1e-13)
+            x = sol.y[:, -1]
+    return np.array(y)
+
+
+def joint():
+    return qs.presets.paper_plant()
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3 * TS, 1.2e-3, 2.0e-3, 0.6e-3])
+@pytest.mark.parametrize("c", [0, 1])
+def test_sampled_plant_matches_a_time_simulation(delay, c):
+    P = joint().tf * ct.tf([3000.0**2], [1.0, 2 * 0.05 * 3000.0, 3000.0**2])  # integrator + a mode
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal(60)
+    y_ref = held_delayed_response(P, np.r_[np.zeros(c), u][: len(u)], TS, delay)
+    Pd = sample_plant(P, TS, delay, computation_delay=c)
+    assert Pd.dt == TS
+    y = np.ravel(ct.forced_response(Pd, T=np.arange(len(u)) * TS, U=u).outputs)
+    assert np.max(np.abs(y - y_ref)) <= SIM_TOL * np.max(np.abs(y_ref))
+
+
+def test_whole_sample_delay_matches_python_controls_zoh():
+    P = joint().tf
+    Pd = sample_plant(P, TS, delay=3 * TS, computation_delay=1)
+    ref = ct.sample_system(ct.ss(P), TS, "zoh") * ct.tf([1.0], [1.0, 0, 0, 0, 0], TS)  # z^-4
+    w = log_grid(1.0, Ts=TS, n=400)
+    assert np.max(np.abs(freqresp(Pd, w) / freqresp(ct.ss(ref), w) - 1)) < 1e-10
+
+
+def test_the_integrator_maps_to_z_equal_one():
+    Pd = sample_plant(joint().tf, TS, delay=0.7e-3)
+    p = np.linalg.eigvals(Pd.A)
+    assert np.min(np.abs(p - 1.0)) < 1e-12
+    assert np.sum(np.abs(p) > 1e-12) == 2  # 1 and e^{−B Ts/J}; the rest are delay states at 0
+
+
+def test_split_delay():
+    assert split_delay(3 * TS, TS) == (3, 0.0)
+    l, m = split_delay(1.2e-3 + 0.1e-3, TS)
+    assert l == 3 and m == pytest.approx(0.1e-3, abs=1e-15)
+    with pytest.raises(qs.DataError, match="delay = -1"):
+        split_delay(-1.0, TS)
+    with pytest.raises(qs.DataError, match="computation_delay = 0.5"):
+        sample_plant(joint().tf, TS, computation_delay=0.5)

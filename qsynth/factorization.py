@@ -10,6 +10,10 @@ Two constructors return the same :class:`CoprimeFactors`:
 * :func:`factorize_general` — any rational SISO plant with any stabilizing proper
   controller C0 = Y⁻¹ X, so a user's own axis fits.
 
+``factorize(..., Ts=...)`` gives the discrete factors of the loop the sampled controller runs
+(z⁻¹ ZOH plant, Tustin PID; :mod:`qsynth.discrete_factors`), with every attribute in z
+(dt = Ts) and ``Ts`` set; ``Ts = None`` (default) is the continuous factorization.
+
 U is unimodular (stable with a stable inverse) exactly when the controller stabilizes the
 plant and the degree condition holds; both constructors check this and raise a named error
 otherwise. U is built from its closed form (closed-loop characteristic polynomial over the
@@ -23,8 +27,20 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from .errors import FactorizationError, GainsError, ImproperError
-from .lti import as_ss, freqresp, log_grid, minreal, relative_degree, require_proper, require_stable, ss_inverse
+from .errors import DesignError, FactorizationError, GainsError, ImproperError
+from .lti import (
+    as_ss,
+    freqresp,
+    is_discrete,
+    log_grid,
+    minreal,
+    relative_degree,
+    require_proper,
+    require_stable,
+    sampling_period,
+    ss_inverse,
+    timebase,
+)
 from .plant import JointPlant, PIDGains
 
 __all__ = ["CoprimeFactors", "factorize", "factorize_general", "BEZOUT_TOL"]
@@ -55,16 +71,21 @@ class CoprimeFactors:
     Attributes
     ----------
     N, D, X, Y, U, Uinv : control.StateSpace
-        Factors in RH∞ (continuous time). ``Uinv = U⁻¹`` is stable too (U unimodular).
+        Factors in RH∞ (continuous time, or discrete with dt = Ts: every pole strictly inside
+        the unit circle). ``Uinv = U⁻¹`` is stable too (U unimodular).
     plant : control.TransferFunction
-        The nominal plant P = N D⁻¹ (may have a pole at s = 0).
+        The nominal plant P = N D⁻¹ (may have a pole at s = 0); for discrete factors the
+        sampled plant P_d = z⁻¹ ZOH{P e^{−s·delay}} (pole at z = 1).
     controller : control.TransferFunction
-        The nominal controller C0 = Y⁻¹ X (paper eq. 4), e.g. C_PID.
+        The nominal controller C0 = Y⁻¹ X (paper eq. 4), e.g. C_PID, or the discrete PID C_d.
     Y_over_N : control.TransferFunction
-        Q_min = Y N⁻¹ (section 4, step 2a); improper in general, so kept as a transfer
-        function and only ever evaluated on a grid or multiplied by a filter.
+        Q_min = Y N⁻¹ (section 4, step 2a); improper in general (non-causal in z: N carries
+        the delays), so kept as a transfer function and only ever evaluated on a grid or
+        multiplied by a filter (see :attr:`q_min_relative_degree`).
     info : dict
         How the factors were made (gains, τ, τ_d, or the general construction).
+    Ts : float or None
+        Sampling period [s] of discrete factors; None for continuous ones.
     """
 
     N: ct.StateSpace
@@ -77,16 +98,29 @@ class CoprimeFactors:
     controller: ct.TransferFunction
     Y_over_N: ct.TransferFunction
     info: dict = field(default_factory=dict, compare=False)
+    Ts: float | None = None
 
     # -- the 2-DOF structure -------------------------------------------------------------
+    def free_parameter(self, Q) -> ct.StateSpace:
+        """``Q`` as state space on the factors' time base, or :class:`DesignError` naming
+        both when Q is continuous and the factors discrete (or the periods differ)."""
+        if np.isscalar(Q):
+            return as_ss(Q)
+        q_ts = timebase(Q) if is_discrete(Q) else None
+        if is_discrete(Q) != (self.Ts is not None) or (self.Ts is not None and q_ts != self.Ts):
+            q_txt = f"dt = {Q.dt!r}" if is_discrete(Q) else "continuous (dt = 0)"
+            f_txt = f"Ts = {self.Ts!r} s" if self.Ts is not None else "continuous"
+            raise DesignError(f"Q is {q_txt} but the factors are {f_txt}; Q must have the factors' time base")
+        return as_ss(Q)
+
     def sensitivity(self, Q=0.0) -> ct.StateSpace:
         """S = (Y − N Q) U⁻¹ D (section 4); Q = 0 gives 1/(1 + P C0)."""
-        Qs = as_ss(Q)
+        Qs = self.free_parameter(Q)
         return (self.Y - self.N * Qs) * self.Uinv * self.D
 
     def complementary(self, Q=0.0) -> ct.StateSpace:
         """T = (X + Q D) U⁻¹ N, so that S + T = 1."""
-        Qs = as_ss(Q)
+        Qs = self.free_parameter(Q)
         return (self.X + Qs * self.D) * self.Uinv * self.N
 
     @property
@@ -109,12 +143,36 @@ class CoprimeFactors:
         return _row(self.X, self.Y)
 
     def q_min_response(self, omega) -> np.ndarray:
-        """Q_min(jω) = Y N⁻¹ on a grid."""
+        """Q_min(jω) = Y N⁻¹ on a grid; for discrete factors Y(z)/N(z) at z = e^{jωTs},
+        from the two stable factors' own responses (no improper realization needed)."""
+        if self.Ts is not None:
+            w = np.asarray(omega, float)
+            return freqresp(self.Y, w) / freqresp(self.N, w)
         return freqresp(self.Y_over_N, omega)
 
+    @property
+    def q_min_relative_degree(self) -> int:
+        """Relative degree of Q_min = Y N⁻¹ (≤ 0): ``−k`` means Q_min leads by k samples
+        (discrete) or has k excess zeros (continuous). A filter with relative degree ≥ k,
+        e.g. ``((1 − a)/(z − a))^k`` or ``z^{−k}``, makes Q_min · filter proper (step 2d)."""
+        return int(relative_degree(self.Y) - relative_degree(self.N))
+
+    @property
+    def q_min_unstable_poles(self) -> np.ndarray:
+        """Zeros of N outside the stable region (Re ≥ 0, or |z| ≥ 1): poles of Q_min that a
+        filter cannot remove. A fractional plant delay or a fast mode can put a sampling zero of
+        N outside the unit circle."""
+        z = np.asarray(ct.zeros(self.N), complex) if self.N.nstates else np.array([], complex)
+        bad = np.abs(z) >= 1.0 if self.Ts is not None else z.real >= 0.0
+        return z[bad]
+
     def bezout_residual(self, omega=None) -> float:
-        """max over ω of |X N + Y D − U| (default grid 1e-3 … 1e5 rad/s, 2000 points)."""
-        w = log_grid(1e-3, 1e5, 2000) if omega is None else np.asarray(omega, float)
+        """max over ω of |X N + Y D − U| (default grid 1e-3 … 1e5 rad/s, 2000 points; for
+        discrete factors 1e-3 rad/s … π/Ts)."""
+        if omega is None:
+            w = log_grid(1e-3, 1e5, 2000) if self.Ts is None else log_grid(1e-3, Ts=self.Ts, n=2000)
+        else:
+            w = np.asarray(omega, float)
         lhs = freqresp(self.X, w) * freqresp(self.N, w) + freqresp(self.Y, w) * freqresp(self.D, w)
         return float(np.max(np.abs(lhs - freqresp(self.U, w))))
 
@@ -123,7 +181,7 @@ def _row(a, b) -> ct.StateSpace:
     """[a b] as a 1×2 state-space system."""
     a, b = as_ss(a), as_ss(b)
     sa = ct.append(a, b)  # diag(a, b)
-    return ct.ss(sa.A, sa.B, np.ones((1, 2)) @ sa.C, np.ones((1, 2)) @ sa.D)
+    return ct.ss(sa.A, sa.B, np.ones((1, 2)) @ sa.C, np.ones((1, 2)) @ sa.D, sa.dt)
 
 
 def _finish(N, D, X, Y, U_tf, plant_tf, ctrl_tf, info) -> CoprimeFactors:
@@ -148,8 +206,37 @@ def _finish(N, D, X, Y, U_tf, plant_tf, ctrl_tf, info) -> CoprimeFactors:
     return f
 
 
-def factorize(plant: JointPlant, gains: PIDGains, tau: float = 2e-3, tau_d: float | None = None) -> CoprimeFactors:
-    """The PID-extended coprime factorization of paper eq. (15).
+def finish_factors(N, D, X, Y, U, Y_over_N, plant_tf, ctrl_tf, info, Ts) -> CoprimeFactors:
+    """Checks shared by the discrete constructors: every factor stable (|z| < 1), U
+    unimodular, Bezout on (0, π/Ts]."""
+    N, D, X, Y = (require_stable(f, name) for f, name in ((N, "N"), (D, "D"), (X, "X"), (Y, "Y")))
+    U = require_stable(U, "U")
+    if abs(float(U.D[0, 0])) < 1e-12:
+        raise FactorizationError(f"U = X N + Y D is strictly proper (U(∞) = {float(U.D[0, 0]):g}); U⁻¹ is not causal")
+    Uinv = ss_inverse(U, "U")
+    try:
+        require_stable(Uinv, "U⁻¹")
+    except Exception as exc:
+        raise FactorizationError(f"U is not unimodular: {exc}") from exc
+    f = CoprimeFactors(N=N, D=D, X=X, Y=Y, U=U, Uinv=Uinv, plant=plant_tf, controller=ctrl_tf, Y_over_N=Y_over_N,
+                       info=info, Ts=Ts)
+    res = f.bezout_residual()
+    scale = max(1.0, float(np.max(np.abs(freqresp(U, log_grid(1e-3, Ts=Ts, n=50))))))
+    if not res <= BEZOUT_TOL * scale:
+        raise FactorizationError(f"Bezout identity X N + Y D = U fails: residual {res:.3g} exceeds {BEZOUT_TOL:g}")
+    return f
+
+
+def factorize(
+    plant: JointPlant,
+    gains: PIDGains,
+    tau: float = 2e-3,
+    tau_d: float | None = None,
+    Ts: float | None = None,
+    *,
+    delay: float = 0.0,
+) -> CoprimeFactors:
+    """The PID-extended coprime factorization of paper eq. (15), continuous or sampled.
 
     ``N = Kt/((J s + B)(τ s + 1))``, ``D = s/(τ s + 1)``, ``X = 1``, ``Y = 1/C_PID`` with
     ``C_PID = Kp + Ki/s + Kv s/(1 + τ_d s)``. Then ``U = X N + Y D`` has the closed form
@@ -165,6 +252,12 @@ def factorize(plant: JointPlant, gains: PIDGains, tau: float = 2e-3, tau_d: floa
         Time constant τ of the factors [s] (default 2 ms).
     tau_d : float, optional
         Derivative filter [s]; overrides ``gains.tau_d``.
+    Ts : float, optional
+        Sampling period [s]. Given, the factors are discrete (dt = Ts) for the plant as the
+        controller sees it, ``P_d = z⁻¹ ZOH{P(s) e^{−s·delay}}``, and the Tustin PID it runs
+        (:mod:`qsynth.discrete_factors`); None keeps the continuous factors above.
+    delay : float
+        Plant delay [s] in the discrete factors (default 0; any fraction of Ts).
 
     Raises
     ------
@@ -177,6 +270,12 @@ def factorize(plant: JointPlant, gains: PIDGains, tau: float = 2e-3, tau_d: floa
         raise FactorizationError(f"factor time constant tau = {tau!r} s must be positive")
     if tau_d is not None:
         gains = gains.with_tau_d(tau_d)
+    if Ts is not None:
+        from .discrete_factors import factorize_discrete
+
+        return factorize_discrete(plant, gains, tau, sampling_period(Ts, FactorizationError), delay)
+    if delay:
+        raise FactorizationError(f"a plant delay = {delay!r} s needs discrete factors (give Ts)")
     Kt, J, B = plant.Kt, plant.J, plant.B
     C = gains.tf
     nc = _poly(C.num[0][0])

@@ -224,12 +224,29 @@ def relative_degree(sys) -> int:
     if isinstance(sys, ct.StateSpace):
         if sys.nstates == 0 or abs(sys.D[0, 0]) > 0:
             return 0
+        if is_discrete(sys):
+            return _markov_relative_degree(sys)
         sys = ct.tf(sys)
     num = np.trim_zeros(np.asarray(sys.num[0][0], dtype=float), "f")
     den = np.trim_zeros(np.asarray(sys.den[0][0], dtype=float), "f")
     if num.size == 0:
         return np.inf  # the zero system: proper to any degree
     return int(den.size - num.size)
+
+
+def _markov_relative_degree(G: ct.StateSpace, rtol: float = 1e-9) -> int:
+    """Relative degree of a discrete system as the index of its first nonzero Markov
+    parameter ``h_k = C A^{k−1} B`` (the impulse response), relative to the largest of
+    ``h_1 … h_{n+1}``. The tf route leaves ~1e-20 leading numerator coefficients for a
+    delay chain closed by feedback, and reads them as nonzero."""
+    h, v = [], G.B
+    for _ in range(G.nstates + 1):
+        h.append(float((G.C @ v)[0, 0]))
+        v = G.A @ v
+    h = np.abs(np.array(h))
+    if h.max() == 0:
+        return np.inf
+    return int(np.argmax(h > rtol * h.max()) + 1)
 
 
 def require_stable(sys, name: str = "system", tol: float = STABILITY_TOL) -> ct.StateSpace:

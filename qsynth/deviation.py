@@ -13,6 +13,11 @@ error seen through the actual PID sensitivity.
 
 :func:`deviation` returns R as a stable :class:`control.StateSpace` when P̃ is rational, and
 as :class:`FrequencyData` when it is not (a time delay kept exact, or measured P̃(jω)).
+
+With discrete factors (``factors.Ts``) R is exact and rational in z whatever the delay: P̃ is
+sampled as the controller sees it, ``P̃_d = z⁻¹ ZOH{P̃(s) e^{−s·delay}}`` (fractional delays
+included, :func:`qsynth.sampled.sample_plant`), and ``R = (D P̃_d − N)/(Y + X P̃_d)`` is the
+r → β channel of the sampled loop with Q = 0, reduced to a minimal realization.
 """
 
 from __future__ import annotations
@@ -25,8 +30,10 @@ import numpy as np
 from .errors import DataError, GainsError
 from .factorization import CoprimeFactors
 from .frequency_data import FrequencyData
-from .lti import freqresp, log_grid
+from .lti import is_discrete, log_grid, minreal, require_stable, timebase
+from .lti import freqresp
 from .loop import closed_loop, require_stable_loop
+from .sampled import sample_plant
 from .plant import JointPlant
 
 __all__ = ["PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "NEGLIGIBLE_DELAY"]
@@ -120,12 +127,20 @@ def deviation(factors: CoprimeFactors, perturbed, omega=None, pade_order: int | 
     Returns
     -------
     control.StateSpace or FrequencyData
+        For discrete factors always a stable discrete StateSpace (dt = Ts), except for
+        FrequencyData input, whose values are then read as the sampled plant P̃_d(e^{jωTs})
+        the controller sees (computation delay included); ``pade_order`` is not used.
 
     Raises
     ------
     GainsError
-        The nominal controller C0 does not stabilize P̃ (the paper's assumption 2).
+        The nominal controller C0 does not stabilize P̃ (the paper's assumption 2); for
+        discrete factors the message names the closed-loop pole outside the unit circle.
+    UnstableError
+        The reduced discrete R has a pole outside the unit circle (named).
     """
+    if getattr(factors, "Ts", None) is not None and not isinstance(perturbed, FrequencyData):
+        return _discrete_deviation(factors, perturbed)
     w = log_grid(1e-2, 1e4, 2000) if omega is None else np.asarray(omega, float)
     if isinstance(perturbed, FrequencyData):
         return FrequencyData(perturbed.omega, deviation_response(factors, perturbed.values, perturbed.omega),
@@ -149,3 +164,30 @@ def deviation(factors: CoprimeFactors, perturbed, omega=None, pade_order: int | 
     # The loop's own realization is kept: it is stable by construction, and a minimal
     # realization (SLICOT, tol 1e-9) was seen to cost four digits of R at low frequency.
     return loop.channel("r", "beta")
+
+
+def _discrete_deviation(factors: CoprimeFactors, perturbed) -> ct.StateSpace:
+    """Exact R in z (module docstring) for discrete ``factors``."""
+    Ts = factors.Ts
+    label = ""
+    if isinstance(perturbed, JointPlant):
+        perturbed = PerturbedPlant(perturbed.tf, 0.0, str(perturbed))
+    if isinstance(perturbed, (ct.TransferFunction, ct.StateSpace)):
+        if is_discrete(perturbed):
+            if timebase(perturbed) != Ts:
+                raise DataError(
+                    f"a discrete perturbed plant with dt = {perturbed.dt!r} does not match the factors' Ts = {Ts!r} s"
+                )
+            Pd, label = ct.ss(perturbed), "sampled plant"
+        else:
+            perturbed = PerturbedPlant(ct.tf(perturbed), 0.0, "")
+    if isinstance(perturbed, PerturbedPlant):
+        Pd = sample_plant(perturbed.tf, Ts, perturbed.delay, computation_delay=1)
+        label = perturbed.label or str(perturbed.tf)
+    elif not label:
+        raise TypeError(f"cannot form R from a {type(perturbed).__name__}")
+    loop = require_stable_loop(
+        closed_loop(factors, 0.0, Pd),
+        f"the nominal discrete controller does not stabilize the sampled perturbed plant ({label})",
+    )
+    return require_stable(minreal(loop.channel("r", "beta")), f"R of {label}")

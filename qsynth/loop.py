@@ -10,6 +10,10 @@ Signals (paper eq. 7–8, with the feedforward K = U⁻¹ so that U K = 1)::
 The loop is assembled by :func:`control.interconnect` from the blocks' own realizations, so
 its poles are those of the true interconnection (no pole–zero cancellation is assumed); this
 gives a check of closed-loop stability that is independent of the small-gain argument.
+
+With discrete factors (``factors.Ts``) every block is discrete and the loop is the sampled
+one: a continuous plant P̃ is sampled as the controller sees it, ``z⁻¹ ZOH{P̃}``
+(:func:`qsynth.sampled.sample_plant`), and stability means every pole inside the unit circle.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import numpy as np
 
 from .errors import GainsError
 from .factorization import CoprimeFactors
-from .lti import STABILITY_TOL, as_ss, ss_inverse
+from .lti import STABILITY_TOL, as_ss, is_discrete, ss_inverse
 
 __all__ = ["ClosedLoop", "closed_loop"]
 
@@ -34,8 +38,22 @@ class ClosedLoop:
     poles: np.ndarray
 
     @property
+    def discrete(self) -> bool:
+        return is_discrete(self.system)
+
+    @property
     def stable(self) -> bool:
-        return bool(self.poles.size == 0 or np.max(self.poles.real) < -STABILITY_TOL)
+        if self.poles.size == 0:
+            return True
+        if self.discrete:
+            return bool(np.max(np.abs(self.poles)) < 1.0 - STABILITY_TOL)
+        return bool(np.max(self.poles.real) < -STABILITY_TOL)
+
+    @property
+    def worst_pole(self) -> complex:
+        """The pole closest to instability (largest real part, or largest modulus in z)."""
+        key = np.abs(self.poles) if self.discrete else self.poles.real
+        return complex(self.poles[np.argmax(key)])
 
     @property
     def max_real_pole(self) -> float:
@@ -46,7 +64,7 @@ class ClosedLoop:
         i = ["r", "d"].index(inp)
         o = ["q", "u", "xi", "beta"].index(out)
         s = self.system
-        return ct.ss(s.A, s.B[:, [i]], s.C[[o], :], s.D[[o]][:, [i]])
+        return ct.ss(s.A, s.B[:, [i]], s.C[[o], :], s.D[[o]][:, [i]], s.dt)
 
 
 def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
@@ -58,23 +76,31 @@ def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
     Q : LTI or float
         Free parameter (stable, proper).
     plant : LTI, optional
-        The true plant P̃ (rational; a delay as a Padé model).
+        The true plant P̃ (rational; a delay as a Padé model). With discrete factors: a
+        discrete P̃_d with the factors' Ts, taken as the plant the controller sees, or a
+        continuous P̃, sampled here as ``z⁻¹ ZOH{P̃}``.
     """
+    Ts = getattr(factors, "Ts", None)
+    if Ts is not None and plant is not None and not is_discrete(plant) and not np.isscalar(plant):
+        from .sampled import sample_plant
+
+        plant = sample_plant(plant, Ts, 0.0, computation_delay=1)
     P = ct.ss(factors.plant if plant is None else plant)
+    Qb = factors.free_parameter(Q) if Ts is not None else as_ss(Q)
     blocks = [
         ct.ss(P, inputs="up", outputs="q", name="P"),
         ct.ss(as_ss(factors.N), inputs="u", outputs="nu", name="N"),
         ct.ss(as_ss(factors.D), inputs="q", outputs="dq", name="D"),
         ct.ss(as_ss(factors.X), inputs="q", outputs="xq", name="X"),
         ct.ss(ss_inverse(factors.Y, "Y"), inputs="e", outputs="u", name="Yinv"),
-        ct.ss(as_ss(Q), inputs="beta", outputs="qb", name="Q"),
+        ct.ss(Qb, inputs="beta", outputs="qb", name="Q"),
         ct.summing_junction(["dq", "-nu"], "beta", name="sum_beta"),
         ct.summing_junction(["r", "-qb"], "xi", name="sum_xi"),
         ct.summing_junction(["xi", "-xq"], "e", name="sum_e"),
         ct.summing_junction(["u", "d"], "up", name="sum_u"),
     ]
     sys = ct.interconnect(blocks, inplist=["r", "d"], outlist=["q", "u", "xi", "beta"], check_unused=False)
-    sys = ct.ss(sys.A, sys.B, sys.C, sys.D)
+    sys = ct.ss(sys.A, sys.B, sys.C, sys.D, sys.dt)
     poles = np.linalg.eigvals(sys.A) if sys.nstates else np.array([])
     return ClosedLoop(sys, poles)
 
@@ -82,6 +108,8 @@ def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
 def require_stable_loop(loop: ClosedLoop, what: str) -> ClosedLoop:
     """Raise :class:`GainsError` when the closed loop has a pole with Re ≥ 0."""
     if not loop.stable:
-        p = loop.poles[np.argmax(loop.poles.real)]
+        p = loop.worst_pole
+        if loop.discrete:
+            raise GainsError(f"{what}: closed-loop pole at z = {p:.6g} (|z| = {abs(p):.6g}) is not inside the unit circle")
         raise GainsError(f"{what}: closed-loop pole at {p:.6g} is not in the open left half-plane")
     return loop

@@ -83,3 +83,56 @@ def test_split_delay():
         split_delay(-1.0, TS)
     with pytest.raises(qs.DataError, match="computation_delay = 0.5"):
         sample_plant(joint().tf, TS, computation_delay=0.5)
+
+
+# -- exact discrete R -------------------------------------------------------------------
+
+#: R from its minimal realization against the formula (D P̃_d − N)/(Y + X P̃_d) evaluated
+#: block by block, relative to the formula's own scale (|D P̃_d| + |N|)/|Y + X P̃_d| (the
+#: size of the terms that cancel in it). Measured ≤ 2.3e-7 on (1 rad/s, π/Ts]: the minimal
+#: realization (SLICOT, tol 1e-8) costs that much against ~1e-10 for the unreduced loop.
+R_TOL = 1e-6
+HELD_OUT = [
+    dict(inertia=0.55, damping=2.0, delay=1.2e-3),
+    dict(inertia=1.6, damping=1.2, delay=0.6e-3),
+    dict(inertia=0.5, damping=1.0, delay=2.0e-3, resonance=(3000.0, 0.02)),
+]
+
+
+@pytest.fixture(scope="module")
+def case1_discrete():
+    plant, gains = qs.presets.paper_case1()
+    return plant, qs.factorize(plant, gains, tau=qs.presets.TAU, Ts=TS)
+
+
+@pytest.mark.parametrize("case", HELD_OUT, ids=lambda c: f"J{c['inertia']}-B{c['damping']}-d{c['delay']}")
+def test_discrete_r_is_exact_and_stable(case1_discrete, case):
+    plant, f = case1_discrete
+    pp = qs.perturbed_plant(plant, **case)
+    R = qs.deviation(f, pp)  # no Padé order: the delay is exact in z
+    assert isinstance(R, ct.StateSpace) and R.dt == TS and qs.lti.is_stable(R)
+    w = log_grid(1.0, Ts=TS, n=2000)
+    P = freqresp(sample_plant(pp.tf, TS, pp.delay, computation_delay=1), w)
+    N, D, X, Y = (freqresp(g, w) for g in (f.N, f.D, f.X, f.Y))
+    ref = (D * P - N) / (Y + X * P)
+    scale = (np.abs(D * P) + np.abs(N)) / np.abs(Y + X * P)
+    assert np.max(np.abs(freqresp(R, w) - ref) / scale) < R_TOL
+
+
+def test_nominal_plant_gives_zero_r(case1_discrete):
+    plant, f = case1_discrete
+    R = qs.deviation(f, plant)
+    assert qs.hinf_norm(R).value < 1e-12
+
+
+def test_destabilized_sampled_loop_is_named(case1_discrete):
+    plant, f = case1_discrete
+    pp = qs.perturbed_plant(plant, inertia=0.02, damping=0.02, delay=10e-3)
+    with pytest.raises(qs.GainsError, match=r"J×0.02.*delay 10 ms.*pole at z = .*\|z\| = 1\.00"):
+        qs.deviation(f, pp)
+
+
+def test_discrete_perturbed_plant_must_share_ts(case1_discrete):
+    plant, f = case1_discrete
+    with pytest.raises(qs.DataError, match=r"dt = 0.001.*Ts = 0.0004"):
+        qs.deviation(f, ct.sample_system(plant.tf, 1e-3, "zoh"))

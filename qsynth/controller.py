@@ -28,6 +28,13 @@ Discretization (one block at a time, so the three paths stay explicit)
   plant driven through a ZOH, β is small, not exactly zero (``tests/test_controller.py``
   measures it).
 
+Discrete factors (``factorize(..., Ts=...)``)
+---------------------------------------------
+Factors designed in z (dt = Ts) are run as they are: N (which carries the computation delay
+z⁻¹ and so has no feedthrough), D, X, Y⁻¹ and a discrete Q with the same Ts are the blocks,
+with no discretization step (``method = "exact"``), so :meth:`TwoDOFController.coefficients`
+gives the designed coefficients. On the nominal sampled plant β is then exactly zero.
+
 The per-sample update is written once (:func:`_step_expr`) with matrix products and sums only,
 so the same code runs on numpy arrays (:meth:`TwoDOFController.step`) and on CasADi symbols
 (:meth:`TwoDOFController.casadi_function`).
@@ -44,7 +51,7 @@ import numpy as np
 
 from .errors import DesignError, ImproperError
 from .factorization import CoprimeFactors
-from .lti import DEFAULT_TS, as_ss, require_proper, require_stable, sampling_period, ss_inverse
+from .lti import DEFAULT_TS, as_ss, is_discrete, relative_degree, require_proper, require_stable, sampling_period, ss_inverse, timebase
 
 __all__ = ["TwoDOFController", "DiscreteBlock", "BlockCoefficients", "BLOCK_ORDER", "DEFAULT_TS"]
 
@@ -96,6 +103,33 @@ def _discretize(name: str, sys: ct.StateSpace, Ts: float, method: str, prewarp) 
         sd = ct.sample_system(ct.ss(sys.A, sys.B, sys.C, sys.D), Ts, method=method, **kw)
         A, B, C, D = (np.array(m, dtype=float) for m in (sd.A, sd.B, sd.C, sd.D))
     return DiscreteBlock(name, A, B.reshape(-1, 1), C.reshape(1, -1), D.reshape(1, 1), method, sys)
+
+
+def _exact(name: str, sys: ct.StateSpace) -> DiscreteBlock:
+    """A block that is already discrete, used as it is (no discretization)."""
+    sys = as_ss(sys)
+    if sys.nstates == 0:
+        A, B, C = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+    else:
+        A, B, C = (np.array(m, dtype=float) for m in (sys.A, sys.B, sys.C))
+    D = np.array(sys.D, dtype=float).reshape(1, 1)
+    return DiscreteBlock(name, A, B.reshape(-1, 1), C.reshape(1, -1), D, "exact", sys)
+
+
+def _as_discrete_q(Q, Ts: float) -> ct.StateSpace:
+    """Validate a free parameter for discrete factors: discrete with dt = Ts, proper, |poles| < 1."""
+    if Q is None:
+        return as_ss(0.0, dt=Ts)
+    if np.isscalar(Q):
+        return as_ss(Q, dt=Ts)
+    if not is_discrete(Q):
+        raise DesignError(f"Q is continuous (dt = {Q.dt!r}) but the factors are discrete with Ts = {Ts!r} s; "
+                          "design Q in z with the factors' Ts")
+    if timebase(Q) != Ts:
+        raise DesignError(f"Q has dt = {Q.dt!r} but the factors have Ts = {Ts!r} s; they must be equal")
+    if isinstance(Q, ct.TransferFunction):
+        require_proper(Q, "free parameter Q")
+    return require_stable(as_ss(Q), "free parameter Q")
 
 
 def _as_q(Q) -> ct.StateSpace:
@@ -153,11 +187,12 @@ class TwoDOFController:
     nx : int
         Size of the controller state (sum of the block orders).
     factors : CoprimeFactors
-        The continuous factors it was made from.
+        The factors it was made from (continuous, or discrete and run as they are).
     Q : control.StateSpace
-        The continuous free parameter (a static 0 for the plain PID).
+        The free parameter as given (continuous, or discrete for discrete factors; a static 0
+        for the plain PID).
     method : str
-        Discretization of D, Q, X, Y⁻¹ (N is always ZOH).
+        Discretization of D, Q, X, Y⁻¹ (N is always ZOH); ``"exact"`` for discrete factors.
     """
 
     blocks: dict
@@ -176,7 +211,7 @@ class TwoDOFController:
         cls,
         factors: CoprimeFactors,
         Q=None,
-        Ts: float = DEFAULT_TS,
+        Ts: float | None = None,
         method: str = "tustin",
         *,
         prewarp_frequency: float | None = None,
@@ -186,11 +221,14 @@ class TwoDOFController:
         Parameters
         ----------
         factors : CoprimeFactors
-            N, D, X, Y of the plant and nominal controller (paper eq. 1–3, 15).
+            N, D, X, Y of the plant and nominal controller (paper eq. 1–3, 15), continuous,
+            or discrete (``factors.Ts``), which are then run exactly as designed.
         Q : control.StateSpace, control.TransferFunction, float or None
-            The free parameter, continuous, stable and proper (None or 0: plain C0 = Y⁻¹X).
-        Ts : float
-            Sampling period [s], > 0 (default 400 µs, §5.2).
+            The free parameter, stable and proper (None or 0: plain C0 = Y⁻¹X); continuous
+            for continuous factors, discrete with ``Q.dt == factors.Ts`` for discrete ones.
+        Ts : float, optional
+            Sampling period [s], > 0. Default: ``factors.Ts`` for discrete factors (another
+            value is an error), else :data:`DEFAULT_TS` (400 µs, §5.2).
         method : str
             Discretization of D, Q, X and Y⁻¹ (``control.sample_system`` method; default
             Tustin). N is always discretized by ZOH (module docstring).
@@ -200,13 +238,17 @@ class TwoDOFController:
         Raises
         ------
         DesignError
-            ``Ts`` not positive and finite, unknown ``method``, Q not continuous-time.
+            ``Ts`` not positive and finite, unknown ``method``, Q not continuous-time (for
+            continuous factors), or Q / Ts / ``method`` not matching discrete factors (the
+            message names both values).
         ImproperError
             Q is improper (the message names its relative degree).
         UnstableError
             Q has a pole in the closed right half-plane (the message names it).
         """
-        Ts = sampling_period(Ts, DesignError)
+        if getattr(factors, "Ts", None) is not None:
+            return cls._from_discrete(factors, Q, Ts, method, prewarp_frequency)
+        Ts = sampling_period(DEFAULT_TS if Ts is None else Ts, DesignError)
         if method not in _METHODS:
             raise DesignError(f"discretization method {method!r} is not one of {', '.join(_METHODS)}")
         if prewarp_frequency is not None and not (0 < prewarp_frequency < np.pi / Ts):
@@ -231,6 +273,31 @@ class TwoDOFController:
         num = _matrices(blocks, nx)
         dm = {k: ca.DM(v) for k, v in num.items()}
         return cls(MappingProxyType(blocks), Ts, nx, factors, Qc, method, prewarp_frequency, num, dm)
+
+    @classmethod
+    def _from_discrete(cls, factors, Q, Ts, method, prewarp_frequency) -> "TwoDOFController":
+        """Discrete factors and Q run as designed (module docstring)."""
+        Tf = factors.Ts
+        if Ts is not None and sampling_period(Ts, DesignError) != Tf:
+            raise DesignError(f"Ts = {Ts!r} s differs from the discrete factors' Ts = {Tf!r} s")
+        if method != "tustin" or prewarp_frequency is not None:
+            raise DesignError(
+                f"discrete factors (Ts = {Tf!r} s) are run as designed; method = {method!r} and "
+                f"prewarp_frequency = {prewarp_frequency!r} do not apply"
+            )
+        Qd = _as_discrete_q(Q, Tf)
+        try:
+            Yinv = ss_inverse(factors.Y, "Y")
+        except ImproperError as exc:
+            raise ImproperError(f"Y⁻¹ = C_d is improper, so the feedforward path cannot be realized: {exc}") from exc
+        blocks = {"N": _exact("N", factors.N), "D": _exact("D", factors.D), "Q": _exact("Q", Qd),
+                  "X": _exact("X", factors.X), "Yinv": _exact("Yinv", Yinv)}
+        if abs(blocks["N"].D[0, 0]) > 0:
+            raise ImproperError(f"N must be strictly proper so that β_k needs no u_k; its D = {blocks['N'].D[0, 0]:g}")
+        nx = sum(b.n for b in blocks.values())
+        num = _matrices(blocks, nx)
+        dm = {k: ca.DM(v) for k, v in num.items()}
+        return cls(MappingProxyType(blocks), Tf, nx, factors, Qd, "exact", None, num, dm)
 
     # -- the contract the simulation engine uses --------------------------------------------
     def initial_state(self) -> np.ndarray:
@@ -305,6 +372,11 @@ class TwoDOFController:
                 # Polynomials in z (descending) → in z⁻¹: pad the numerator to the denominator's length.
                 num = np.concatenate([np.zeros(den.size - num.size), num])
                 b, a = num / den[0], den / den[0]
+                if blk.method == "exact":
+                    # The tf conversion leaves ~1e-16 where the block's delay puts exact zeros
+                    # (b[i] for i below its relative degree): write them as the zeros they are.
+                    rd = relative_degree(blk.statespace(self.Ts))
+                    b[: b.size if not np.isfinite(rd) else min(int(rd), b.size)] = 0.0
             b.setflags(write=False)
             a.setflags(write=False)
             out[name] = BlockCoefficients(name, b, a, blk.method)

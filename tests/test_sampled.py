@@ -136,3 +136,67 @@ def test_discrete_perturbed_plant_must_share_ts(case1_discrete):
     plant, f = case1_discrete
     with pytest.raises(qs.DataError, match=r"dt = 0.001.*Ts = 0.0004"):
         qs.deviation(f, ct.sample_system(plant.tf, 1e-3, "zoh"))
+
+
+# -- the controller runs the discrete factors exactly -------------------------------------
+
+def discrete_lowpass(wc, gain=1.0, Ts=TS):
+    """gain·(1 − a)/(z − a), a = e^{−wc Ts}: a stable discrete Q for the tests."""
+    a = np.exp(-wc * Ts)
+    return ct.tf([gain * (1 - a)], [1.0, -a], Ts)
+
+
+def close_sampled(controller, Pd):
+    """Controller [r, q] → [u, ξ, β] closed around the discrete plant u → q (own interconnection)."""
+    C = controller.as_statespace()
+    Cs = ct.ss(C.A, C.B, C.C, C.D, TS, inputs=["r", "q"], outputs=["u", "xi", "beta"], name="C")
+    Gs = ct.ss(Pd.A, Pd.B, Pd.C, Pd.D, TS, inputs="u", outputs="q", name="G")
+    return ct.interconnect([Cs, Gs], inplist=["r"], outlist=["q", "u", "xi", "beta"], check_unused=False)
+
+
+def test_controller_blocks_are_the_designed_ones(case1_discrete):
+    _, f = case1_discrete
+    Q = discrete_lowpass(100.0, 0.25)
+    c = qs.TwoDOFController.from_factors(f, Q)
+    assert c.Ts == TS and c.method == "exact"
+    for name, G in (("N", f.N), ("D", f.D), ("Yinv", qs.lti.ss_inverse(f.Y))):
+        blk = c.blocks[name]
+        assert blk.method == "exact"
+        assert np.array_equal(blk.A, G.A) and np.array_equal(blk.B, G.B) and np.array_equal(blk.C, G.C)
+    w = log_grid(1.0, Ts=TS, n=400)
+    z = np.exp(1j * w * TS)
+    for name, co in c.coefficients().items():
+        H = np.polyval(co.b[::-1], 1 / z) / np.polyval(co.a[::-1], 1 / z)
+        G = freqresp(c.blocks[name].statespace(TS), w)
+        # Relative to the block's peak on the band: N's sampling zero near z = −1 makes |N|
+        # 3e-10 at Nyquist, where a relative error says nothing about the coefficients. tf
+        # conversion measured 2.7e-12 of the peak here (1.2e-10 with a 1.5-sample delay); 1e-9 catches any
+        # wrong coefficient.
+        assert np.max(np.abs(H - G)) < 1e-9 * np.max(np.abs(G)), name
+    assert np.array_equal(c.coefficients()["Q"].a, [1.0, -np.exp(-100.0 * TS)])
+
+
+def test_beta_vanishes_on_the_nominal_sampled_plant(case1_discrete):
+    plant, f = case1_discrete
+    c = qs.TwoDOFController.from_factors(f, discrete_lowpass(200.0, 0.25))
+    loop = close_sampled(c, sample_plant(plant.tf, TS, 0.0, computation_delay=1))
+    w = log_grid(1.0, Ts=TS, n=400)
+    beta = freqresp(ct.ss(loop.A, loop.B, loop.C[[3]], loop.D[[3]], TS), w)
+    q = freqresp(ct.ss(loop.A, loop.B, loop.C[[0]], loop.D[[0]], TS), w)
+    # β = D q − N u is an exact identity of the sampled loop: only rounding is left
+    # (|D q| and |N u| are ≤ ~1 on this band).
+    assert np.max(np.abs(beta)) < 1e-10
+    # r → q is the PID's own sampled tracking N U⁻¹ (the feedforward K = U⁻¹).
+    assert np.max(np.abs(q - freqresp(f.N * f.Uinv, w))) < 1e-9
+
+
+def test_controller_rejects_a_mismatched_q_or_ts(case1_discrete):
+    _, f = case1_discrete
+    with pytest.raises(qs.DesignError, match=r"continuous.*Ts = 0.0004"):
+        qs.TwoDOFController.from_factors(f, ct.tf([0.25], [0.01, 1.0]))
+    with pytest.raises(qs.DesignError, match=r"dt = 0.001.*Ts = 0.0004"):
+        qs.TwoDOFController.from_factors(f, discrete_lowpass(100.0, Ts=1e-3))
+    with pytest.raises(qs.DesignError, match=r"Ts = 0.001 s differs.*Ts = 0.0004"):
+        qs.TwoDOFController.from_factors(f, None, Ts=1e-3)
+    with pytest.raises(qs.UnstableError, match=r"z = 1\.1"):
+        qs.TwoDOFController.from_factors(f, ct.tf([1.0], [1.0, -1.1], TS))

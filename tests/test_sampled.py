@@ -200,3 +200,123 @@ def test_controller_rejects_a_mismatched_q_or_ts(case1_discrete):
         qs.TwoDOFController.from_factors(f, None, Ts=1e-3)
     with pytest.raises(qs.UnstableError, match=r"z = 1\.1"):
         qs.TwoDOFController.from_factors(f, ct.tf([1.0], [1.0, -1.1], TS))
+
+
+# -- the sampled closed loop by an independent route ----------------------------------------
+
+def lifted_sampled_plant(P, Ts, delay, K):
+    """z⁻¹ · ZOH{P e^{−s·delay}} by another route: python-control's ZOH at the fine period
+    h = Ts/K (delay = j·h exactly, as j fine shift states), lifted to Ts by holding the input
+    over K fine steps (A_L = A_h^K, B_L = Σ_i A_h^i B_h), then one sample of computation
+    delay. No modified z-transform involved."""
+    h = Ts / K
+    j = int(round(delay / h))
+    assert abs(j * h - delay) < 1e-15  # test set-up, not user input
+    G = ct.ss(ct.sample_system(ct.ss(P), h, "zoh"))
+    if j:
+        G = ct.ss(G * ct.tf([1.0], [1.0] + [0.0] * j, h))
+    AL = np.linalg.matrix_power(G.A, K)
+    BL = sum(np.linalg.matrix_power(G.A, i) @ G.B for i in range(K))
+    return ct.ss(ct.ss(AL, BL, G.C, G.D, Ts) * ct.tf([1.0], [1.0, 0.0], Ts))
+
+
+#: (perturbed plant, fine-grid factor K with delay a multiple of Ts/K)
+LOOP_CASES = [
+    (dict(inertia=0.55, damping=2.0, delay=1.2e-3), 1),
+    (dict(inertia=1.6, damping=1.2, delay=0.6e-3), 2),
+    (dict(inertia=0.5, damping=1.0, delay=2.0e-3, resonance=(3000.0, 0.02)), 1),
+    (dict(inertia=0.5, damping=1.0, delay=0.5e-3), 4),
+]
+
+
+def loop_poles(f, Q, Pd):
+    L = close_sampled(qs.TwoDOFController.from_factors(f, Q), Pd)
+    return np.linalg.eigvals(L.A)
+
+
+@pytest.mark.parametrize("case,K", LOOP_CASES, ids=lambda c: str(c))
+@pytest.mark.parametrize("wc", [100.0, 1000.0])
+def test_small_gain_certificate_implies_a_stable_sampled_loop(case1_discrete, case, K, wc):
+    plant, f = case1_discrete
+    pp = qs.perturbed_plant(plant, **case)
+    Pl = lifted_sampled_plant(pp.tf, TS, pp.delay, K)
+    w = log_grid(1.0, Ts=TS, n=400)
+    # The two sampled plants agree (relative; both carry the pole z = 1 exactly).
+    assert np.max(np.abs(freqresp(Pl, w) / freqresp(sample_plant(pp.tf, TS, pp.delay), w) - 1)) < 1e-8
+    R = qs.deviation(f, pp)
+    # Q: a low-pass whose gain puts ‖RQ‖∞ at 0.9, certified (exact discrete H∞).
+    g = 0.9 / qs.hinf_norm(R * ct.ss(discrete_lowpass(wc))).value
+    Q = discrete_lowpass(wc, g)
+    assert qs.hinf_norm(R * ct.ss(Q)).value == pytest.approx(0.9, rel=1e-9)
+    p = loop_poles(f, Q, Pl)
+    assert np.max(np.abs(p)) < 1.0, f"certified loop has a pole at |z| = {np.max(np.abs(p)):.6f}"
+
+
+def test_a_clearly_unstable_sampled_loop_is_not_certified(case1_discrete):
+    plant, f = case1_discrete
+    pp = qs.perturbed_plant(plant, inertia=0.55, damping=2.0, delay=1.2e-3)
+    R = qs.deviation(f, pp)
+    Q = discrete_lowpass(1000.0, 10 / qs.hinf_norm(R * ct.ss(discrete_lowpass(1000.0))).value)
+    p = loop_poles(f, Q, lifted_sampled_plant(pp.tf, TS, pp.delay, 1))
+    assert np.max(np.abs(p)) > 1.1  # measured 1.19: far outside, not a rounding question
+    assert qs.hinf_norm(R * ct.ss(Q)).value > 1.0  # and the small-gain test refuses it
+
+
+# -- R of the design against β/ξ on the simulated robot (issue 9) ----------------------------
+
+#: Issue 9: R of the design within 2 % in magnitude and 2° in phase of β/ξ measured on the
+#: simulated robot (a linear joint), from 10 rad/s to 0.9 × Nyquist.
+ROBOT_MAG_TOL, ROBOT_PHASE_TOL_DEG = 0.02, 2.0
+ID_PERIOD = 2500  # samples: 1 s, lines every 2π rad/s
+
+
+def robot_r_check(computation_delay=1):
+    """Identify β/ξ on the linear robot (gravity and Coulomb friction off, joint 3 alone, a
+    3 kg payload the drive was not commissioned with, no quantization or saturation) with a
+    periodic multisine on every line from 10 rad/s to 0.9·π/Ts, against the design's R."""
+    from dataclasses import replace
+
+    from qsynth.deviation import deviation_response
+    from qsynth.identification import estimate_deviation, multisine_lines
+    from qsynth.robot.experiments import OffsetController, RobotSetup
+    from qsynth.robot.model import nominal_joint_plant
+    from qsynth.robot.params import paper_robot
+    from qsynth.robot.simulate import ClosedLoop
+
+    p0 = paper_robot(payload_mass=3.0)
+    params = replace(p0, gravity=0.0, joints=tuple(replace(j, coulomb=0.0) for j in p0.joints))
+    setup = RobotSetup(params=params)
+    f = qs.factorize(setup.plant(3), setup.joint_gains(3), tau=setup.tau, Ts=setup.Ts)
+    true = qs.JointPlant(*nominal_joint_plant(params, 3, setup.config))
+    R = qs.deviation(f, true)
+    w0 = 2 * np.pi / (ID_PERIOD * setup.Ts)
+    h = np.arange(int(np.ceil(10.0 / w0)), int(0.9 * np.pi / setup.Ts / w0) + 1)
+    reps = 5
+    r3 = setup.config[2] + np.tile(multisine_lines(ID_PERIOD, h, amplitude=0.02, seed=0), reps)
+    ctrl = OffsetController(qs.TwoDOFController.from_factors(f, None), setup.config[2])
+    run = ClosedLoop(params, {3: ctrl}, n_samples=ID_PERIOD * reps, quantize=False, saturate=False).run(
+        r={3: r3}, x0=setup.x0())
+    assert run.stable
+    fd = estimate_deviation(run.xi[ID_PERIOD:, 2], run.beta[ID_PERIOD:, 2], setup.Ts, nperseg=ID_PERIOD,
+                            window="boxcar", noverlap=0, detrend=False)
+    k = np.searchsorted(fd.omega, h * w0 * (1 - 1e-9))
+    w, est = fd.omega[k], fd.values[k]
+    if computation_delay == 1:
+        truth = freqresp(R, w)
+    else:  # the same R with another timing model, to show what the check discriminates
+        truth = deviation_response(f, freqresp(sample_plant(true.tf, setup.Ts, 0.0, computation_delay), w), w)
+    mag = np.abs(np.abs(est) / np.abs(truth) - 1)
+    phase = np.degrees(np.abs(np.angle(est / truth)))
+    return w, mag, phase
+
+
+def test_design_r_matches_beta_over_xi_on_the_robot():
+    w, mag, phase = robot_r_check()
+    assert w[0] >= 10.0 and w[-1] >= 0.9 * np.pi / TS * (1 - 1e-3) and w.size > 1000
+    assert mag.max() < ROBOT_MAG_TOL and phase.max() < ROBOT_PHASE_TOL_DEG
+
+
+def test_robot_check_sees_the_computation_delay():
+    """The simulator applies u_k from t_{k+1}: a model without the z⁻¹ fails the same check."""
+    _, mag, phase = robot_r_check(computation_delay=0)
+    assert mag.max() > ROBOT_MAG_TOL and phase.max() > ROBOT_PHASE_TOL_DEG

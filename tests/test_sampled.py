@@ -267,7 +267,10 @@ def test_a_clearly_unstable_sampled_loop_is_not_certified(case1_discrete):
 #: Issue 9: R of the design within 2 % in magnitude and 2° in phase of β/ξ measured on the
 #: simulated robot (a linear joint), from 10 rad/s to 0.9 × Nyquist.
 ROBOT_MAG_TOL, ROBOT_PHASE_TOL_DEG = 0.02, 2.0
-ID_PERIOD = 2500  # samples: 1 s, lines every 2π rad/s
+#: Multisine period [samples]: 2.5 s, lines every 2.513 rad/s, the 4th at 10.05 rad/s. The
+#: first period is discarded: the slowest closed-loop pole (|z| = 0.9984, 625 samples) has
+#: decayed by e⁻¹⁰ after it.
+ID_PERIOD = 6250
 
 
 def robot_r_check(computation_delay=1):
@@ -291,7 +294,7 @@ def robot_r_check(computation_delay=1):
     R = qs.deviation(f, true)
     w0 = 2 * np.pi / (ID_PERIOD * setup.Ts)
     h = np.arange(int(np.ceil(10.0 / w0)), int(0.9 * np.pi / setup.Ts / w0) + 1)
-    reps = 5
+    reps = 3
     r3 = setup.config[2] + np.tile(multisine_lines(ID_PERIOD, h, amplitude=0.02, seed=0), reps)
     ctrl = OffsetController(qs.TwoDOFController.from_factors(f, None), setup.config[2])
     run = ClosedLoop(params, {3: ctrl}, n_samples=ID_PERIOD * reps, quantize=False, saturate=False).run(

@@ -1,0 +1,59 @@
+"""The sampled-data foundation's figures (issue 9): R of the design against β/ξ on the robot,
+and the small-gain certificate against the sampled loop closed by an independent route.
+
+    uv run python benchmarks/sampled_checks.py
+
+Each figure is asserted by tests/test_sampled.py; the helpers come from that module, so the
+printed number is the one the test checks.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from test_sampled import (  # noqa: E402
+    LOOP_CASES,
+    TS,
+    discrete_lowpass,
+    lifted_sampled_plant,
+    loop_poles,
+    robot_r_check,
+)
+
+import qsynth as qs  # noqa: E402
+
+
+def robot_r() -> None:
+    for c, what in ((1, "design R (z⁻¹ ZOH)"), (0, "model without the computation delay"),
+                    (2, "model with two samples of delay")):
+        w, mag, phase = robot_r_check(computation_delay=c)
+        print(f"R vs β/ξ on the robot, {what}: max {100 * mag.max():.3g} %, {phase.max():.3g}° "
+              f"over {w[0]:.4g}–{w[-1]:.5g} rad/s ({w.size} lines)")
+
+
+def small_gain() -> None:
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains, tau=qs.presets.TAU, Ts=TS)
+    print("small gain vs the sampled loop (independent lifted ZOH, own interconnection):")
+    for case, K in LOOP_CASES:
+        pp = qs.perturbed_plant(plant, **case)
+        R = qs.deviation(f, pp)
+        Pl = lifted_sampled_plant(pp.tf, TS, pp.delay, K)
+        for wc in (100.0, 1000.0):
+            n1 = qs.hinf_norm(R * ct.ss(discrete_lowpass(wc))).value
+            row = []
+            for target in (0.9, 3.0, 10.0):
+                p = loop_poles(f, discrete_lowpass(wc, target / n1), Pl)
+                row.append(f"‖RQ‖∞ = {target:g}: max|z| = {np.max(np.abs(p)):.6f}")
+            print(f"  {pp.label}, Q corner {wc:g} rad/s: " + "; ".join(row))
+
+
+if __name__ == "__main__":
+    robot_r()
+    small_gain()

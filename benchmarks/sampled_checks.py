@@ -23,8 +23,11 @@ from test_sampled import (  # noqa: E402
     discrete_lowpass,
     lifted_sampled_plant,
     loop_poles,
+    robot_identified_r,
     robot_r_check,
 )
+from qsynth.frequency_data import FrequencyData  # noqa: E402
+from qsynth.lti import freqresp  # noqa: E402
 
 import qsynth as qs  # noqa: E402
 
@@ -35,6 +38,18 @@ def robot_r() -> None:
         w, mag, phase = robot_r_check(computation_delay=c)
         print(f"R vs β/ξ on the robot, {what}: max {100 * mag.max():.3g} %, {phase.max():.3g}° "
               f"over {w[0]:.4g}–{w[-1]:.5g} rad/s ({w.size} lines)")
+
+
+def z_fit() -> None:
+    w, est, f, true = robot_identified_r()
+    R = freqresp(qs.deviation(f, true), w)
+    for order in (3, 4, 5, 6):
+        fz = qs.fit_rational(FrequencyData(w, est, None, ""), order, Ts=TS)
+        fs = qs.fit_rational(FrequencyData(w, est, None, ""), order)
+        ez = np.max(np.abs(freqresp(fz.model, w) / R - 1))
+        es = np.max(np.abs(freqresp(fs.model, w) / R - 1))
+        print(f"rational fit of the robot's β/ξ, order {order}, {w[0]:.4g}–{w[-1]:.5g} rad/s: "
+              f"in z {100 * ez:.3g} % off R, in s {100 * es:.3g} % off R")
 
 
 def small_gain() -> None:
@@ -56,4 +71,5 @@ def small_gain() -> None:
 
 if __name__ == "__main__":
     robot_r()
+    z_fit()
     small_gain()

@@ -15,8 +15,9 @@ This module gives
 * :func:`estimate_deviation_step` — the empirical transfer-function estimate (ETFE) of the
   increments, for the paper's step excitation;
 * :func:`multisine`, :func:`prbs` — broadband excitation signals;
-* :func:`fit_rational` — a stable low-order continuous-time rational model of R from frequency
-  data (vector fitting), returned with its fit error in a :class:`RationalFit`.
+* :func:`fit_rational` — a stable low-order rational model of R from frequency data (vector
+  fitting), continuous, or discrete with ``Ts`` (fitted in z on the unit circle, valid up to
+  Nyquist, as the identified R is), returned with its fit error in a :class:`RationalFit`.
 
 A step in ξ and what to do with it
 ----------------------------------
@@ -300,7 +301,8 @@ class RationalFit:
     Attributes
     ----------
     model : control.StateSpace
-        Continuous-time, stable (all poles in the open left half-plane), proper.
+        Stable and proper: continuous time (all poles in the open left half-plane), or
+        discrete with dt = Ts (all poles inside the unit circle) for a fit with ``Ts``.
     order : int
         Number of poles.
     rel_error : float
@@ -314,7 +316,7 @@ class RationalFit:
     iterations : int
         Pole-relocation iterations of vector fitting.
     poles : ndarray
-        Poles of the model [rad/s].
+        Poles of the model [rad/s], or in z for a discrete fit.
     """
 
     model: ct.StateSpace
@@ -363,6 +365,18 @@ def _realform(poles: np.ndarray):
     return A, np.concatenate(bs)
 
 
+def _canonical_z(eigs: np.ndarray) -> np.ndarray:
+    """Stable discrete poles (reflected into the unit disc, p → 1/p̄), one entry per real pole
+    or pair; the z-domain counterpart of :func:`_canonical`."""
+    eigs = np.asarray(eigs, dtype=complex)
+    out = np.where(np.abs(eigs) > 1.0, 1.0 / np.conj(eigs), eigs)
+    out = np.where(np.abs(out) >= 1.0 - 1e-9, out * (1.0 - 1e-9) / np.maximum(np.abs(out), 1e-300), out)
+    tol = 1e-9
+    real = out[np.abs(out.imag) <= tol].real
+    cplx = out[out.imag > tol]
+    return np.array([complex(r, 0.0) for r in real] + list(cplx), dtype=complex)
+
+
 def _canonical(eigs: np.ndarray) -> np.ndarray:
     """Stable poles (flipped into the left half-plane), one entry per real pole or pair."""
     eigs = np.asarray(eigs, dtype=complex)
@@ -395,8 +409,15 @@ def fit_rational(
     strictly_proper: bool = False,
     n_iter: int = 30,
     max_rel_error: float | None = None,
+    Ts: float | None = None,
 ) -> RationalFit:
-    """Stable low-order continuous-time rational fit ``Ĝ(s) = d + Σ_i c_i/(s − a_i)`` of data.
+    """Stable low-order rational fit ``Ĝ(s) = d + Σ_i c_i/(s − a_i)`` of data, or in z with ``Ts``.
+
+    With ``Ts`` the same algorithm runs on the unit circle, ``z_k = e^{jω_k Ts}``: the fit is
+    ``Ĝ(z) = d + Σ_i c_i/(z − a_i)`` (dt = Ts), poles of σ outside the unit circle are
+    reflected to ``1/ā`` (same magnitude response shape, stable), and the starting poles are
+    the continuous ones mapped by ``e^{a Ts}``. Data sampled at Ts is periodic in ω with
+    period 2π/Ts, so the z-model is valid on the whole band (0, π/Ts] (design.md §6).
 
     Vector fitting (Gustavsen & Semlyen, IEEE Trans. Power Delivery 14(3), 1999): from starting
     poles spread over the band, each iteration solves the linear least-squares problem
@@ -427,6 +448,9 @@ def fit_rational(
         Maximum number of pole relocations (stops earlier when the poles settle).
     max_rel_error : float, optional
         Raise :class:`DesignError` when the pointwise relative error exceeds it.
+    Ts : float, optional
+        Sampling period [s]: fit a discrete model (dt = Ts) in z. Data above Nyquist π/Ts is
+        an error.
 
     Returns
     -------
@@ -444,6 +468,12 @@ def fit_rational(
     if not 1 <= order <= 12:
         raise DesignError(f"fit order {order!r} must lie in 1 … 12")
     w, G = fd.omega, fd.values
+    if Ts is not None:
+        Ts = _sampling_period(Ts)
+        if np.max(w) > np.pi / Ts * (1 + 1e-12):
+            raise DataError(
+                f"data reach {np.max(w):.6g} rad/s, above the Nyquist frequency π/Ts = {np.pi / Ts:.6g} rad/s of Ts = {Ts:g} s"
+            )
     if weight is None or (isinstance(weight, str) and weight == "coherence" and fd.coherence is None):
         wt = np.ones(w.size)
     elif isinstance(weight, str):
@@ -472,7 +502,8 @@ def fit_rational(
     w, G, wt = w[keep], G[keep], wt[keep]
     if relative:
         wt = wt / np.maximum(np.abs(G), 1e-12 * np.max(np.abs(G)))
-    s = 1j * w
+    s = 1j * w if Ts is None else np.exp(1j * w * Ts)
+    canonical = _canonical if Ts is None else _canonical_z
 
     # Starting poles: complex pairs with damping 1 % spread log-uniformly over the band,
     # plus one real pole at the geometric centre for an odd order.
@@ -482,6 +513,8 @@ def fit_rational(
     if order % 2:
         poles.append(complex(-np.sqrt(w[0] * w[-1]), 0.0))
     poles = np.array(poles, dtype=complex)
+    if Ts is not None:
+        poles = np.exp(poles * Ts)
 
     it = 0
     for it in range(1, int(n_iter) + 1):
@@ -495,7 +528,7 @@ def fit_rational(
         A, b = _realform(poles)
         # The zeros of σ are the new poles; a pair may split into two real poles or merge
         # back, so the structure of ``poles`` is rebuilt each time.
-        new = _canonical(np.linalg.eigvals(A - np.outer(b, c_sigma)))
+        new = canonical(np.linalg.eigvals(A - np.outer(b, c_sigma)))
         if not np.all(np.isfinite(new)):
             raise DesignError(f"vector fitting of order {order} failed: non-finite poles at iteration {it}")
         settled = new.size == poles.size and np.allclose(np.sort_complex(new), np.sort_complex(poles), rtol=1e-10, atol=0)
@@ -510,7 +543,7 @@ def fit_rational(
     if not np.all(np.isfinite(sol)):
         raise DesignError(f"vector fitting of order {order} failed: non-finite residues")
     c, d = (sol, 0.0) if strictly_proper else (sol[:-1], float(sol[-1]))
-    model = _model(poles, c, d)
+    model = _model(poles, c, d, 0 if Ts is None else Ts)
     Ghat = freqresp(model, w)
     err = np.abs(Ghat - G)
     rel = float(np.max(err / np.maximum(np.abs(G), 1e-300)))
@@ -523,10 +556,11 @@ def fit_rational(
     return RationalFit(model, model.nstates, rel, rms, (float(w[0]), float(w[-1])), int(w.size), it, p)
 
 
-def _model(poles: np.ndarray, c: np.ndarray, d: float) -> ct.StateSpace:
+def _model(poles: np.ndarray, c: np.ndarray, d: float, dt=0) -> ct.StateSpace:
     """State space of ``d + Σ`` partial fractions, each real pole or pair as a real block."""
     A, b = _realform(poles)
     # Φ(s) = (sI − A)⁻¹ b column-wise is the basis of _basis (b = 2 on the first state of a pair),
     # so Ĝ(s) = c·Φ(s) + d is realized by diag-structured (A, b) and C = c — checked against
     # the basis in tests/test_identification.py.
-    return ct.ss(A, b.reshape(-1, 1), np.asarray(c, dtype=float).reshape(1, -1), [[d]])
+    # The same algebra holds in z with (zI − A)⁻¹ b (dt = Ts).
+    return ct.ss(A, b.reshape(-1, 1), np.asarray(c, dtype=float).reshape(1, -1), [[d]], dt)

@@ -1,6 +1,8 @@
 """Sampled-data foundation of issue 9: the exact sampled plant, discrete factors, exact
 discrete R, the controller running them, and R against the simulated robot."""
 
+import functools
+
 import control as ct
 import numpy as np
 import pytest
@@ -273,13 +275,16 @@ ROBOT_MAG_TOL, ROBOT_PHASE_TOL_DEG = 0.02, 2.0
 ID_PERIOD = 6250
 
 
-def robot_r_check(computation_delay=1):
+@functools.lru_cache(maxsize=1)
+def robot_identified_r():
     """Identify β/ξ on the linear robot (gravity and Coulomb friction off, joint 3 alone, a
     3 kg payload the drive was not commissioned with, no quantization or saturation) with a
-    periodic multisine on every line from 10 rad/s to 0.9·π/Ts, against the design's R."""
+    periodic multisine on every line from 10 rad/s to 0.9·π/Ts.
+
+    Returns the line frequencies, the estimate there, the discrete factors, and the true
+    continuous joint-3 plant."""
     from dataclasses import replace
 
-    from qsynth.deviation import deviation_response
     from qsynth.identification import estimate_deviation, multisine_lines
     from qsynth.robot.experiments import OffsetController, RobotSetup
     from qsynth.robot.model import nominal_joint_plant
@@ -291,7 +296,6 @@ def robot_r_check(computation_delay=1):
     setup = RobotSetup(params=params)
     f = qs.factorize(setup.plant(3), setup.joint_gains(3), tau=setup.tau, Ts=setup.Ts)
     true = qs.JointPlant(*nominal_joint_plant(params, 3, setup.config))
-    R = qs.deviation(f, true)
     w0 = 2 * np.pi / (ID_PERIOD * setup.Ts)
     h = np.arange(int(np.ceil(10.0 / w0)), int(0.9 * np.pi / setup.Ts / w0) + 1)
     reps = 3
@@ -303,11 +307,19 @@ def robot_r_check(computation_delay=1):
     fd = estimate_deviation(run.xi[ID_PERIOD:, 2], run.beta[ID_PERIOD:, 2], setup.Ts, nperseg=ID_PERIOD,
                             window="boxcar", noverlap=0, detrend=False)
     k = np.searchsorted(fd.omega, h * w0 * (1 - 1e-9))
-    w, est = fd.omega[k], fd.values[k]
+    return fd.omega[k], fd.values[k], f, true
+
+
+def robot_r_check(computation_delay=1):
+    """β/ξ on the robot against the design's R (or R with another timing model, to show what
+    the check discriminates): frequencies, relative magnitude error, phase error [°]."""
+    from qsynth.deviation import deviation_response
+
+    w, est, f, true = robot_identified_r()
     if computation_delay == 1:
-        truth = freqresp(R, w)
-    else:  # the same R with another timing model, to show what the check discriminates
-        truth = deviation_response(f, freqresp(sample_plant(true.tf, setup.Ts, 0.0, computation_delay), w), w)
+        truth = freqresp(qs.deviation(f, true), w)
+    else:
+        truth = deviation_response(f, freqresp(sample_plant(true.tf, TS, 0.0, computation_delay), w), w)
     mag = np.abs(np.abs(est) / np.abs(truth) - 1)
     phase = np.degrees(np.abs(np.angle(est / truth)))
     return w, mag, phase
@@ -323,3 +335,33 @@ def test_robot_check_sees_the_computation_delay():
     """The simulator applies u_k from t_{k+1}: a model without the z⁻¹ fails the same check."""
     _, mag, phase = robot_r_check(computation_delay=0)
     assert mag.max() > ROBOT_MAG_TOL and phase.max() > ROBOT_PHASE_TOL_DEG
+
+
+# -- a z-domain rational fit of the identified R ---------------------------------------------
+
+def test_z_fit_recovers_a_discrete_system_up_to_nyquist():
+    from qsynth.frequency_data import FrequencyData
+
+    G = ct.ss(ct.sample_system(ct.tf([2.0e7], [1.0, 60.0, 9.0e6]) * ct.tf([200.0, 1e4], [1.0, 200.0]), TS, "zoh"))
+    w = log_grid(1.0, Ts=TS, n=400)
+    fit = qs.fit_rational(FrequencyData(w, freqresp(G, w), None, "G"), 3, Ts=TS)
+    assert fit.model.dt == TS and qs.lti.is_stable(fit.model)
+    # Exact data of an order-3 system: vector fitting converges to it (measured 4e-14).
+    assert fit.rel_error < 1e-10
+    with pytest.raises(qs.DataError, match=r"above the Nyquist frequency"):
+        qs.fit_rational(FrequencyData(np.r_[w, 1e4], np.r_[freqresp(G, w), 1.0], None, ""), 3, Ts=TS)
+
+
+def test_z_fit_of_the_robot_r_holds_to_nyquist():
+    from qsynth.frequency_data import FrequencyData
+
+    w, est, f, true = robot_identified_r()
+    R = freqresp(qs.deviation(f, true), w)
+    fz = qs.fit_rational(FrequencyData(w, est, None, "R robot"), 5, Ts=TS)
+    fs = qs.fit_rational(FrequencyData(w, est, None, "R robot"), 5)
+    assert fz.model.dt == TS and qs.lti.is_stable(fz.model)
+    # Same 2 % as the identification check; measured 0.10 % against R for the z model and
+    # 8.7 % for the continuous model of the same order on the same band.
+    err_z = np.max(np.abs(freqresp(fz.model, w) / R - 1))
+    err_s = np.max(np.abs(freqresp(fs.model, w) / R - 1))
+    assert err_z < ROBOT_MAG_TOL < err_s

@@ -81,3 +81,22 @@ def test_log_grid_validates_the_sampling_period_once():
     assert log_grid(1.0, Ts=TS)[-1] == pytest.approx(np.pi / TS)
     with pytest.raises(qs.DataError, match="Ts = -1"):
         log_grid(1.0, Ts=-1.0)
+
+
+def test_one_sampling_period_and_one_validator():
+    import importlib
+
+    from qsynth import controller, presets
+
+    # qsynth.robot re-exports a function named simulate, which shadows the module.
+    model = importlib.import_module("qsynth.robot.model")
+    simulate = importlib.import_module("qsynth.robot.simulate")
+
+    assert controller.DEFAULT_TS is DEFAULT_TS and presets.TS is DEFAULT_TS and simulate.TS is DEFAULT_TS
+    for call, err in ((lambda: simulate.DiscretePID(1.0, Ts=0.0), simulate.SimulationError),
+                      (lambda: model.robot_model(qs.robot.paper_robot()).step(-1.0), model.ModelError),
+                      (lambda: qs.TwoDOFController.from_factors(qs.factorize(*qs.presets.paper_case1()), Ts=0.0),
+                       qs.DesignError),
+                      (lambda: qs.factorize(*qs.presets.paper_case1(), Ts=0.0), qs.FactorizationError)):
+        with pytest.raises(err, match=r"sampling period Ts = .* must be positive"):
+            call()

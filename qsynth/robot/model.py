@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..lti import sampling_period
 from .params import Component, RobotParams
 
 __all__ = [
@@ -209,8 +210,7 @@ class RobotModel:
         constant (zero-order hold). Built with casadi's ``integrator('rk')`` (library RK4)
         and expanded to an SX function so it can sit inside a ``mapaccum`` graph.
         """
-        if not (math.isfinite(Ts) and Ts > 0):
-            raise ModelError(f"Ts = {Ts!r} must be a positive sampling period in seconds")
+        Ts = sampling_period(Ts, ModelError)
         if int(substeps) != substeps or substeps < 1:
             raise ModelError(f"substeps = {substeps!r} must be a positive integer")
         key = (float(Ts), int(substeps), _check_locked(locked), bool(friction))

@@ -17,7 +17,8 @@ as :class:`FrequencyData` when it is not (a time delay kept exact, or measured P
 With discrete factors (``factors.Ts``) R is exact and rational in z whatever the delay: P̃ is
 sampled as the controller sees it, ``P̃_d = z⁻¹ ZOH{P̃(s) e^{−s·delay}}`` (fractional delays
 included, :func:`qsynth.sampled.sample_plant`), and ``R = (D P̃_d − N)/(Y + X P̃_d)`` is the
-r → β channel of the sampled loop with Q = 0, reduced to a minimal realization.
+r → β channel of the sampled loop with Q = 0, realized on N's states shared with D
+(:func:`_beta_row`), which makes it minimal without a tolerance-based reduction.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 from .errors import DataError, GainsError
 from .factorization import CoprimeFactors
 from .frequency_data import FrequencyData
-from .lti import is_discrete, log_grid, minreal, require_stable, timebase
+from .lti import as_ss, is_discrete, log_grid, require_stable, ss_inverse, timebase
 from .lti import freqresp
 from .loop import closed_loop, require_stable_loop
 from .sampled import sample_plant
@@ -186,8 +187,60 @@ def _discrete_deviation(factors: CoprimeFactors, perturbed) -> ct.StateSpace:
         label = perturbed.label or str(perturbed.tf)
     elif not label:
         raise TypeError(f"cannot form R from a {type(perturbed).__name__}")
-    loop = require_stable_loop(
+    # Stability is checked on the implemented structure (separate N and D blocks, as the
+    # controller runs them); R itself is built on the shared-state β row, minimal by construction.
+    require_stable_loop(
         closed_loop(factors, 0.0, Pd),
         f"the nominal discrete controller does not stabilize the sampled perturbed plant ({label})",
     )
-    return require_stable(minreal(loop.channel("r", "beta")), f"R of {label}")
+    return require_stable(_r_minimal(factors, Pd), f"R of {label}")
+
+
+def _beta_row(factors: CoprimeFactors) -> ct.StateSpace:
+    """``[q; u] → β = D q − N u`` on N's states alone (the discrete factors' D has one pole,
+    p = e^{−Ts/τ}, which N has too).
+
+    With ``D = d₀ + r_D/(z − p)`` and ``v`` N's right eigenvector for p,
+    ``g = v · r_D / (C_N v)`` gives ``C_N (zI − A_N)⁻¹ g = r_D/(z − p)``, so
+    ``x⁺ = A_N x + g q − B_N u``, ``β = C_N x + d₀ q`` realizes the row with the states of N
+    only (d₀ recomputed so that the row's D-part vanishes at z = 1 on these very matrices). The loop built on it has exactly the order of R (no removable mode), which a
+    tolerance-based minimal realization was measured to find only at the cost of up to 2e-5
+    of R at 1 rad/s (3000 rad/s mode, 2 ms delay).
+    """
+    N, D = factors.N, factors.D
+    if D.nstates != 1:
+        raise ValueError(f"the shared-state β row needs a first-order D; this D has {D.nstates} states")
+    p = float(D.A[0, 0])
+    r_D = float(D.C[0, 0] * D.B[0, 0])
+    F = factors.info.get("integrator_feedback")
+    n = N.A.shape[0]
+    if F is not None:
+        # Exact: A_N = A + B F moved only the eigenvalue 1 of A to p, so N's eigenvector for p
+        # is (pI − A)⁻¹ B (one linear solve, no eigen-decomposition; see discrete_factors).
+        v = np.linalg.solve(p * np.eye(n) - (N.A - N.B @ F), N.B)
+    else:
+        lam, V = np.linalg.eig(N.A)
+        i = int(np.argmin(np.abs(lam - p)))
+        if abs(lam[i] - p) > 1e-9:
+            raise ValueError(f"N has no pole at D's pole {p:.9g}; the nearest is {lam[i]:.9g}")
+        v = V[:, [i]].real
+    cv = float((N.C @ v)[0, 0])
+    g = v * (r_D / cv)
+    # D(1) = 0 must hold exactly on these states, or the plant's integrator leaks into β: the
+    # feedthrough is set from the row's own value at z = 1 (it differs from d₀ by rounding).
+    d0 = -float((N.C @ np.linalg.solve(np.eye(N.A.shape[0]) - N.A, g))[0, 0])
+    return ct.ss(N.A, np.hstack([g, -N.B]), N.C, [[d0, -float(N.D[0, 0])]], N.dt)
+
+
+def _r_minimal(factors: CoprimeFactors, Pd: ct.StateSpace) -> ct.StateSpace:
+    """R = β/ξ of the sampled loop with Q = 0 (ξ = r), built on the shared-state β row."""
+    Ts = factors.Ts
+    blocks = [
+        ct.ss(Pd, inputs="u", outputs="q", name="P"),
+        ct.ss(_beta_row(factors), inputs=["q", "u"], outputs="beta", name="B"),
+        ct.ss(ss_inverse(factors.Y, "Y"), inputs="e", outputs="u", name="Yinv"),
+        ct.ss(as_ss(factors.X), inputs="q", outputs="xq", name="X"),
+        ct.summing_junction(["r", "-xq"], "e", name="sum_e"),
+    ]
+    sys = ct.interconnect(blocks, inplist=["r"], outlist=["beta"], check_unused=False)
+    return ct.ss(sys.A, sys.B, sys.C, sys.D, Ts)

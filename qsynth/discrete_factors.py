@@ -20,12 +20,16 @@ moved by state feedback to ``p_τ = e^{−Ts/τ}`` (the image of s = −1/τ), e
 P_d kept. With ``wᵀ`` the left eigenvector of Φ_d for the eigenvalue 1 and
 ``F = (p_τ − 1)/(wᵀΓ_d) · wᵀ`` only that eigenvalue moves, and (Nett, Jacobson & Balas 1984)
 
-    D = 1 + F (zI − Φ_d − Γ_d F)⁻¹ Γ_d = (z − 1)/(z − p_τ)
-    N = C_d (zI − Φ_d − Γ_d F)⁻¹ Γ_d        (= P_d D: same poles as P_d, z = 1 replaced by p_τ)
+    D = k [1 + F (zI − Φ_d − Γ_d F)⁻¹ Γ_d] = k (z − 1)/(z − p_τ),     k = (1 − p_τ)/Ts
+    N = k C_d (zI − Φ_d − Γ_d F)⁻¹ Γ_d      (= P_d D: same poles as P_d, z = 1 replaced by p_τ)
     X = 1,   Y = 1/C_d,   U = X N + Y D = D (1 + P_d C_d) Y
 
 so that D(1) = 0, N carries the computation and plant delays (relative degree ≥ 2) and U is
-unimodular exactly when C_d stabilizes P_d (its zeros are the closed-loop poles).
+unimodular exactly when C_d stabilizes P_d (its zeros are the closed-loop poles). The unit
+k gives D the low-frequency slope of the continuous ``s/(τ s + 1)`` (D ≈ jω as ω → 0, and
+D(−1) = 2/(Ts(1 + p_τ)) ≈ 1/τ at Nyquist), so N, R and Q_min = Y N⁻¹ keep the continuous
+factors' scale: Q_min(z → 1) = Y(1)/N(1) is B/(Kt Kp) for a PD, as in design.md §2. Without k
+the factors are a valid but τ/Ts-rescaled pair (Q_min 1/k ≈ 450 times larger at τ = 2 ms).
 """
 
 from __future__ import annotations
@@ -137,8 +141,9 @@ def factorize_discrete(plant: JointPlant, gains: PIDGains, tau: float, Ts: float
     p_tau = float(np.exp(-Ts / tau))
     F = _integrator_feedback(Pd, p_tau)
     Af = Pd.A + Pd.B @ F
-    N = ct.ss(Af, Pd.B, Pd.C + Pd.D @ F, Pd.D, Ts)
-    D = ct.ss([[p_tau]], [[1.0]], [[p_tau - 1.0]], [[1.0]], Ts)
+    k = (1.0 - p_tau) / Ts
+    N = ct.ss(Af, Pd.B, k * (Pd.C + Pd.D @ F), k * Pd.D, Ts)
+    D = ct.ss([[p_tau]], [[1.0]], [[k * (p_tau - 1.0)]], [[k]], Ts)
     X = as_ss(1.0, dt=Ts)
     # The sum's own realization (order of N + Y + 1; the pole p_τ of N and D appears twice):
     # a minimal realization (SLICOT, tol 1e-8) was measured to cost Bezout 1.9e-9 with a
@@ -147,7 +152,7 @@ def factorize_discrete(plant: JointPlant, gains: PIDGains, tau: float, Ts: float
     info = {
         "kind": "pid-discrete", "plant": plant, "gains": gains, "tau": float(tau), "tau_d": float(gains.tau_d),
         "Ts": Ts, "delay": float(delay), "delay_samples": (l, m), "computation_delay": 1,
-        "pid_discretization": "tustin", "factor_pole": p_tau, "closed_loop_poles": cl,
+        "pid_discretization": "tustin", "factor_pole": p_tau, "factor_gain": k, "integrator_feedback": F, "closed_loop_poles": cl,
     }
     return finish_factors(N, D, X, Y, U, q_min_tf(N, Y), ct.tf(Pd), ct.tf(Cd), info, Ts)
 

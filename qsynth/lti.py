@@ -121,6 +121,11 @@ def _evaluation_points(sys, w) -> np.ndarray:
     return 1j * w if Ts is None else np.exp(1j * w * Ts)
 
 
+#: Largest eigenvector condition number for which a discrete system is evaluated by its modal
+#: sum (eps·1e4 ≈ 2e-12 relative); above it, a batched linear solve.
+_MODAL_COND_DISCRETE = 1e4
+
+
 def freqresp(sys, omega) -> np.ndarray:
     """Complex frequency response on the grid ``omega`` (rad/s), shape ``(n,)``.
 
@@ -151,13 +156,23 @@ def freqresp(sys, omega) -> np.ndarray:
     # holds with z for a discrete system. Defective A (e.g. a delay chain of poles at z = 0)
     # fails the conditioning test and takes the per-point solve.
     lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e8:
+    discrete = is_discrete(G)
+    # The modal sum loses about eps·cond(V) (measured: 2.4e-7 at Nyquist on a 14-state discrete
+    # R with cond(V) = 6e7, against 2.4e-10 by the solve; python-control's G(z) is 1.1e-5 off
+    # there and takes 14 ms for 2000 points against 10.5 ms for the batched solve). Discrete
+    # systems, new with issue 9, take the stricter bound and a batched solve; the continuous
+    # bound is kept as it was.
+    if np.linalg.cond(V) < (_MODAL_COND_DISCRETE if discrete else 1e8):
         cv = (C @ V).ravel()
         wb = np.linalg.solve(V, B).ravel()
         resid = cv * wb
         return D[0, 0] + (resid[None, :] / (s[:, None] - lam[None, :])).sum(axis=1)
     n = A.shape[0]
     eye = np.eye(n)
+    if discrete:
+        M = s[:, None, None] * eye[None, :, :] - A[None, :, :]
+        x = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (s.size, n, 1)))
+        return D[0, 0] + (C[None, :, :] @ x)[:, 0, 0]
     return np.array([D[0, 0] + (C @ np.linalg.solve(si * eye - A, B))[0, 0] for si in s])
 
 

@@ -89,11 +89,11 @@ def test_split_delay():
 
 # -- exact discrete R -------------------------------------------------------------------
 
-#: R from its minimal realization against the formula (D P̃_d − N)/(Y + X P̃_d) evaluated
-#: block by block, relative to the formula's own scale (|D P̃_d| + |N|)/|Y + X P̃_d| (the
-#: size of the terms that cancel in it). Measured ≤ 2.3e-7 on (1 rad/s, π/Ts]: the minimal
-#: realization (SLICOT, tol 1e-8) costs that much against ~1e-10 for the unreduced loop.
-R_TOL = 1e-6
+#: R against the formula (D P̃_d − N)/(Y + X P̃_d) evaluated block by block, relative to the
+#: formula's own scale (|D P̃_d| + |N|)/|Y + X P̃_d| (the size of the terms that cancel in it).
+#: Measured ≤ 2.4e-10 on (1 rad/s, π/Ts] (the 3000 rad/s mode; ≤ 6e-11 without it); a
+#: tolerance-based minimal realization of the loop was measured at 1.2e-6.
+R_TOL = 1e-9
 HELD_OUT = [
     dict(inertia=0.55, damping=2.0, delay=1.2e-3),
     dict(inertia=1.6, damping=1.2, delay=0.6e-3),
@@ -113,6 +113,7 @@ def test_discrete_r_is_exact_and_stable(case1_discrete, case):
     pp = qs.perturbed_plant(plant, **case)
     R = qs.deviation(f, pp)  # no Padé order: the delay is exact in z
     assert isinstance(R, ct.StateSpace) and R.dt == TS and qs.lti.is_stable(R)
+    assert qs.lti.minreal(R, 1e-8).nstates == R.nstates  # minimal: nothing left to remove
     w = log_grid(1.0, Ts=TS, n=2000)
     P = freqresp(sample_plant(pp.tf, TS, pp.delay, computation_delay=1), w)
     N, D, X, Y = (freqresp(g, w) for g in (f.N, f.D, f.X, f.Y))
@@ -124,7 +125,12 @@ def test_discrete_r_is_exact_and_stable(case1_discrete, case):
 def test_nominal_plant_gives_zero_r(case1_discrete):
     plant, f = case1_discrete
     R = qs.deviation(f, plant)
-    assert qs.hinf_norm(R).value < 1e-12
+    w = log_grid(1e-2, Ts=TS, n=500)
+    P = freqresp(sample_plant(plant.tf, TS), w)
+    N, D, Y = (freqresp(g, w) for g in (f.N, f.D, f.Y))
+    scale = np.max((np.abs(D * P) + np.abs(N)) / np.abs(Y + P))  # 7.7: the terms that cancel
+    # D P_d − N = 0 exactly; rounding in the realization leaves 3.5e-11 of the scale (measured).
+    assert qs.hinf_norm(R).value < 1e-10 * scale
 
 
 def test_destabilized_sampled_loop_is_named(case1_discrete):
@@ -365,3 +371,19 @@ def test_z_fit_of_the_robot_r_holds_to_nyquist():
     err_z = np.max(np.abs(freqresp(fz.model, w) / R - 1))
     err_s = np.max(np.abs(freqresp(fs.model, w) / R - 1))
     assert err_z < ROBOT_MAG_TOL < err_s
+
+
+def test_robot_setup_runs_a_discrete_q_on_the_sampled_factors():
+    from qsynth.robot.experiments import RobotSetup, step_disturbance
+
+    setup = RobotSetup()
+    f = setup.sampled_factors(3)
+    assert f.Ts == setup.Ts
+    Q = discrete_lowpass(100.0, 1.0) * ct.tf([f.q_min_response([1.0])[0].real], [1.0], TS)  # ≈ Q_min(0) low-passed
+    c = setup.controller(3, Q)
+    assert c.inner.method == "exact" and c.inner.factors is f
+    out = step_disturbance(setup, {"pid": (None, None), "dob": (Q, None)}, n_samples=1500)
+    pid, dob = out["pid"][1], out["dob"][1]
+    # The disturbance observer with Q(1) ≈ Q_min(1) is the DOB's integral action (design.md §6):
+    # it must beat the plain PID on the step disturbance by a wide margin.
+    assert pid.stable and dob.stable and dob.iae < 0.5 * pid.iae

@@ -29,6 +29,7 @@ from ..controller import TwoDOFController
 from ..factorization import CoprimeFactors, factorize
 from ..frequency_data import FrequencyData
 from ..identification import RationalFit, estimate_deviation, estimate_deviation_step, fit_rational, multisine_lines
+from ..lti import is_discrete
 from ..plant import JointPlant, PIDGains
 from ..presets import TAU, TS, paper_case1
 from .model import nominal_joint_plant
@@ -109,8 +110,24 @@ class RobotSetup:
     def factors(self, joint: int) -> CoprimeFactors:
         return self._factors[joint]
 
+    @cached_property
+    def _sampled_factors(self) -> dict:
+        return {j: factorize(self.plant(j), self.joint_gains(j), tau=self.tau, Ts=self.Ts) for j in JOINTS}
+
+    def sampled_factors(self, joint: int) -> CoprimeFactors:
+        """Discrete factors of ``joint`` at ``Ts`` (z⁻¹ ZOH plant, Tustin PID; issue 9)."""
+        return self._sampled_factors[joint]
+
     def controller(self, joint: int, Q=None, gains: PIDGains | None = None) -> OffsetController:
-        """The discrete 2-DOF controller of ``joint`` (Q = None: the PID alone, ξ = r)."""
+        """The discrete 2-DOF controller of ``joint`` (Q = None: the PID alone, ξ = r).
+
+        A discrete Q (dt = Ts) runs on the sampled factors as designed; a continuous Q on the
+        continuous factors, discretized as :meth:`TwoDOFController.from_factors` does.
+        """
+        if Q is not None and is_discrete(Q):
+            f = (self.sampled_factors(joint) if gains is None
+                 else factorize(self.plant(joint), gains, tau=self.tau, Ts=self.Ts))
+            return OffsetController(TwoDOFController.from_factors(f, Q), self.config[joint - 1])
         f = self.factors(joint) if gains is None else factorize(self.plant(joint), gains, tau=self.tau)
         return OffsetController(TwoDOFController.from_factors(f, Q, Ts=self.Ts), self.config[joint - 1])
 

@@ -146,8 +146,8 @@ def factorize_discrete(plant: JointPlant, gains: PIDGains, tau: float, Ts: float
     D = ct.ss([[p_tau]], [[1.0]], [[k * (p_tau - 1.0)]], [[k]], Ts)
     X = as_ss(1.0, dt=Ts)
     # The sum's own realization (order of N + Y + 1; the pole p_τ of N and D appears twice):
-    # a minimal realization (SLICOT, tol 1e-8) was measured to cost Bezout 1.9e-9 with a
-    # 1.5-sample delay, against 1e-11 for the sum itself.
+    # a minimal realization (SLICOT, tol 1e-8) was measured to cost Bezout 1.1e-7 with a
+    # 1.5-sample delay (1e-8 without delay), against 3e-13 for the sum itself.
     U = X * N + Y * D
     info = {
         "kind": "pid-discrete", "plant": plant, "gains": gains, "tau": float(tau), "tau_d": float(gains.tau_d),

@@ -133,3 +133,16 @@ def test_q_of_another_time_base_is_named():
         f.sensitivity(ct.tf([1.0], [0.01, 1.0]))
     with pytest.raises(qs.DesignError, match=r"dt = 0.001.*Ts = 0.0004"):
         f.sensitivity(ct.tf([0.5], [1.0, -0.5], 1e-3))
+
+
+def test_q_min_unstable_poles_are_zeros_of_n_outside_the_disc():
+    plant, gains = qs.presets.paper_case1()
+    whole = qs.factorize(plant, gains, Ts=TS, delay=2 * TS)
+    frac = qs.factorize(plant, gains, Ts=TS, delay=1.5 * TS)
+    assert whole.q_min_unstable_poles.size == 0  # ZOH sampling zero of a PD-damped joint: inside
+    z0 = frac.q_min_unstable_poles
+    assert z0.size == 1 and abs(z0[0]) > 1  # the fractional delay puts a zero outside (−5.8)
+    N = frac.N
+    n_at = (N.C @ np.linalg.solve(z0[0] * np.eye(N.nstates) - N.A, N.B))[0, 0]
+    n_scale = np.max(np.abs(freqresp(N, W)))
+    assert abs(n_at) < 1e-9 * n_scale

@@ -122,6 +122,8 @@ def _as_discrete_q(Q, Ts: float) -> ct.StateSpace:
         return as_ss(0.0, dt=Ts)
     if np.isscalar(Q):
         return as_ss(Q, dt=Ts)
+    if getattr(Q, "dt", 0) is None and as_ss(Q).nstates == 0:  # a static gain without time base
+        return as_ss(float(as_ss(Q).D[0, 0]), dt=Ts)
     if not is_discrete(Q):
         raise DesignError(f"Q is continuous (dt = {Q.dt!r}) but the factors are discrete with Ts = {Ts!r} s; "
                           "design Q in z with the factors' Ts")

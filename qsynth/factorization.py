@@ -104,7 +104,7 @@ class CoprimeFactors:
     def free_parameter(self, Q) -> ct.StateSpace:
         """``Q`` as state space on the factors' time base, or :class:`DesignError` naming
         both when Q is continuous and the factors discrete (or the periods differ)."""
-        if np.isscalar(Q):
+        if np.isscalar(Q) or getattr(Q, "dt", 0) is None:  # a gain, or no time base (python-control's None)
             return as_ss(Q)
         q_ts = timebase(Q) if is_discrete(Q) else None
         if is_discrete(Q) != (self.Ts is not None) or (self.Ts is not None and q_ts != self.Ts):

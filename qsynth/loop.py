@@ -78,10 +78,15 @@ def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
     plant : LTI, optional
         The true plant P̃ (rational; a delay as a Padé model). With discrete factors: a
         discrete P̃_d with the factors' Ts, taken as the plant the controller sees, or a
-        continuous P̃, sampled here as ``z⁻¹ ZOH{P̃}``.
+        continuous P̃ (or a :class:`~qsynth.deviation.PerturbedPlant`, delay included),
+        sampled here exactly as ``z⁻¹ ZOH{P̃ e^{−s·delay}}``.
     """
     Ts = getattr(factors, "Ts", None)
-    if Ts is not None and plant is not None and not is_discrete(plant) and not np.isscalar(plant):
+    if Ts is not None and plant is not None and hasattr(plant, "delay") and hasattr(plant, "tf"):
+        from .sampled import sample_plant  # a PerturbedPlant: its delay sampled exactly
+
+        plant = sample_plant(plant.tf, Ts, plant.delay, computation_delay=1)
+    elif Ts is not None and plant is not None and not is_discrete(plant) and not np.isscalar(plant):
         from .sampled import sample_plant
 
         plant = sample_plant(plant, Ts, 0.0, computation_delay=1)

@@ -387,3 +387,33 @@ def test_robot_setup_runs_a_discrete_q_on_the_sampled_factors():
     # The disturbance observer with Q(1) ≈ Q_min(1) is the DOB's integral action (design.md §6):
     # it must beat the plain PID on the step disturbance by a wide margin.
     assert pid.stable and dob.stable and dob.iae < 0.5 * pid.iae
+
+
+def test_closed_loop_samples_a_delayed_plant_exactly(case1_discrete):
+    """qs.closed_loop on discrete factors and a PerturbedPlant: the sampled loop with the exact
+    delay; its poles against the independent lifted route, stable and unstable."""
+    plant, f = case1_discrete
+    pp = qs.perturbed_plant(plant, inertia=0.55, damping=2.0, delay=1.2e-3)
+    R = qs.deviation(f, pp)
+    n1 = qs.hinf_norm(R * ct.ss(discrete_lowpass(1000.0))).value
+    for target, stable in ((0.9, True), (10.0, False)):
+        Q = discrete_lowpass(1000.0, target / n1)
+        loop = qs.closed_loop(f, Q, pp)
+        ref = loop_poles(f, Q, lifted_sampled_plant(pp.tf, TS, pp.delay, 1))
+        assert loop.discrete and loop.stable is stable
+        # Same largest pole modulus by both routes (their realizations differ by stable,
+        # cancelled modes only); 1e-9 is rounding on |z| ≈ 1.
+        assert np.max(np.abs(loop.poles)) == pytest.approx(np.max(np.abs(ref)), abs=1e-9)
+
+
+def test_deviation_reads_frequency_data_as_the_sampled_plant(case1_discrete):
+    from qsynth.frequency_data import FrequencyData
+
+    plant, f = case1_discrete
+    pp = qs.perturbed_plant(plant, inertia=1.6, damping=1.2, delay=0.6e-3)
+    w = log_grid(1.0, Ts=TS, n=300)
+    Pd = freqresp(sample_plant(pp.tf, TS, pp.delay), w)
+    fd = qs.deviation(f, FrequencyData(w, Pd, None, "P̃_d"))
+    # Formula on data against the rational R: measured 4e-10 relative for this case (R_TOL's
+    # figures); 1e-8 catches a wrong reading of the data (e.g. without the z⁻¹: O(1)).
+    assert np.max(np.abs(fd.values / freqresp(qs.deviation(f, pp), w) - 1)) < 1e-8

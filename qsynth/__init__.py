@@ -5,7 +5,8 @@ Typical use::
 
     import qsynth as qs
     plant, gains = qs.presets.paper_case1()
-    factors = qs.factorize(plant, gains, tau=2e-3, tau_d=1e-3)
+    factors = qs.factorize(plant, gains, tau=2e-3, tau_d=1e-3)          # continuous
+    sampled = qs.factorize(plant, gains, tau=2e-3, Ts=qs.lti.DEFAULT_TS)  # discrete, dt = Ts
     R = qs.deviation(factors, qs.perturbed_plant(plant, inertia=1.6, damping=1.2), pade_order=None)
     problem = qs.DesignProblem(factors, R)
     design = qs.synthesize(problem, method="paper")
@@ -39,7 +40,7 @@ _LAZY = {
     "PerturbedPlant": ".deviation", "deviation": ".deviation", "deviation_response": ".deviation",
     "perturbed_plant": ".deviation",
     "CoprimeFactors": ".factorization", "factorize": ".factorization", "factorize_general": ".factorization",
-    "TwoDOFController": ".controller", "export_c": ".export",
+    "TwoDOFController": ".controller", "export_c": ".export", "sample_plant": ".sampled",
     "FrequencyData": ".frequency_data",
     "RationalFit": ".identification", "estimate_deviation": ".identification",
     "estimate_deviation_step": ".identification", "fit_rational": ".identification",
@@ -59,7 +60,7 @@ _SHADOWED = {"deviation"}
 
 __all__ = [
     "lti", "presets", "robot",
-    "JointPlant", "PIDGains", "CoprimeFactors", "factorize", "factorize_general",
+    "JointPlant", "PIDGains", "CoprimeFactors", "factorize", "factorize_general", "sample_plant",
     "PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "FrequencyData",
     "ClosedLoop", "closed_loop", "TwoDOFController", "export_c",
     "estimate_deviation", "estimate_deviation_step", "fit_rational", "RationalFit", "multisine", "prbs", "DesignProblem", "Design", "Status", "default_weight",

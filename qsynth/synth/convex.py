@@ -53,7 +53,7 @@ def default_pole(problem: DesignProblem) -> float:
     different orders stay nested."""
     w = problem.omega
     lo, hi = w[0], w[-1]
-    r = np.abs(problem.R_response(w) * freqresp(problem.factors.Y_over_N, w))
+    r = np.abs(problem.R_response(w) * problem.factors.q_min_response(w))
     hit = np.nonzero(r >= problem.bound)[0]
     a = w[hit[0]] if hit.size else np.sqrt(w[0] * w[-1])
     return float(np.clip(a, lo, hi))
@@ -119,7 +119,8 @@ class ConvexProgram:
         self.solves = 0
 
     def _phi(self, w) -> np.ndarray:
-        P = self.basis.evaluate(w)
+        # the basis is a prototype in s, evaluated at the prototype frequency (problem.axis)
+        P = self.basis.evaluate(self.problem.axis.warp(w))
         return P if self.rolloff else np.hstack([np.ones((len(w), 1), complex), P])
 
     def _set_slots(self, extra) -> None:
@@ -143,8 +144,8 @@ class ConvexProgram:
     def q_of(self, eta) -> object:
         theta = self.T @ np.asarray(eta, float)
         if self.rolloff:
-            return self.basis.system(theta, 0.0)
-        return self.basis.system(theta[1:], theta[0])
+            return self.problem.axis.realize(self.basis.system(theta, 0.0))
+        return self.problem.axis.realize(self.basis.system(theta[1:], theta[0]))
 
     def solve(self, extra_omega=(), bound: float | None = None) -> tuple:
         """Solve with ``extra_omega`` in the slots; returns (Q or None, info dict)."""
@@ -218,11 +219,12 @@ def synthesize_convex(
     method = "convex"
     triv = trivial_message(problem)
     if triv is not None:
-        return make_design(problem, zero_q(), method, Status.TRIVIAL, started, ConvexSteps(int(order)), triv)
+        return make_design(problem, zero_q(problem.Ts), method, Status.TRIVIAL, started, ConvexSteps(int(order)), triv)
     w = problem.omega
     a = default_pole(problem) if pole is None else float(pole)
     bnd = (10 * w[0], w[-1] / 10) if band is None else band
-    B = make_basis(basis, int(order), a, bnd)
+    ax = problem.axis  # poles of the prototype basis at the prototype frequencies (problem.Axis)
+    B = make_basis(basis, int(order), float(ax.warp(a)), tuple(float(v) for v in ax.warp(np.asarray(bnd, float))))
     problem = problem.with_extra_frequencies(guard_frequencies(problem))
     prog = ConvexProgram(problem, B, n_slots=POINTS_PER_REFINEMENT * max_refinements, solver=solver, solver_options=solver_options)
     def solve(prob):
@@ -233,7 +235,7 @@ def synthesize_convex(
                         str(solver), str(res.info.get("solver_status") or ""), res.record())
     if res.failed:
         st = res.info.get("status", Status.SOLVER_ERROR)
-        Q = res.Q if (st == Status.INACCURATE and res.Q is not None) else zero_q()
+        Q = res.Q if (st == Status.INACCURATE and res.Q is not None) else zero_q(problem.Ts)
         return make_design(res.problem, Q, method, st, started, steps, res.info.get("message", ""))
     status, msg = Status.OPTIMAL, ""
     if not res.converged:
@@ -242,5 +244,5 @@ def synthesize_convex(
                f"Q scaled by {res.scale:.4g} to meet the bound")
     ng = no_gain_message(res.problem, res.Q, f"the {B.name} basis of order {order}")
     if ng is not None:
-        return make_design(res.problem, zero_q(), method, Status.INFEASIBLE, started, steps, ng)
+        return make_design(res.problem, zero_q(problem.Ts), method, Status.INFEASIBLE, started, steps, ng)
     return make_design(res.problem, res.Q, method, status, started, steps, msg)

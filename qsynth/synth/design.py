@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ..errors import ImproperError, UnstableError
+from ..errors import DesignError, ImproperError, UnstableError
 from ..lti import as_ss, is_stable, minreal, relative_degree, zpk_string
 from .problem import DesignProblem
 from .records import GivenSteps
@@ -105,9 +105,21 @@ class Design:
         )
 
 
+def _on_time_base(Q: ct.StateSpace, Ts) -> ct.StateSpace:
+    """Q on the problem's time base: a static gain takes it; a dynamic Q must already have it."""
+    q_ts = Q.dt if (Q.dt not in (0, None) and Q.dt is not True) else None
+    if Q.nstates == 0:
+        return ct.ss([], [], [], Q.D, 0 if Ts is None else Ts)
+    if q_ts != Ts:
+        q_txt = "continuous" if q_ts is None else f"discrete with dt = {q_ts:g} s"
+        p_txt = "continuous" if Ts is None else f"discrete with Ts = {Ts:g} s"
+        raise DesignError(f"Q is {q_txt} but the problem is {p_txt}; Q must have the problem's time base")
+    return Q
+
+
 def make_design(problem: DesignProblem, Q, method: str, status: str, started: float, steps=None, message: str = "") -> Design:
     """Evaluate ``Q`` on ``problem`` and wrap it as a :class:`Design` (``started`` = perf_counter at start)."""
-    Qs = check_q(Q)
+    Qs = _on_time_base(check_q(Q), problem.Ts)
     Qm = minreal(Qs, tol=1e-9) if Qs.nstates else Qs
     rs = problem.rs_verified(Qm)
     elapsed = time.perf_counter() - started

@@ -104,6 +104,10 @@ MIN_DAMPING = 0.05
 MAX_ORDER = ORDER_RANGES["fixed-order"][1]
 #: The NLP uses ``bound·(1 − SOLVE_TIGHTEN)``.
 SOLVE_TIGHTEN = 1e-6
+#: On the unit circle the prototype's poles stay below the image of this fraction of the
+#: Nyquist frequency (the image of Nyquist itself is infinite); above it a z-pole is a
+#: negative real or a near-Nyquist mode of Q.
+DISCRETE_CEILING = 0.8
 #: Relative margin of the NLP's pole ceiling below the band's top (see FixedOrderNLP).
 CEILING_MARGIN = 1e-3
 #: A solve whose grid objective exceeds its start's by more than this (relative) is discarded and
@@ -252,9 +256,14 @@ class FixedOrderNLP:
         w = problem.omega
         # the NLP's ceiling sits CEILING_MARGIN below the band's top: a double real root on the
         # ceiling moves by √(constraint violation), so IPOPT's 1e-8 would put it 1e-4 above
-        self.band_top = float(w[-1])
-        self.top = float(w[-1]) * (1 - CEILING_MARGIN)
-        self.bottom = float(w[0] / 10)
+        # poles and frequencies below are the prototype's (problem.axis: identity in continuous
+        # time, ω' = (2/Ts) tan(ωTs/2) on the unit circle, where the ceiling is the image of
+        # DISCRETE_CEILING·π/Ts: the prototype's image of Nyquist itself is infinite)
+        self.axis = problem.axis
+        ax = self.axis
+        self.band_top = float(w[-1]) if not ax.discrete else float(min(w[-1], DISCRETE_CEILING * ax.nyquist))
+        self.top = float(ax.warp(self.band_top)) * (1 - CEILING_MARGIN)
+        self.bottom = float(ax.warp(w[0] / 10))
         self.wc = problem.constraint_omega
         self.has_hf = problem.q_hf_bound is not None
         self.st = _structure(self.n, self.rolloff, w.size, self.wc.size + self.n_slots, self.has_hf, ipopt_options)
@@ -273,7 +282,7 @@ class FixedOrderNLP:
         a, b = problem.objective_terms()
         self.j0 = float(np.sqrt(np.sum(np.abs(a) ** 2)))
         self.js = max(problem.pointwise_bound(), 1e-3 * self.j0, 1e-300)
-        self._p_obj = np.concatenate([w, a.real, a.imag, b.real, b.imag])
+        self._p_obj = np.concatenate([ax.warp(w), a.real, a.imag, b.real, b.imag])
         self._rc_base = np.abs(problem.R_response(self.wc))
         self._p_default = self.parameters(())
         self.solves = 0
@@ -301,7 +310,7 @@ class FixedOrderNLP:
 
     def columns(self, x, omega) -> np.ndarray:
         """Q(jω) = columns @ x[n_log:] for the poles of ``x``: shape (len(ω), nx − n_log)."""
-        P = gobf_basis(self.sections(x)).evaluate(omega) * self.scales(x)[None, :]
+        P = gobf_basis(self.sections(x)).evaluate(self.axis.warp(omega)) * self.scales(x)[None, :]
         return P if self.rolloff else np.hstack([P, np.ones((P.shape[0], 1), complex)])
 
     def q_of(self, x) -> ct.StateSpace:
@@ -309,7 +318,7 @@ class FixedOrderNLP:
         basis = gobf_basis(self.sections(x))
         c = x[self.n_log: self.n_log + self.n] * self.scales(x)
         d = 0.0 if self.rolloff else float(x[-1])
-        return basis.system(c, d)
+        return self.axis.realize(basis.system(c, d))
 
     def objective_grid(self, x) -> float:
         """‖WS‖₂ on the grid at ``x`` (the NLP objective, unscaled)."""
@@ -406,7 +415,7 @@ class FixedOrderNLP:
             hb = pb.hf_mask(self.wc).astype(float) / q_hf
             if extra.size:
                 hs[: extra.size] = pb.hf_mask(extra).astype(float) / q_hf
-        return np.concatenate([self._p_obj, self.wc, ws, self._rc_base / bound, rs / bound, hb, hs,
+        return np.concatenate([self._p_obj, self.axis.warp(self.wc), self.axis.warp(ws), self._rc_base / bound, rs / bound, hb, hs,
                                [self.js, self.top]])
 
     def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:
@@ -450,23 +459,27 @@ def _lstsq(M: np.ndarray, y: np.ndarray) -> np.ndarray:
     return sol
 
 
-def _reduce(Q: ct.StateSpace, n: int) -> ct.StateSpace | None:
-    """Q brought to at most n states (minimal realization, then balanced truncation)."""
+def _reduce(Q: ct.StateSpace, n: int, axis) -> ct.StateSpace | None:
+    """Q brought to at most n states (minimal realization, then balanced truncation). On the
+    unit circle the truncation is done on the prototype (``axis.to_prototype``), because
+    ``control.balred`` treats every system as continuous (and drops dt)."""
     Q = as_ss(Q)
-    if Q.nstates > n:
-        Q = ct.minreal(Q, tol=1e-9, verbose=False)
-    if Q.nstates > n:
+    if Q.nstates <= n:
+        return Q
+    Qp = axis.to_prototype(Q)
+    Qp = ct.minreal(Qp, tol=1e-9, verbose=False)
+    if Qp.nstates > n:
         try:
-            Q = ct.balred(Q, n, method="truncate")
+            Qp = ct.balred(Qp, n, method="truncate")
         except Exception:  # noqa: BLE001 - slycot raises plain exceptions; the start is skipped
             return None
-    return Q
+    return axis.realize(Qp)
 
 
-def _start_poles(Q: ct.StateSpace, n: int, top: float) -> np.ndarray:
-    """Q's poles padded to n with inactive ones between its fastest pole and the ceiling."""
-    p = np.linalg.eigvals(Q.A) if Q.nstates else np.array([])
-    p = p[p.real < 0]
+def _start_poles(Q: ct.StateSpace, n: int, top: float, axis) -> np.ndarray:
+    """Q's prototype poles padded to n with inactive ones between its fastest pole and the ceiling."""
+    p = axis.prototype_poles(Q)
+    p = p[np.isfinite(p) & (p.real < 0)]
     extra = n - p.size
     if extra > 0:
         fast = max([1.0] + list(np.abs(p)))
@@ -538,7 +551,7 @@ def synthesize_fixed_order(
     n = int(order)
     triv = trivial_message(problem)
     if triv is not None:
-        return make_design(problem, zero_q(), method, Status.TRIVIAL, started, FixedOrderSteps(n), triv)
+        return make_design(problem, zero_q(problem.Ts), method, Status.TRIVIAL, started, FixedOrderSteps(n), triv)
     gp = problem.with_extra_frequencies(guard_frequencies(problem))
     w = problem.omega
 
@@ -556,8 +569,10 @@ def synthesize_fixed_order(
         named += [(f"start {i}", as_ss(q)) for i, q in enumerate(starts)]
     rng = np.random.default_rng(seed)
     for i in range(int(n_random)):
-        poles = -np.exp(rng.uniform(np.log(10 * w[0]), np.log(w[-1]), n))
-        named.append((f"random {i}", ct.ss(np.diag(poles), np.ones((n, 1)), np.zeros((1, n)), [[0.0]])))
+        ax = problem.axis
+        top = w[-1] if not ax.discrete else min(w[-1], DISCRETE_CEILING * ax.nyquist)
+        poles = -np.exp(rng.uniform(np.log(ax.warp(10 * w[0])), np.log(ax.warp(top)), n))
+        named.append((f"random {i}", ax.realize(ct.ss(np.diag(poles), np.ones((n, 1)), np.zeros((1, n)), [[0.0]]))))
 
     nlp = FixedOrderNLP(gp, n, POINTS_PER_REFINEMENT * max_refinements, ipopt_options)
     records: dict[int, dict] = {}
@@ -566,7 +581,7 @@ def synthesize_fixed_order(
     for idx, (label, Q0) in enumerate(named):
         rec = {"label": label}
         records[idx] = rec
-        Qr = _reduce(Q0, n)
+        Qr = _reduce(Q0, n, gp.axis)
         if Qr is None:
             rec["failure"] = "balanced truncation failed"
             continue
@@ -575,7 +590,7 @@ def synthesize_fixed_order(
             Jg = problem.objective_grid(Qr)
             rec.update(verified_as_given=True, objective_as_given=Jg)
             candidates.append((Jg, idx, Qr, None, None))
-        x0 = nlp.start_point(Qr, _start_poles(Qr, n, nlp.top))
+        x0 = nlp.start_point(Qr, _start_poles(Qr, n, nlp.top, nlp.axis))
         J0 = nlp.objective_grid(x0)
         x1, info = nlp.solve(x0, screen=True)
         J1, x1f = np.inf, x1
@@ -620,7 +635,7 @@ def synthesize_fixed_order(
     base = dict(order=n, starts=start_records, solves=nlp.solves, lower_orders=tuple(lower),
                 pole_ceiling=nlp.band_top, min_damping=MIN_DAMPING)
     if not candidates:
-        d = make_design(problem, zero_q(), method, Status.SOLVER_ERROR, started, FixedOrderSteps(**base),
+        d = make_design(problem, zero_q(problem.Ts), method, Status.SOLVER_ERROR, started, FixedOrderSteps(**base),
                         f"no start of order {n} produced a Q (IPOPT failed from all {len(named)} starts)")
         return _memo(problem, key, d, ladder)
     J, idx, Q, res, info = min(candidates, key=lambda c: (c[0], c[1]))
@@ -647,7 +662,7 @@ def synthesize_fixed_order(
         status, msg = Status.FEASIBLE, f"the start '{label}' as given is the best verified Q of order ≤ {n}"
     ng = no_gain_message(problem, Q, f"a fixed-order Q of order {n}")
     if ng is not None:
-        d = make_design(final_problem, zero_q(), method, Status.INFEASIBLE, started, steps, ng)
+        d = make_design(final_problem, zero_q(problem.Ts), method, Status.INFEASIBLE, started, steps, ng)
     else:
         d = make_design(final_problem, Q, method, status, started, steps, msg)
     return _memo(problem, key, d, ladder)

@@ -60,8 +60,56 @@ def _extra_poles(qmin: ct.TransferFunction, cutoff: float, count: int) -> tuple[
 
 
 def _q(qmin, gain, cutoff, extra):
-    Q = ct.minreal(gain * qmin * paper_filter(cutoff, extra), tol=1e-7, verbose=False)
+    Ts = qmin.dt if (qmin.dt not in (0, None) and qmin.dt is not True) else None
+    F = paper_filter(cutoff, extra) if Ts is None else paper_filter_discrete(cutoff, extra, Ts)
+    Q = ct.minreal(gain * qmin * F, tol=1e-7, verbose=False)
     return Q
+
+
+def paper_filter_discrete(cutoff: float, extra_poles, Ts: float) -> ct.TransferFunction:
+    """Q_filter(z) = Π (1 − a)/(z − a), a = e^{−p Ts} for p = ω_c and each extra pole (unit DC
+    gain, relative degree 1 per factor; p = inf gives a = 0, one sample of delay)."""
+    num, den = np.array([1.0]), np.array([1.0])
+    for p in (cutoff, *extra_poles):
+        a = 0.0 if not np.isfinite(p) else float(np.exp(-p * Ts))
+        num = np.polymul(num, [1.0 - a])
+        den = np.polymul(den, [1.0, -a])
+    return ct.tf(num, den, Ts)
+
+
+def qmin_discrete(factors) -> ct.TransferFunction:
+    """Q_min(z) = Y N⁻¹ as a (non-causal) transfer function in z, with the sampling zeros of N
+    (zeros with negative real part, or on/outside the unit circle) replaced by their DC gain:
+    each factor (z − z_s) of N becomes (1 − z_s). Those zeros are artefacts of the hold, near
+    z = −1; inverted they would be poles of Q at or near Nyquist (a Q that rings at π/Ts, or
+    an unstable one), which no low-pass filter removes. Q_min(1) is unchanged."""
+    Ts = factors.Ts
+    tN, tY = ct.tf(factors.N), ct.tf(factors.Y)
+    nN, dN = np.asarray(tN.num[0][0], float), np.asarray(tN.den[0][0], float)
+    nY, dY = np.asarray(tY.num[0][0], float), np.asarray(tY.den[0][0], float)
+    nN = np.trim_zeros(nN, "f")
+    zN = np.roots(nN) if nN.size > 1 else np.array([])
+    bad = (zN.real < 0) | (np.abs(zN) >= 1.0)
+    kept = np.real_if_close(np.poly(zN[~bad])) if (~bad).any() else np.array([1.0])
+    gain = nN[0] * np.prod(1.0 - zN[bad]).real
+    num = np.polymul(nY, dN)
+    den = np.real(np.polymul(dY, gain * np.asarray(kept, complex)))
+    return ct.minreal(ct.tf(num, den, Ts), tol=1e-9, verbose=False)
+
+
+def _extra_poles_discrete(qmin: ct.TransferFunction, cutoff: float, count: int, Ts: float) -> tuple[float, ...]:
+    """As :func:`_extra_poles` in z: the fastest real zeros z ∈ [0, 1) of Q_min, as rad/s
+    p = −ln(z)/Ts (z = 0, a delay of Q_min's, gives p = inf), above ``cutoff``."""
+    z = np.asarray(qmin.zeros(), complex)
+    real = z[(np.abs(z.imag) <= 1e-9) & (z.real >= 0) & (z.real < 1)].real
+    with np.errstate(divide="ignore"):
+        fast = np.sort(-np.log(real) / Ts)[::-1]
+    poles = [float(p) for p in fast[:count] if p > cutoff]
+    k = 1
+    while len(poles) < count:
+        poles.append(10.0 * k * cutoff)
+        k += 1
+    return tuple(sorted(poles))
 
 
 def synthesize_paper(
@@ -93,7 +141,8 @@ def synthesize_paper(
     """
     started = time.perf_counter()
     f = problem.factors
-    qmin = f.Y_over_N
+    Ts = getattr(f, "Ts", None)
+    qmin = f.Y_over_N if Ts is None else qmin_discrete(f)
     need = max(1, 1 - relative_degree(qmin))
     order = need if filter_order is None else int(filter_order)
     if order < need:
@@ -108,14 +157,24 @@ def synthesize_paper(
     bound = problem.bound
 
     def extras(wc):
-        return tuple(extra_poles) if extra_poles is not None else _extra_poles(qmin, wc, order - 1)
+        if extra_poles is not None:
+            return tuple(extra_poles)
+        if Ts is not None:
+            return _extra_poles_discrete(qmin, wc, order - 1, Ts)
+        return _extra_poles(qmin, wc, order - 1)
 
     def rs(g, wc):
         return problem.rs_verified(_q(qmin, g, wc, extras(wc))).value
 
     steps: dict = {"filter_order": order}
     if cutoff is None:
-        lo, hi = search_band if search_band is not None else (10 * problem.omega[0], 0.5 * min(extras(problem.omega[0]) or (problem.omega[-1],)))
+        if search_band is not None:
+            lo, hi = search_band
+        else:
+            finite = [p for p in extras(problem.omega[0]) if np.isfinite(p)] or [problem.omega[-1]]
+            lo, hi = 10 * problem.omega[0], 0.5 * min(finite)
+            if Ts is not None:
+                hi = min(hi, 0.5 * np.pi / Ts)
         cands = np.logspace(np.log10(lo), np.log10(hi), 40)
         target = bound * (1 - 1e-7)  # slack for the minimal realization of the final Q
         ok = [rs(1.0, wc) <= target for wc in cands]

@@ -27,9 +27,9 @@ import numpy as np
 from ..errors import DataError, DesignError
 from ..factorization import CoprimeFactors
 from ..frequency_data import FrequencyData
-from ..lti import as_ss, freqresp, grid_hinf, h2_norm, hinf_norm, log_grid, quadrature_weights
+from ..lti import as_ss, freqresp, grid_hinf, h2_norm, hinf_norm, is_discrete, log_grid, quadrature_weights, timebase
 
-__all__ = ["DesignProblem", "default_weight", "RSNorm", "DEFAULT_WEIGHT_CORNER"]
+__all__ = ["DesignProblem", "default_weight", "RSNorm", "DEFAULT_WEIGHT_CORNER", "Axis"]
 
 #: Corner of the default weight W = ω_w/(s + ω_w) [rad/s].
 DEFAULT_WEIGHT_CORNER = 10.0
@@ -40,6 +40,82 @@ def default_weight(corner: float = DEFAULT_WEIGHT_CORNER) -> ct.StateSpace:
     if not (np.isfinite(corner) and corner > 0):
         raise DesignError(f"weight corner = {corner!r} rad/s must be positive")
     return ct.ss(ct.tf([corner], [1.0, corner]))
+
+
+@dataclass(frozen=True)
+class Axis:
+    """The frequency axis of a problem: continuous (``Ts = None``) or the unit circle (dt = Ts).
+
+    The optimizing synthesizers parameterize Q by a stable, proper *prototype* Q'(s) and realize
+
+        Q = Q'                                   (continuous)
+        Q(z) = Q'(s) at s = (2/Ts)(z − 1)/(z + 1)  (discrete: the bilinear map, exact)
+
+    The bilinear map is a bijection between stable proper rational functions of s and of z, so
+    "every decision vector is a stable Q" carries over, and Q(e^{jωTs}) = Q'(j ω'), ω' =
+    (2/Ts) tan(ωTs/2) (:meth:`warp`). It is a change of variable, not an approximation: the
+    objective and the constraint are evaluated with the discrete factors and the discrete R on
+    the unit circle, and Q is verified there. The Tustin images of the Laguerre functions of
+    pole a span exactly the discrete Laguerre space of pole α = (1 − aTs/2)/(1 + aTs/2) (with
+    the constant), so the convex program's basis is the discrete Laguerre basis up to a change
+    of coordinates that the SVD orthonormalization removes.
+    """
+
+    Ts: float | None = None
+
+    @property
+    def discrete(self) -> bool:
+        return self.Ts is not None
+
+    @property
+    def nyquist(self) -> float:
+        return np.pi / self.Ts if self.Ts is not None else np.inf
+
+    def warp(self, omega) -> np.ndarray:
+        """Prototype frequency ω' of ω (identity for continuous)."""
+        w = np.asarray(omega, float)
+        if self.Ts is None:
+            return w
+        return (2.0 / self.Ts) * np.tan(np.minimum(w, self.nyquist * (1 - 1e-12)) * self.Ts / 2)
+
+    def unwarp(self, omega_p) -> np.ndarray:
+        w = np.asarray(omega_p, float)
+        return w if self.Ts is None else (2.0 / self.Ts) * np.arctan(w * self.Ts / 2)
+
+    def realize(self, prototype) -> ct.StateSpace:
+        """Q from its prototype Q' (identity, or the exact bilinear map at Ts)."""
+        Qp = as_ss(prototype)
+        if self.Ts is None:
+            return Qp
+        if Qp.nstates == 0:
+            return ct.ss([], [], [], Qp.D, self.Ts)
+        Qd = ct.sample_system(ct.ss(Qp.A, Qp.B, Qp.C, Qp.D), self.Ts, method="tustin")
+        return ct.ss(Qd.A, Qd.B, Qd.C, Qd.D, self.Ts)
+
+    def to_prototype(self, Q) -> ct.StateSpace:
+        """The prototype Q'(s) = Q(z) at z = (1 + sTs/2)/(1 − sTs/2), exact (identity for
+        continuous). With M = (I + A_d)⁻¹: A = (2/Ts) M (A_d − I), B = (2/Ts) M B_d,
+        C = 2 C_d M, D = D_d − C_d M B_d (substitute z and expand; needs no z-pole at −1)."""
+        Qs = as_ss(Q)
+        if self.Ts is None:
+            return Qs
+        if Qs.nstates == 0:
+            return ct.ss([], [], [], Qs.D)
+        n = Qs.nstates
+        M = np.linalg.inv(np.eye(n) + Qs.A)
+        k = 2.0 / self.Ts
+        return ct.ss(k * M @ (Qs.A - np.eye(n)), k * M @ Qs.B, 2.0 * Qs.C @ M, Qs.D - Qs.C @ M @ Qs.B)
+
+    def prototype_poles(self, Q) -> np.ndarray:
+        """Poles of the prototype of Q: s = (2/Ts)(z − 1)/(z + 1) of its z-poles (z = −1 maps to
+        a pole far above every grid: clipped by the caller)."""
+        Qs = as_ss(Q)
+        p = np.linalg.eigvals(Qs.A) if Qs.nstates else np.array([], complex)
+        if self.Ts is None:
+            return p
+        den = p + 1.0
+        den = np.where(np.abs(den) < 1e-12, 1e-12, den)
+        return (2.0 / self.Ts) * (p - 1.0) / den
 
 
 @dataclass(frozen=True)
@@ -91,29 +167,65 @@ class DesignProblem:
         m = self.margin
         if not (isinstance(m, (int, float, np.floating)) and np.isfinite(m) and 0 <= m < 1):
             raise DesignError(f"robust-stability margin = {m!r} must lie in [0, 1)")
+        Ts = getattr(self.factors, "Ts", None)
+        top = 1e4 if Ts is None else np.pi / Ts
         if isinstance(self.R, FrequencyData):
             lo, hi = self.R.omega[0], self.R.omega[-1]
+            if Ts is not None and lo >= top:
+                raise DataError(f"R's frequency data start at {lo:.6g} rad/s, above the Nyquist frequency "
+                                f"π/Ts = {top:.6g} rad/s of the discrete factors")
             if self.omega is None:
-                w = log_grid(max(1e-2, lo), min(1e4, hi), 400)
+                w = log_grid(max(1e-2, lo), min(top, hi), 400)
             else:
                 w = np.asarray(self.omega, float)
         elif isinstance(self.R, (ct.StateSpace, ct.TransferFunction)):
-            object.__setattr__(self, "R", as_ss(self.R))
-            w = log_grid(1e-2, 1e4, 400) if self.omega is None else np.asarray(self.omega, float)
+            R = as_ss(self.R)
+            r_ts = timebase(R) if is_discrete(R) else None
+            static = R.nstates == 0
+            if Ts is not None and r_ts != Ts and not (static and r_ts is None):
+                what = "continuous" if r_ts is None else f"discrete with dt = {r_ts:g} s"
+                raise DesignError(f"R is {what} but the factors are discrete with Ts = {Ts:g} s; give R on the "
+                                  "factors' time base (qs.deviation(discrete_factors, plant) samples it exactly)")
+            if Ts is None and r_ts is not None:
+                raise DesignError(f"R is discrete with dt = {r_ts:g} s but the factors are continuous; "
+                                  f"factorize with Ts = {r_ts:g} for a discrete problem")
+            if Ts is not None and static and r_ts is None:
+                R = ct.ss([], [], [], R.D, Ts)
+            object.__setattr__(self, "R", R)
+            w = log_grid(1e-2, top, 400) if self.omega is None else np.asarray(self.omega, float)
         else:
             raise DataError(f"R must be a control.StateSpace or FrequencyData, got {type(self.R).__name__}")
         if w.ndim != 1 or w.size < 2 or np.any(~np.isfinite(w)) or np.any(np.diff(w) <= 0) or w[0] <= 0:
             raise DataError("the design grid must be 1-D, positive and strictly increasing")
+        if Ts is not None and w[-1] > top * (1 + 1e-12):
+            raise DataError(f"the design grid ends at {w[-1]:.6g} rad/s, above the Nyquist frequency π/Ts = "
+                            f"{top:.6g} rad/s of the discrete factors")
         object.__setattr__(self, "omega", w)
         W = default_weight() if self.weight is None else as_ss(self.weight)
-        if not (W.nstates and abs(W.D[0, 0]) == 0):
-            raise DesignError("the weight W must be strictly proper so that ‖W S‖₂ is finite")
+        if Ts is None:
+            if is_discrete(W):
+                raise DesignError(f"the weight W is discrete (dt = {W.dt}) but the factors are continuous")
+            if not (W.nstates and abs(W.D[0, 0]) == 0):
+                raise DesignError("the weight W must be strictly proper so that ‖W S‖₂ is finite")
+        elif not is_discrete(W):
+            W = Axis(Ts).realize(W)  # a continuous weight on a discrete problem: its Tustin image
+        elif timebase(W) != Ts:
+            raise DesignError(f"the weight W has dt = {W.dt} but the factors have Ts = {Ts:g} s")
         object.__setattr__(self, "weight", W)
         if self.q_hf_bound is not None and not (np.isfinite(self.q_hf_bound) and self.q_hf_bound > 0):
             raise DesignError(f"high-frequency bound on |Q| = {self.q_hf_bound!r} must be positive")
         object.__setattr__(self, "extra_omega", tuple(sorted(float(x) for x in self.extra_omega)))
 
     # -- derived quantities --------------------------------------------------------------
+    @property
+    def Ts(self) -> float | None:
+        """Sampling period of a discrete problem [s] (the factors'), None for a continuous one."""
+        return getattr(self.factors, "Ts", None)
+
+    @property
+    def axis(self) -> Axis:
+        return Axis(self.Ts)
+
     @property
     def bound(self) -> float:
         return 1.0 - float(self.margin)
@@ -125,7 +237,8 @@ class DesignProblem:
 
     @property
     def band(self) -> str:
-        return f"{self.omega[0]:.3g}–{self.omega[-1]:.3g} rad/s"
+        txt = f"{self.omega[0]:.3g}–{self.omega[-1]:.3g} rad/s"
+        return txt if self.Ts is None else txt + f" (unit circle, Ts = {self.Ts:g} s)"
 
     @property
     def R_is_rational(self) -> bool:

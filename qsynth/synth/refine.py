@@ -92,7 +92,7 @@ class RefinementResult:
 
 def scale_q(Q: ct.StateSpace, g: float) -> ct.StateSpace:
     """g·Q with the same state matrices."""
-    return ct.ss(Q.A, Q.B, g * Q.C, g * Q.D)
+    return ct.ss(Q.A, Q.B, g * Q.C, g * Q.D, Q.dt)
 
 
 def guard_frequencies(problem: DesignProblem, above: float = 2.0, below: float = 1.0) -> np.ndarray:
@@ -108,6 +108,10 @@ def guard_frequencies(problem: DesignProblem, above: float = 2.0, below: float =
     w = problem.omega
     density = (w.size - 1) / np.log10(w[-1] / w[0])  # points per decade
     hi = np.logspace(np.log10(w[-1]), np.log10(w[-1]) + above, int(np.ceil(above * density)) + 1)[1:]
+    if problem.Ts is not None:  # the unit circle ends at the Nyquist frequency
+        ny = np.pi / problem.Ts
+        n_hi = int(np.ceil(np.log10(ny / w[-1]) * density)) if ny > w[-1] * (1 + 1e-9) else 0
+        hi = np.logspace(np.log10(w[-1]), np.log10(ny), n_hi + 1)[1:] if n_hi else np.array([])
     lo = np.logspace(np.log10(w[0]) - below, np.log10(w[0]), int(np.ceil(below * density / 4)) + 1)[:-1]
     return np.concatenate([lo, hi])
 
@@ -138,7 +142,8 @@ def _new_points(problem: DesignProblem, peak: float) -> list[float]:
     h = (lw[k] - lw[k - 1]) / 3.0
     pts = [peak, peak * np.exp(-h), peak * np.exp(h)]
     if problem.R_is_rational:  # the exact norm looks at every ω, so may the constraint
-        return [p for p in pts if p > 0]
+        top = np.pi / problem.Ts if problem.Ts is not None else np.inf
+        return [p for p in pts if 0 < p <= top]
     lo, hi = problem.omega[0], problem.omega[-1]  # data R: only inside the verified band
     return [p for p in pts if lo <= p <= hi] or [float(np.clip(peak, lo, hi))]
 
@@ -220,8 +225,9 @@ def _scale_to_bound(problem: DesignProblem, Q, rs_value: float, bound: float, tr
 TRIVIAL_GAIN = 1e-3
 
 
-def zero_q() -> ct.StateSpace:
-    return ct.ss([], [], [], [[0.0]])
+def zero_q(Ts: float | None = None) -> ct.StateSpace:
+    """Q = 0, continuous or on the time base ``Ts``."""
+    return ct.ss([], [], [], [[0.0]], 0 if Ts is None else Ts)
 
 
 def trivial_message(problem: DesignProblem) -> str | None:
@@ -231,7 +237,7 @@ def trivial_message(problem: DesignProblem) -> str | None:
     it improves ‖WS‖₂ over Q = 0 by less than ``TRIVIAL_GAIN``, R is so large that only Q ≈ 0
     meets ``|R Q| ≤ bound``, whatever the synthesizer.
     """
-    j0 = problem.objective_grid(zero_q())
+    j0 = problem.objective_grid(zero_q(problem.Ts))
     pw = problem.pointwise_bound()
     if j0 > 0 and pw >= j0 * (1 - TRIVIAL_GAIN):
         w = problem.omega
@@ -244,7 +250,7 @@ def trivial_message(problem: DesignProblem) -> str | None:
 def no_gain_message(problem: DesignProblem, Q, structure: str) -> str | None:
     """A sentence when ``Q`` (verified feasible) improves on Q = 0 by less than ``TRIVIAL_GAIN``
     although the pointwise bound says a real improvement exists: the structure is the limit."""
-    j0 = problem.objective_grid(zero_q())
+    j0 = problem.objective_grid(zero_q(problem.Ts))
     j = problem.objective_grid(Q)
     if j0 > 0 and j >= j0 * (1 - TRIVIAL_GAIN):
         pw = problem.pointwise_bound()

@@ -52,6 +52,27 @@ def z_fit() -> None:
               f"in z {100 * ez:.3g} % off R, in s {100 * es:.3g} % off R")
 
 
+def sampled_identification() -> None:
+    from dataclasses import replace
+
+    from qsynth.robot.experiments import RobotSetup, identify
+    from qsynth.robot.model import nominal_joint_plant
+    from qsynth.robot.params import paper_robot
+
+    p0 = paper_robot(payload_mass=3.0)
+    setup = RobotSetup(params=replace(p0, gravity=0.0, joints=tuple(replace(j, coulomb=0.0) for j in p0.joints)))
+    ident = identify(setup, joints=(3,), sampled=True)
+    fd = ident.data[3]
+    c = fd.coherence > 0.9
+    true = qs.JointPlant(*nominal_joint_plant(setup.params, 3, setup.config))
+    truth = freqresp(qs.deviation(setup.sampled_factors(3), true), fd.omega[c])
+    est = fd.values[c]
+    print(f"identify(sampled=True), quantized linear joint, 3 kg payload: {int(c.sum())} coherent points "
+          f"{fd.omega[c][0]:.4g}–{fd.omega[c][-1]:.4g} rad/s, max {100 * np.max(np.abs(np.abs(est) / np.abs(truth) - 1)):.3g} %, "
+          f"{np.max(np.degrees(np.abs(np.angle(est / truth)))):.3g}° against the discrete R; z-fit error "
+          f"{100 * ident.fits[3].rel_error:.3g} %")
+
+
 def small_gain() -> None:
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains, tau=qs.presets.TAU, Ts=TS)
@@ -72,4 +93,5 @@ def small_gain() -> None:
 if __name__ == "__main__":
     robot_r()
     z_fit()
+    sampled_identification()
     small_gain()

@@ -417,3 +417,29 @@ def test_deviation_reads_frequency_data_as_the_sampled_plant(case1_discrete):
     # Formula on data against the rational R: measured 4e-10 relative for this case (R_TOL's
     # figures); 1e-8 catches a wrong reading of the data (e.g. without the z⁻¹: O(1)).
     assert np.max(np.abs(fd.values / freqresp(qs.deviation(f, pp), w) - 1)) < 1e-8
+
+
+def test_sampled_identification_gives_the_discrete_r_and_a_z_fit():
+    """identify(..., sampled=True) on the linear joint (issue 4's set-up, quantization on,
+    plus a 3 kg payload: without one the sampled factors match the linear joint exactly, R = 0
+    and β is quantization noise): β/ξ is the discrete R of the sampled factors, fit in z."""
+    from dataclasses import replace
+
+    from qsynth.robot.experiments import RobotSetup, identify
+    from qsynth.robot.model import nominal_joint_plant
+    from qsynth.robot.params import paper_robot
+
+    p0 = paper_robot(payload_mass=3.0)
+    setup = RobotSetup(params=replace(p0, gravity=0.0, joints=tuple(replace(j, coulomb=0.0) for j in p0.joints)))
+    ident = identify(setup, joints=(3,), sampled=True)
+    fd = ident.data[3]
+    coherent = fd.coherence > 0.9
+    assert coherent.sum() >= 10
+    true = qs.JointPlant(*nominal_joint_plant(setup.params, 3, setup.config))
+    truth = freqresp(qs.deviation(setup.sampled_factors(3), true), fd.omega[coherent])
+    est = fd.values[coherent]
+    # Issue 4's identification tolerances (5 %, 5°) where coherence > 0.9, now against the
+    # discrete R of the factors the controller runs.
+    assert np.max(np.abs(np.abs(est) / np.abs(truth) - 1)) < 0.05
+    assert np.max(np.degrees(np.abs(np.angle(est / truth)))) < 5.0
+    assert ident.fits[3].model.dt == setup.Ts and qs.lti.is_stable(ident.fits[3].model)

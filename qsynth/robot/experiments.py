@@ -118,13 +118,15 @@ class RobotSetup:
         """Discrete factors of ``joint`` at ``Ts`` (z⁻¹ ZOH plant, Tustin PID; issue 9)."""
         return self._sampled_factors[joint]
 
-    def controller(self, joint: int, Q=None, gains: PIDGains | None = None) -> OffsetController:
+    def controller(self, joint: int, Q=None, gains: PIDGains | None = None, *,
+                   sampled: bool = False) -> OffsetController:
         """The discrete 2-DOF controller of ``joint`` (Q = None: the PID alone, ξ = r).
 
-        A discrete Q (dt = Ts) runs on the sampled factors as designed; a continuous Q on the
+        A discrete Q (dt = Ts), or ``sampled=True``, runs on the sampled factors as designed
+        (then β/ξ with Q = 0 is the discrete R of those factors); a continuous Q on the
         continuous factors, discretized as :meth:`TwoDOFController.from_factors` does.
         """
-        if Q is not None and is_discrete(Q):
+        if sampled or (Q is not None and is_discrete(Q)):
             f = (self.sampled_factors(joint) if gains is None
                  else factorize(self.plant(joint), gains, tau=self.tau, Ts=self.Ts))
             return OffsetController(TwoDOFController.from_factors(f, Q), self.config[joint - 1])
@@ -179,6 +181,7 @@ def identify(
     lines: int = 200,
     realizations: int = 8,
     joints: tuple[int, ...] = JOINTS,
+    sampled: bool = False,
 ) -> IdentificationResult:
     """Identification run (§5.2): Q = 0 on joints 2 and 3, both excited at once.
 
@@ -195,6 +198,9 @@ def identify(
     * ``"step"``: the paper's step of ``amplitude`` rad at t = 0 on both joints; R from the
       ETFE of the increments (resolution 1/(n Ts)).
 
+    ``sampled=True`` runs the controllers of the sampled factors (:meth:`RobotSetup.sampled_factors`),
+    so that β/ξ is the discrete R of those factors (issue 9), and fits it in z (dt = Ts).
+
     Each R is fitted with a stable rational model of ``fit_order`` on its coherent band.
     ``joints`` may be reduced to ``(3,)`` (joint 2 then locked), which makes joint 3's plant
     linear when gravity and Coulomb friction are switched off — the case with a known R.
@@ -209,7 +215,7 @@ def identify(
     joints = tuple(joints)
     if not joints or any(j not in JOINTS for j in joints):
         raise ValueError(f"joints = {joints!r} must be a non-empty subset of {JOINTS}")
-    controllers = {j: setup.controller(j) for j in joints}
+    controllers = {j: setup.controller(j, sampled=sampled) for j in joints}
     loop = setup.loop(controllers, n_samples)
     n_real = int(realizations) if excitation == "multisine" else 1
     if n_real < 1:
@@ -247,7 +253,8 @@ def identify(
         else:
             fd = estimate_deviation_step(xi, beta, setup.Ts, label=f"R joint {j} (step ETFE)")
         data[j] = fd
-        fits[j] = fit_rational(fd, fit_order, min_coherence=min_coherence if fd.coherence is not None else 0.0)
+        fits[j] = fit_rational(fd, fit_order, min_coherence=min_coherence if fd.coherence is not None else 0.0,
+                               Ts=setup.Ts if sampled else None)
     run = runs[0]
     return IdentificationResult(excitation, run, data, fits)
 

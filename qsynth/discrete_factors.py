@@ -38,7 +38,7 @@ import control as ct
 import numpy as np
 
 from .errors import FactorizationError, GainsError
-from .lti import STABILITY_TOL, as_ss, relative_degree, require_stable, sampling_period, ss_inverse
+from .lti import STABILITY_TOL, as_ss, require_stable, sampling_period, ss_inverse, zpk_tf
 from .plant import JointPlant, PIDGains
 from .sampled import sample_plant, split_delay
 
@@ -154,24 +154,16 @@ def factorize_discrete(plant: JointPlant, gains: PIDGains, tau: float, Ts: float
         "Ts": Ts, "delay": float(delay), "delay_samples": (l, m), "computation_delay": 1,
         "pid_discretization": "tustin", "factor_pole": p_tau, "factor_gain": k, "integrator_feedback": F, "closed_loop_poles": cl,
     }
-    return finish_factors(N, D, X, Y, U, q_min_tf(N, Y), ct.tf(Pd), ct.tf(Cd), info, Ts)
+    return finish_factors(N, D, X, Y, U, q_min_tf(N, Y), zpk_tf(Pd), ct.tf(Cd), info, Ts)
 
 
 def q_min_tf(N: ct.StateSpace, Y: ct.StateSpace) -> ct.TransferFunction:
-    """Q_min = Y N⁻¹ as a (non-causal) discrete transfer function, from zeros and poles.
+    """Q_min = Y N⁻¹ as a (non-causal) discrete transfer function.
 
-    ``ct.tf(N)`` of the delayed factor was measured to leave numerator coefficients of 1e13
-    beside ones of 1e-7 (and the wrong relative degree), so N is written as
-    ``h_r z^{n−r} Π(z − z_i) / Π(z − p_i)``: transfer zeros z_i (SLICOT ab08nd through
-    :func:`control.zeros`), poles p_i = eig(A), and the first nonzero Markov parameter h_r at
-    the relative degree r.
+    N is taken in zeros/poles/gain form (:func:`qsynth.lti.zpk_tf`): ``ct.tf(N)`` of the
+    delayed factor was measured to leave numerator coefficients of 1e13 beside ones of 1e-7
+    in Y/N, and the wrong relative degree.
     """
-    Ts = N.dt
-    r = relative_degree(N)
-    h_r = float((N.C @ np.linalg.matrix_power(N.A, r - 1) @ N.B)[0, 0])
-    zeros = np.asarray(ct.zeros(N), complex)
-    poles = np.linalg.eigvals(N.A)
-    # N⁻¹: poles of N become zeros; conjugate pairs give real coefficients up to rounding.
-    inv_n = ct.tf(np.real(np.poly(poles)) / h_r, np.real(np.poly(zeros)) if zeros.size else [1.0], Ts)
-    out = ct.tf(Y) * inv_n
-    return ct.minreal(out, tol=1e-9, verbose=False)
+    Nz = zpk_tf(N)
+    inv_n = ct.tf(np.asarray(Nz.den[0][0], float), np.asarray(Nz.num[0][0], float), N.dt)
+    return ct.minreal(ct.tf(Y) * inv_n, tol=1e-9, verbose=False)

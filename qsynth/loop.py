@@ -90,6 +90,10 @@ def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
         from .sampled import sample_plant
 
         plant = sample_plant(plant, Ts, 0.0, computation_delay=1)
+    if Ts is not None and plant is None and "plant" in factors.info:
+        from .sampled import sample_plant  # the nominal P_d in state space, not its polynomial form
+
+        plant = sample_plant(factors.info["plant"].tf, Ts, factors.info.get("delay", 0.0), computation_delay=1)
     P = ct.ss(factors.plant if plant is None else plant)
     Qb = factors.free_parameter(Q) if Ts is not None else as_ss(Q)
     blocks = [

@@ -54,6 +54,7 @@ __all__ = [
     "ss_inverse",
     "minreal",
     "zpk_string",
+    "zpk_tf",
     "STABILITY_TOL",
 ]
 
@@ -383,6 +384,35 @@ def minreal(sys, tol: float = 1e-8) -> ct.StateSpace:
     if G.nstates == 0:
         return G
     return ct.minreal(G, tol=tol, verbose=False)
+
+
+def zpk_tf(sys) -> ct.TransferFunction:
+    """Transfer function of a SISO state-space system from its zeros, poles and gain.
+
+    ``G = h_r Π(s − z_i)/Π(s − p_i)`` with the transfer zeros z_i (SLICOT ab08nd through
+    :func:`control.zeros`), the poles p_i = eig(A) and the high-frequency gain h_r: D, or for
+    a discrete system the first nonzero Markov parameter ``C A^{r−1} B`` at the relative
+    degree r. ``control.tf`` of a discrete system with a delay chain was measured to leave
+    leading numerator coefficients of 1e-16 where the delay puts exact zeros (relative degree
+    2 read for 5); this keeps the structure.
+    """
+    G = as_ss(sys)
+    if G.nstates == 0:
+        return ct.tf([float(G.D[0, 0])], [1.0], G.dt)
+    d = float(G.D[0, 0])
+    if d != 0.0:
+        gain = d
+    elif is_discrete(G):
+        r = _markov_relative_degree(G)
+        if not np.isfinite(r):
+            return ct.tf([0.0], [1.0], G.dt)
+        gain = float((G.C @ np.linalg.matrix_power(G.A, r - 1) @ G.B)[0, 0])
+    else:
+        return ct.tf(G)
+    zeros = np.asarray(ct.zeros(G), complex)
+    poles = np.linalg.eigvals(G.A)
+    num = gain * (np.real(np.poly(zeros)) if zeros.size else np.array([1.0]))
+    return ct.tf(num, np.real(np.poly(poles)), G.dt)
 
 
 def zpk_string(sys, digits: int = 4) -> str:

@@ -55,6 +55,12 @@ def test_bezout_and_closed_forms(disc):
     # U = D (1 + P_d C_d) Y, independent of how U was assembled.
     U = freqresp(f.D, W) * (1 + P * C) * freqresp(f.Y, W)
     assert np.max(np.abs(U - freqresp(f.U, W))) < IDENTITY_TOL
+    # The plant attribute is P_d with its delay structure (relative degree 2 + l) and response.
+    assert qs.lti.relative_degree(f.plant) == 2 + f.info["delay_samples"][0]
+    # Its polynomial form puts the roots 1 and e^{−B Ts/J} = 0.9983 off by ~eps/(their gap),
+    # so near z = 1 it is good to 7.8e-9 (measured at 1e-2 rad/s), not to rounding; the
+    # state-space P_d (sample_plant) is what every computation uses.
+    assert np.max(np.abs(freqresp(f.plant, W) / P - 1)) < 1e-7
     # P_d = N D⁻¹ (relative: |P_d| spans ~1e3 … 1e-9 over the band).
     assert np.max(np.abs(freqresp(f.N, W) / freqresp(f.D, W) / P - 1)) < IDENTITY_TOL
     # S(Q = 0) = 1/(1 + P_d C_d).

@@ -100,3 +100,15 @@ def test_one_sampling_period_and_one_validator():
                       (lambda: qs.factorize(*qs.presets.paper_case1(), Ts=0.0), qs.FactorizationError)):
         with pytest.raises(err, match=r"sampling period Ts = .* must be positive"):
             call()
+
+
+def test_zpk_tf_keeps_a_delay_chain_structure():
+    from qsynth.lti import relative_degree, zpk_tf
+    from qsynth.sampled import sample_plant
+
+    Pd = sample_plant(qs.presets.paper_plant().tf, TS, delay=3 * TS)  # z^-1 · z^-3 · ZOH{P}
+    tf = zpk_tf(Pd)
+    assert tf.dt == TS and relative_degree(tf) == 5
+    w = log_grid(1.0, Ts=TS, n=300)
+    # Polynomial form with roots 1 and 0.9983: ~eps/gap near z = 1 (see test_discrete_factors).
+    assert np.max(np.abs(freqresp(tf, w) / freqresp(Pd, w) - 1)) < 1e-7

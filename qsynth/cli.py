@@ -203,7 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--delay", type=_nonnegative("delay", " (the true plant's dead time in seconds)"), default=0.6e-3,
                    help="true plant delay [s] (default 0.6e-3)")
     g.add_argument("--pade", type=_count("Padé order"), default=3,
-                   help="Padé order of the delay for exact verification (default 3)")
+                   help="with --continuous: Padé order of the delay for exact verification (default 3); the "
+                   "discrete design samples the delay exactly and needs none")
     g.add_argument("--r-data", type=Path, help="CSV of R frequency data (omega_rad_s,re,im[,coherence]), e.g. from "
                    "identify (default: none, R from --inertia/--damping/--delay)")
     g.add_argument("--r-model", type=Path, help="JSON model of R written by 'qsynth identify' (default: none)")
@@ -216,8 +217,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--gain", type=_positive("gain"), help="paper: fix the gain factor of step 2c (default: computed)")
     g.add_argument("--margin", type=_fraction("margin"), default=0.05, help="‖RQ‖∞ ≤ 1 − margin (default 0.05)")
     g.add_argument("--ts", type=_sampling_period, default=400e-6,
-                   help=f"sampling period for the coefficients [s], {_fmt(TS_RANGE[0])}–{_fmt(TS_RANGE[1])} "
-                   "and with π/Ts above the loop bandwidth (default 400e-6)")
+                   help=f"controller sampling period [s], {_fmt(TS_RANGE[0])}–{_fmt(TS_RANGE[1])} and with π/Ts above "
+                   "the loop bandwidth: Q is designed in z at this period and certified on the unit circle "
+                   "(default 400e-6)")
+    g.add_argument("--continuous", action="store_true",
+                   help="design Q in continuous time instead (the paper's published Q's are continuous); its "
+                   "coefficients at --ts are then the Tustin image, not certified on the unit circle")
     d.add_argument("--json", action="store_true", help="print the result as JSON")
     d.add_argument("--bode", type=Path, metavar="PNG",
                    help="write a gain plot of R, Q and RQ; the folder must exist (default: none)")
@@ -235,6 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--fit-order", type=_count("fit order"), default=4, help="order of the rational fit (default 4)")
     i.add_argument("--min-coherence", type=_fraction("min-coherence"), default=0.9,
                    help="fit only where coherence exceeds this (default 0.9)")
+    i.add_argument("--continuous", action="store_true",
+                   help="fit R in s (for 'design --continuous'); by default R is fitted in z at --ts, valid to Nyquist")
     i.add_argument("--out", type=Path, default=Path("."),
                    help="folder for R.csv and R_model.json, created if missing; its parent must exist (default .)")
 

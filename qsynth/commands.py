@@ -123,11 +123,18 @@ def _ss_response(Qd, omega) -> np.ndarray:
 
 
 def discrete_coefficients(Q, Ts: float) -> dict:
-    """Q(z) by Tustin at ``Ts``: second-order sections (:func:`second_order_sections`) and the
-    direct form b(z⁻¹)/a(z⁻¹) with a₀ = 1, which loses accuracy beyond a few orders;
+    """Q(z) at ``Ts``: second-order sections (:func:`second_order_sections`) and the direct
+    form b(z⁻¹)/a(z⁻¹) with a₀ = 1, which loses accuracy beyond a few orders;
     ``direct_form_rel_error`` says how much: max |direct − Q(z)| / max |Q(z)| on 200 frequencies
-    up to Nyquist, against the state-space Q(z)."""
-    Qd = ct.sample_system(ct.ss(Q), Ts, method="tustin")
+    up to Nyquist, against the state-space Q(z). A discrete Q (designed at ``Ts``) is written as
+    designed (``method`` "designed"); a continuous one is its Tustin image ("tustin")."""
+    Qs = ct.ss(Q)
+    if Qs.dt not in (0, None) and Qs.dt is not True:
+        if abs(float(Qs.dt) - Ts) > 1e-15 * Ts:
+            raise DataError(f"Q is designed at dt = {Qs.dt:g} s, not at Ts = {Ts:g} s")
+        Qd, method = Qs, "designed"
+    else:
+        Qd, method = ct.sample_system(Qs, Ts, method="tustin"), "tustin"
     z, p, k = discrete_zpk(Qd)
     a = np.real(np.poly(p)) if p.size else np.array([1.0])
     b = k * np.real(np.poly(z)) if z.size else np.array([k])
@@ -137,14 +144,16 @@ def discrete_coefficients(Q, Ts: float) -> dict:
     zi = np.exp(-1j * w * Ts)
     direct = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
     err = float(np.max(np.abs(direct - ref)) / np.max(np.abs(ref))) if k != 0.0 else 0.0
-    return {"Ts": Ts, "method": "tustin", "b": b.tolist(), "a": a.tolist(),
+    return {"Ts": Ts, "method": method, "b": b.tolist(), "a": a.tolist(),
             "direct_form_rel_error": err, "sos": second_order_sections(Qd)}
 
 
 def loop_bandwidth(factors, Q=0.0) -> float:
     """Bandwidth [rad/s] of the nominal loop with ``Q`` (default Q = 0, the PID loop): the
-    highest frequency where the complementary sensitivity |T(jω)| is at least 1/√2."""
-    w = log_grid(1e-2, 1e7, 2000)
+    highest frequency where the complementary sensitivity |T(jω)| is at least 1/√2 (up to
+    π/Ts for discrete factors)."""
+    Ts = getattr(factors, "Ts", None)
+    w = log_grid(1e-2, 1e7, 2000) if Ts is None else log_grid(1e-2, Ts=Ts, n=2000)
     T = np.abs(freqresp(factors.complementary(Q), w))
     above = np.flatnonzero(T >= 1 / math.sqrt(2))
     return float(w[above[-1]]) if above.size else float(w[0])
@@ -205,6 +214,11 @@ def design_command(args) -> dict:
         nominal = plant.tf
     notes = []
     _ts_check(args.ts, f)
+    discrete = not getattr(args, "continuous", False)
+    if discrete:
+        if args.plant_tf:
+            raise DataError("--plant-tf designs in continuous time only; add --continuous")
+        f = factorize(plant, gains, tau=args.tau, Ts=args.ts)
     if args.r_data and args.r_model:
         raise DataError("give R as --r-data or --r-model, not both")
     true_plant = None
@@ -213,11 +227,19 @@ def design_command(args) -> dict:
         source = f"frequency data {args.r_data}"
     elif args.r_model:
         R = read_model(args.r_model)
+        if discrete and R.nstates and not (R.dt not in (0, None) and R.dt is not True):
+            raise DataError(f"--r-model {str(args.r_model)!r} holds a continuous model of R; add --continuous, or fit R "
+                            f"in z ('qsynth identify --ts {args.ts:g}' writes a discrete model)")
         if R.nstates and not is_stable(R):
-            worst = np.linalg.eigvals(np.asarray(R.A, float))
-            worst = complex(worst[np.argmax(worst.real)])
-            raise DataError(f"the model of R in {str(args.r_model)!r} has a pole at {_complex(worst)}, not in the open "
-                            "left half-plane; R must be stable (fit it again with 'qsynth identify')")
+            eig = np.linalg.eigvals(np.asarray(R.A, float))
+            if R.dt not in (0, None) and R.dt is not True:
+                worst = complex(eig[np.argmax(np.abs(eig))])
+                where = f"z = {_complex(worst)}, on or outside the unit circle"
+            else:
+                worst = complex(eig[np.argmax(eig.real)])
+                where = f"{_complex(worst)}, not in the open left half-plane"
+            raise DataError(f"the model of R in {str(args.r_model)!r} has a pole at {where}; R must be stable "
+                            "(fit it again with 'qsynth identify')")
         source = f"model {args.r_model}"
     else:
         if args.plant_tf:
@@ -229,9 +251,15 @@ def design_command(args) -> dict:
             inertia = 1.6 if args.inertia is None else args.inertia
             damping = 1.2 if args.damping is None else args.damping
             pert = PerturbedPlant(JointPlant(args.kt, args.J * inertia, args.B * damping).tf, args.delay)
-        R = deviation(f, pert, pade_order=args.pade if args.delay > 0 else None)
-        true_plant = pert.rational(args.pade if args.delay > 0 else None)
-        source = f"perturbed plant (J×{inertia:g}, B×{damping:g}, delay {args.delay * 1e3:g} ms, Padé {args.pade})"
+        if discrete:
+            R = deviation(f, pert)  # exact ZOH sampling with the exact delay
+            true_plant = pert
+            source = (f"perturbed plant (J×{inertia:g}, B×{damping:g}, delay {args.delay * 1e3:g} ms exact), "
+                      f"sampled at Ts = {args.ts:g} s")
+        else:
+            R = deviation(f, pert, pade_order=args.pade if args.delay > 0 else None)
+            true_plant = pert.rational(args.pade if args.delay > 0 else None)
+            source = f"perturbed plant (J×{inertia:g}, B×{damping:g}, delay {args.delay * 1e3:g} ms, Padé {args.pade})"
     problem = DesignProblem(f, R, margin=args.margin)
     opts = {}
     if args.method == "paper":
@@ -249,10 +277,10 @@ def design_command(args) -> dict:
         loop_stable = closed_loop(f, d.Q, true_plant).stable
     usable = bool(d.accepted and loop_stable is not False)
     bandwidth = loop_bandwidth(f, d.Q)
-    note = _ts_note(args.ts, bandwidth)
+    note = None if discrete else _ts_note(args.ts, bandwidth)
     if note:
         notes.append(note)
-    if d.order:
+    if d.order and not discrete:
         fastest = float(np.max(np.abs(np.linalg.eigvals(np.asarray(d.Q.A, float)))))
         if fastest > 0.5 * math.pi / args.ts:
             notes.append(f"Q has a pole at {fastest:.4g} rad/s, above half the Nyquist frequency "
@@ -296,12 +324,15 @@ def design_command(args) -> dict:
         print(json.dumps(out, indent=1, default=_json_default))
     else:
         how = "exact (Hamiltonian)" if d.rs_exact else "dense grid (10× the data)"
+        if d.rs_exact and discrete:
+            how = "exact on the unit circle (discrete Hamiltonian)"
         verdict = "" if usable else "  (NOT a usable design)"
         print(f"method        {d.method}   status {d.status}{verdict}")
         print(f"R             {source}")
         print(f"Q             order {d.order}: {d.zpk}")
         sos = coeffs["sos"]
-        print(f"Q(z), Ts={args.ts:g} s (Tustin), second-order sections [b0 b1 b2 1 a1 a2], gain {sos['gain']:.8g}:")
+        how_z = "as designed" if coeffs["method"] == "designed" else "Tustin of the continuous design"
+        print(f"Q(z), Ts={args.ts:g} s ({how_z}), second-order sections [b0 b1 b2 1 a1 a2], gain {sos['gain']:.8g}:")
         for row in sos["sos"]:
             print(f"              {_fmt_row(row)}")
         bad = coeffs["direct_form_rel_error"] > 1e-6
@@ -345,13 +376,15 @@ def identify_command(args) -> dict:
         raise DataError(f"--min-coherence = {float(args.min_coherence):g} must lie in [0, 1)")
     out_dir = Path(args.out)
     csv_path = write_frequency_data(out_dir / "R.csv", fd)
-    fit = fit_rational(fd, args.fit_order, min_coherence=args.min_coherence)
+    # the record is sampled at Ts: R is fitted in z (valid to Nyquist) unless --continuous
+    fit_ts = None if getattr(args, "continuous", False) else args.ts
+    fit = fit_rational(fd, args.fit_order, min_coherence=args.min_coherence, Ts=fit_ts)
     model_path = write_model(out_dir / "R_model.json", fit.model, order=fit.order, rel_error=fit.rel_error,
                              band_rad_s=list(fit.band), source=str(args.record))
     coh = "none (single record)" if fd.coherence is None else f"median {np.median(fd.coherence):.3f}"
     print(f"record        {args.record}: {xi.size} samples at Ts = {args.ts:g} s ({xi.size * args.ts:g} s)")
     print(f"estimate      {len(fd)} frequencies {fd.omega[0]:.4g}–{fd.omega[-1]:.4g} rad/s, coherence {coh}")
-    print(f"fit           order {fit.order}, max relative error {fit.rel_error:.3g} on {fit.band[0]:.4g}–{fit.band[1]:.4g} rad/s")
+    print(f"fit           {'in s' if fit_ts is None else f'in z (Ts = {fit_ts:g} s)'}, order {fit.order}, max relative error {fit.rel_error:.3g} on {fit.band[0]:.4g}–{fit.band[1]:.4g} rad/s")
     print(f"              {zpk_string(fit.model)}")
     print(f"wrote         {csv_path} and {model_path} (use with 'qsynth design --r-data' or '--r-model')")
     return {"frequency_data": str(csv_path), "model": str(model_path), "fit_rel_error": fit.rel_error}

@@ -1043,18 +1043,23 @@ def controller_from_design_json(path) -> tuple[TwoDOFController, dict]:
         g = c["gains"]
         gains = PIDGains(Kp=g["Kp"], Ki=g["Ki"], Kv=g["Kv"], tau_d=g["tau_d"])
         tau, Ts = float(c["tau"]), float(c["Ts"])
+        q = c["Q"]
+        dt = float(q.get("dt", 0.0))
         if c.get("plant_tf") is not None:
+            if dt > 0:
+                raise ExportError(f"{where}: a discrete Q needs the joint plant (Kt, J, B), not plant_tf")
             num, den = c["plant_tf"]
             factors = factorize_general(ct.tf(num, den), gains.tf, tau=tau)
         else:
             pl = c["plant"]
-            factors = factorize(JointPlant(pl["Kt"], pl["J"], pl["B"]), gains, tau=tau)
-        q = c["Q"]
+            # a Q designed in z runs on the discrete factors of that period, as designed
+            factors = factorize(JointPlant(pl["Kt"], pl["J"], pl["B"]), gains, tau=tau, Ts=dt if dt > 0 else None)
         A, B, C, D = (_matrix(q, k, where + "['Q']") for k in ("A", "B", "C", "D"))
-        dt = float(q.get("dt", 0.0))
         if D.shape != (1, 1):
             raise ExportError(f"{where}['Q'] D has shape {D.shape}; Q must be SISO")
         Q = float(D[0, 0]) if A.size == 0 else ct.ss(A, B, C, D, dt)
+        if dt > 0 and abs(dt - Ts) > 1e-15 * Ts:
+            raise ExportError(f"{where}: Q has dt = {dt:g} s but the controller's Ts is {Ts:g} s")
     except ExportError:
         raise
     except KeyError as exc:

@@ -107,7 +107,9 @@ def read_frequency_data(path, label: str = "") -> FrequencyData:
 def write_model(path, sys, **meta) -> Path:
     G = ct.ss(sys)
     p = _output_path(path)
-    doc = {"kind": "statespace", "time": "continuous", "A": G.A.tolist(), "B": G.B.tolist(),
+    discrete = G.dt not in (0, None) and G.dt is not True
+    time_base = {"time": "discrete", "dt": float(G.dt)} if discrete else {"time": "continuous"}
+    doc = {"kind": "statespace", **time_base, "A": G.A.tolist(), "B": G.B.tolist(),
            "C": G.C.tolist(), "D": G.D.tolist(), **meta}
     p.write_text(json.dumps(doc, indent=1, default=float))
     return p
@@ -132,7 +134,7 @@ def _matrix(p: Path, doc: dict, key: str, shape: tuple[int, int]) -> np.ndarray:
 
 
 def read_model(path) -> ct.StateSpace:
-    """A continuous-time SISO state-space model written by :func:`write_model`."""
+    """A SISO state-space model written by :func:`write_model` (continuous, or discrete with its dt)."""
     p = Path(path)
     _require_file(p, "model file")
     try:
@@ -152,4 +154,9 @@ def read_model(path) -> ct.StateSpace:
     B = _matrix(p, doc, "B", (n, 1))
     C = _matrix(p, doc, "C", (1, n))
     D = _matrix(p, doc, "D", (1, 1))
+    if doc.get("time", "continuous") == "discrete":
+        dt = doc.get("dt")
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+            raise DataError(f"{str(p)!r}: a discrete model needs a positive sampling period dt, got {dt!r}")
+        return ct.ss(A, B, C, D, float(dt))
     return ct.ss(A, B, C, D)

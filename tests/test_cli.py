@@ -251,7 +251,7 @@ def test_sampling_period_below_the_pid_loop_bandwidth(capsys):
 
 
 def test_sampling_period_near_the_designed_loop_is_noted(capsys):
-    code, out, err = run(["design", "--ts", "0.01", "--json"], capsys)
+    code, out, err = run(["design", "--continuous", "--ts", "0.01", "--json"], capsys)
     assert code == 0, err
     doc = json.loads(out)
     bw = doc["loop_bandwidth_rad_s"]
@@ -431,9 +431,17 @@ def test_synthesize_docstring_lists_every_option_of_every_method():
 
 def test_unstable_r_model_is_refused(tmp_path, capsys):
     model = _write(tmp_path / "R_model.json", '{"kind": "statespace", "A": [[1.0]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]]}')
-    code, _, err = run(["design", "--r-model", str(model)], capsys)
+    code, _, err = run(["design", "--continuous", "--r-model", str(model)], capsys)
     line = one_line_error(code, err)
     assert "has a pole at 1, not in the open left half-plane" in line
+
+
+def test_unstable_discrete_r_model_is_refused(tmp_path, capsys):
+    model = _write(tmp_path / "R_model.json", '{"kind": "statespace", "time": "discrete", "dt": 0.0004, '
+                   '"A": [[1.2]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]]}')
+    code, _, err = run(["design", "--r-model", str(model)], capsys)
+    line = one_line_error(code, err)
+    assert "pole at z = 1.2" in line and "unit circle" in line
 
 
 @pytest.mark.parametrize(

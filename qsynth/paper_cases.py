@@ -21,7 +21,7 @@ from .factorization import factorize
 from .lti import freqresp, log_grid
 from .synth import DesignProblem, synthesize
 
-__all__ = ["PUBLISHED_Q_CASE1", "PUBLISHED_Q3", "paper_cases", "CaseRow", "COMPARISON_BAND"]
+__all__ = ["PUBLISHED_Q_CASE1", "PUBLISHED_Q3", "paper_cases", "CaseRow", "COMPARISON_BAND", "sampled_paper_cases", "SampledCaseRow"]
 
 PUBLISHED_Q_CASE1 = ct.tf([2.500e-1], [1.000e-2, 1.000])
 PUBLISHED_Q3 = ct.tf([3.575e-2, 1.508e-1], [1.693e-2, 3.531e-1, 3.016e-1])
@@ -74,4 +74,63 @@ def paper_cases(inertia: float = 1.6, damping: float = 1.2, delay: float = 0.6e-
             d = synthesize(problem, "paper", **kw)
             rows.append(CaseRow(name, label, d.order, qdc, d.steps.gain, d.steps.cutoff, d.rs_norm,
                                 d.objective, j0, _distance(d.Q, published), d.status, d.zpk))
+    return rows
+
+
+@dataclass(frozen=True)
+class SampledCaseRow:
+    """One Q of a paper case evaluated on the discrete problem at Ts (exact sampled R)."""
+
+    case: str
+    design: str
+    time_base: str
+    order: int
+    rs_norm_continuous: float | None
+    rs_norm_unit_circle: float
+    objective_unit_circle: float
+    sampled_loop_stable: bool
+    status: str
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def sampled_paper_cases(Ts: float | None = None, inertia: float = 1.6, damping: float = 1.2, delay: float = 0.6e-3,
+                        pade_order: int = 3) -> list[SampledCaseRow]:
+    """The paper's cases at the controller's period, continuous and discrete designs side by side.
+
+    For each case: the published (continuous) Q and qsynth's continuous paper design, each run
+    as its Tustin image at Ts, and qsynth's discrete paper design (designed in z), all
+    evaluated on the discrete problem — R of the perturbed plant sampled exactly with its true
+    delay, ‖RQ‖∞ exact on the unit circle, ‖WS‖₂ in z — with the sampled loop's stability
+    computed from the loop itself (:func:`qsynth.loop.closed_loop` on the exact sampled plant).
+    """
+    from .lti import DEFAULT_TS
+    from .loop import closed_loop
+    from .synth import verify
+
+    Ts = DEFAULT_TS if Ts is None else Ts
+    rows = []
+    for name, preset, published, kw in (("case 1", presets.paper_case1, PUBLISHED_Q_CASE1, dict(cutoff=100.0)),
+                                        ("case 2", presets.paper_case2, PUBLISHED_Q3, dict(cutoff=20.0, gain=0.954))):
+        plant, gains = preset()
+        pert = perturbed_plant(plant, inertia, damping, delay)
+        fc = factorize(plant, gains, tau=presets.TAU, tau_d=presets.TAU_D)
+        fd = factorize(plant, gains, tau=presets.TAU, tau_d=presets.TAU_D, Ts=Ts)
+        pc = DesignProblem(fc, deviation(fc, pert, pade_order=pade_order))
+        pd = DesignProblem(fd, deviation(fd, pert))
+        methods = (("paper, same corner", "paper", kw), ("convex 8", "convex", {"order": 8}),
+                   ("fixed-order 2", "fixed-order", {"order": 2}))
+        candidates = [("published Q", ct.ss(published))]
+        candidates += [(label, synthesize(pc, m, **opts).Q) for label, m, opts in methods]
+        for label, Qc in candidates:
+            Qz = pd.axis.realize(Qc)
+            v = verify(pd, Qz, label)
+            rows.append(SampledCaseRow(name, label, "continuous, run as its Tustin image", v.order,
+                                       float(verify(pc, ct.ss(Qc)).rs_norm), float(v.rs_norm), float(v.objective),
+                                       bool(closed_loop(fd, Qz, pert).stable), v.status))
+        for label, m, opts in methods:
+            d = synthesize(pd, m, **opts)
+            rows.append(SampledCaseRow(name, label, f"designed in z (Ts = {Ts:g} s)", d.order, None, float(d.rs_norm),
+                                       float(d.objective), bool(closed_loop(fd, d.Q, pert).stable), d.status))
     return rows

@@ -44,16 +44,17 @@ class Joint3Design:
 
 
 def joint3_design(quick: bool = False, setup=None, ident=None) -> Joint3Design:
-    """Identify R on the robot (Q = 0) and design joint 3 by the paper's algorithm at
-    :data:`PAPER_CUTOFF`: the same steps and settings as :func:`run` (its "paper (cutoff 100)" row)."""
+    """Identify R on the robot (Q = 0, the sampled factors' controller, R fitted in z) and design
+    joint 3 at 400 µs by the paper's algorithm at :data:`PAPER_CUTOFF`: the same steps and
+    settings as :func:`run` (its "paper (cutoff 100)" row)."""
     import qsynth as qs
     from qsynth.robot.experiments import RobotSetup, identify
     from qsynth.synth.paper import synthesize_paper
 
     n_real = QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS
     setup = RobotSetup() if setup is None else setup
-    ident = identify(setup, realizations=n_real) if ident is None else ident
-    problem = qs.DesignProblem(setup.factors(3), ident.fits[3].model)
+    ident = identify(setup, realizations=n_real, sampled=True) if ident is None else ident
+    problem = qs.DesignProblem(setup.sampled_factors(3), ident.fits[3].model)
     return Joint3Design(setup, ident, problem, synthesize_paper(problem, cutoff=PAPER_CUTOFF), PAPER_CUTOFF, n_real)
 
 
@@ -98,7 +99,7 @@ def _plain(obj):
 def run(out: Path, quick: bool = False) -> dict:
     import qsynth as qs
     from qsynth.lti import freqresp
-    from qsynth.paper_cases import paper_cases
+    from qsynth.paper_cases import paper_cases, sampled_paper_cases
     from qsynth.plots import gain_plot, response_plot
     from qsynth.robot.experiments import RobotSetup, identify, step_command, step_disturbance, violation_case
     from qsynth.synth.compare import order_table
@@ -114,6 +115,13 @@ def run(out: Path, quick: bool = False) -> dict:
     say("1/5 paper cases 1 and 2 (LTI; R from J×1.6, B×1.2, 0.6 ms delay)")
     cases = [r.as_dict() for r in paper_cases()]
     results["paper_cases"] = cases
+    sampled_cases = [r.as_dict() for r in sampled_paper_cases()]
+    results["paper_cases_sampled"] = {"Ts": qs.lti.DEFAULT_TS, "rows": sampled_cases}
+    sampled_table = _table(sampled_cases, [("case", "case", "s"), ("design", "design", "s"), ("time_base", "time base", "s"),
+                                           ("order", "order", "d"), ("rs_norm_continuous", "‖RQ‖∞ in s", ".4f"),
+                                           ("rs_norm_unit_circle", "‖RQ‖∞ on the circle", ".4f"),
+                                           ("objective_unit_circle", "‖WS‖₂ in z", ".4f"),
+                                           ("sampled_loop_stable", "sampled loop stable", "")])
     case_table = _table(cases, [("case", "case", "s"), ("variant", "variant", "s"), ("order", "order", "d"),
                                 ("gain", "gain", ".4f"), ("cutoff", "corner rad/s", ".4g"),
                                 ("rs_norm", "‖RQ‖∞ exact", ".4f"), ("objective", "‖WS‖₂", ".4f"),
@@ -122,8 +130,8 @@ def run(out: Path, quick: bool = False) -> dict:
     # 2. identification -----------------------------------------------------------------------
     setup = RobotSetup()
     say("2/5 identification on the robot: Q = 0, joints 2 and 3 together, multisine, 8 × 12 500 pairs")
-    ident = identify(setup, realizations=QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS)
-    step_ident = identify(setup, excitation="step", amplitude=0.5)
+    ident = identify(setup, realizations=QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS, sampled=True)
+    step_ident = identify(setup, excitation="step", amplitude=0.5, sampled=True)
     results["identification"] = {
         f"joint {j}": {"points": len(ident.data[j]), "band_rad_s": [ident.data[j].omega[0], ident.data[j].omega[-1]],
                        "median_coherence": float(np.median(ident.data[j].coherence)),
@@ -140,7 +148,7 @@ def run(out: Path, quick: bool = False) -> dict:
             title=f"Joint {j}: identified R (Q = 0, 12 500 pairs per run)").name
 
     # 3. designs for joint 3 ---------------------------------------------------------------------
-    f3 = setup.factors(3)
+    f3 = setup.sampled_factors(3)  # joint 3 at Ts = 400 µs: R fitted in z, Q designed in z
     problem = qs.DesignProblem(f3, ident.fits[3].model)
     data_problem = qs.DesignProblem(f3, ident.data[3])
     say(f"3/5 designs for joint 3 on the fitted R: paper, convex {QUICK_CONVEX if quick else CONVEX_ORDERS}, "
@@ -194,7 +202,7 @@ def run(out: Path, quick: bool = False) -> dict:
     Rw = problem.R_response(w)
     dp = [r["design"] for r in rows if r["label"] == paper_label][0]
     figs["fig07"] = gain_plot(out / "fig07_gain_R_Q_RQ.png", w, {
-        "|R| (fit)": Rw, "|Q_min S| = |Y N⁻¹|": freqresp(f3.Y_over_N, w), "|Q| paper, 100 rad/s": freqresp(dp.Q, w),
+        "|R| (fit)": Rw, "|Q_min S| = |Y N⁻¹|": f3.q_min_response(w), "|Q| paper, 100 rad/s": freqresp(dp.Q, w),
         "|R Q|": Rw * freqresp(dp.Q, w), "|R| data": (ident.data[3].omega, ident.data[3].values)},
         bound=problem.bound, title="Fig. 7: gain of R, Q_min, RQ (joint 3, ‖RQ‖∞ < 1)").name
 
@@ -228,6 +236,9 @@ def run(out: Path, quick: bool = False) -> dict:
             ("peak_ratio", "dist peak ÷ PID", ".4f"), ("status", "status", "s"), ("solve_time", "solve s", ".2f")]
     table = _table(table_rows, cols)
     print("\nThe paper's two design cases (LTI):\n" + case_table)
+    results["paper_cases_sampled_table"] = sampled_table
+    print(f"\nThe paper's cases at Ts = {qs.lti.DEFAULT_TS * 1e6:g} µs: continuous designs run as their Tustin image "
+          "against designs in z, all checked on the unit circle with R sampled exactly (true delay):\n" + sampled_table)
     print("\nJoint 3 of the simulated robot, R identified (fit order "
           f"{ident.fits[3].order}); W = 10/(s+10); pointwise bound {pointwise:.4g}:\n" + table)
     vr = results["violation"]
@@ -261,6 +272,13 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
         "",
         "```", case_table, "```",
         "",
+        f"At the controller's period Ts = {results['paper_cases_sampled']['Ts'] * 1e6:g} µs: each continuous "
+        "design run as its Tustin image, against the same method designing in z; everything checked on the "
+        "unit circle with R sampled exactly (the true delay, no Padé); the sampled loop's stability is computed "
+        "from the loop itself.",
+        "",
+        "```", results.get("paper_cases_sampled_table", ""), "```",
+        "",
         "## 2. Identification of R on the robot (§5.2)",
         "",
         "Q = 0; joints 2 and 3 excited together by interleaved periodic multisines (1–40 Hz); "
@@ -274,7 +292,8 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
                   f"{d['median_coherence']:.3f}; fit order {d['fit_order']}, max rel. error {d['fit_max_rel_error']:.3f}")
     md += ["", f"![R joint 2]({figs['ident_j2']}) ![R joint 3]({figs['ident_j3']})", "",
            "## 3. Designs for joint 3, verified, and their disturbance rejection on the robot", "",
-           "‖RQ‖∞ exact on the fitted R (Hamiltonian) and on the raw data; disturbance: 0.5 Nm step "
+           f"Designed in z at Ts = {results['paper_cases_sampled']['Ts'] * 1e6:g} µs on the sampled factors; "
+           "‖RQ‖∞ exact on the unit circle on the z-fitted R and on the raw data; disturbance: 0.5 Nm step "
            "on joint 3, IAE and peak of the deviation as ratios to the PID baseline "
            "(Kp 0.76, Kv 0.18, Ki 0.1).", "", "```", table, "```", "",
            f"![Fig. 7]({figs['fig07']})", "",

@@ -80,10 +80,15 @@ def main(argv=None) -> int:
     kc = synthesize_convex(ko.problem, order=4)
     kf = synthesize_fixed_order(ko.problem, order=2)
     print("\n== known optimum (Q* = bound/r, J* closed form)")
+    from qsynth.synth.convex import SOLVE_TIGHTEN
+
+    _, b = ko.problem.objective_terms()
+    rho_t = ko.problem.bound * (1 - SOLVE_TIGHTEN)
+    j_tight = (2.0 - rho_t) * float(np.sqrt(np.sum(np.abs(b) ** 2)))
     for name, d in (("convex 4", kc), ("fixed-order 2", kf)):
-        q_err = float(np.max(np.abs(np.abs(d.Q.D[0, 0]) - ko.q_opt))) if not d.Q.nstates else np.nan
         print(f"   {name:<14} J = {d.objective_grid:.10g}  J* = {ko.objective_grid:.10g}  "
-              f"relative error {abs(d.objective_grid - ko.objective_grid) / ko.objective_grid:.2e}  ({d.status})")
+              f"relative error {abs(d.objective_grid - ko.objective_grid) / ko.objective_grid:.2e}; against J* at "
+              f"the solver's bound·(1 − {SOLVE_TIGHTEN:g}): {abs(d.objective_grid - j_tight) / j_tight:.2e}  ({d.status})")
     low = [r for r in rows if r["order"] <= 4]
     opt = sum(r["status"] == Status.OPTIMAL for r in low)
     print("\n== summary")

@@ -23,7 +23,7 @@ import warnings
 from pathlib import Path
 
 from .errors import QsynthError, SolverFailure
-from .limits import ORDER_RANGES, TS_RANGE
+from .limits import DEFAULT_TS, ORDER_RANGES, TS_RANGE, sampling_period
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_NOT_USABLE", "EXIT_USAGE", "EXIT_INTERRUPTED"]
 
@@ -71,11 +71,12 @@ def _nonnegative(name, hint=""):
 
 def _sampling_period(text):
     v = _positive("Ts")(text)
+    v = sampling_period(v, argparse.ArgumentTypeError)
     lo, hi = TS_RANGE
     if not lo <= v <= hi:
         raise argparse.ArgumentTypeError(
             f"Ts = {_fmt(v)} s is outside the range of controller sampling periods qsynth accepts, "
-            f"{_fmt(lo)}–{_fmt(hi)} s (the paper samples at 400e-6 s)")
+            f"{_fmt(lo)}–{_fmt(hi)} s (the paper samples at {_fmt(DEFAULT_TS)} s)")
     return v
 
 
@@ -216,10 +217,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--cutoff", type=_positive("cutoff"), help="paper: filter corner [rad/s] (default: highest feasible)")
     g.add_argument("--gain", type=_positive("gain"), help="paper: fix the gain factor of step 2c (default: computed)")
     g.add_argument("--margin", type=_fraction("margin"), default=0.05, help="‖RQ‖∞ ≤ 1 − margin (default 0.05)")
-    g.add_argument("--ts", type=_sampling_period, default=400e-6,
+    g.add_argument("--ts", type=_sampling_period, default=DEFAULT_TS,
                    help=f"controller sampling period [s], {_fmt(TS_RANGE[0])}–{_fmt(TS_RANGE[1])} and with π/Ts above "
                    "the loop bandwidth: Q is designed in z at this period and certified on the unit circle "
-                   "(default 400e-6)")
+                   f"(default {DEFAULT_TS:g})")
     g.add_argument("--continuous", action="store_true",
                    help="design Q in continuous time instead (the paper's published Q's are continuous); its "
                    "coefficients at --ts are then the Tustin image, not certified on the unit circle")
@@ -232,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
                                          "frequency data with coherence (H1, Welch) and as a stable rational model."),
                        epilog=EXIT_EPILOG)
     i.add_argument("record", type=Path, help="CSV with columns xi and beta, one sample a row")
-    i.add_argument("--ts", type=_sampling_period, default=400e-6, help="sampling period [s] (default 400e-6)")
+    i.add_argument("--ts", type=_sampling_period, default=DEFAULT_TS, help=f"sampling period [s] (default {DEFAULT_TS:g})")
     i.add_argument("--excitation", choices=["broadband", "step"], default="broadband",
                    help="broadband: H1 with Welch averaging; step: ETFE of the increments")
     i.add_argument("--nperseg", type=_count("nperseg", low=8),

@@ -32,6 +32,7 @@ import control as ct
 import numpy as np
 
 from .errors import DataError, ImproperError, UnstableError
+from .limits import DEFAULT_TS, sampling_period
 
 __all__ = [
     "HinfNorm",
@@ -62,9 +63,9 @@ __all__ = [
 #: time, a pole with modulus above ``1 - STABILITY_TOL``.
 STABILITY_TOL = 1e-9
 
-#: Sampling period of the paper's controller [s] (§5.2): 400 µs, Nyquist π/Ts = 7854 rad/s.
-#: The one definition; ``controller.DEFAULT_TS``, ``presets.TS`` and ``robot.simulate.TS`` are it.
-DEFAULT_TS = 400e-6
+# The sampling period and its one validator live in the light module qsynth.limits (the
+# command line reads them before any numerical import); ``controller.DEFAULT_TS``,
+# ``presets.TS`` and ``robot.simulate.TS`` are this same object.
 
 
 @dataclass(frozen=True)
@@ -174,17 +175,6 @@ def freqresp(sys, omega) -> np.ndarray:
     M = s[:, None, None] * np.eye(n)[None, :, :] - A[None, :, :]
     X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (s.size, n, 1)))
     return D[0, 0] + (C[None, :, :] @ X)[:, 0, 0]
-
-
-def sampling_period(Ts, error=DataError) -> float:
-    """``Ts`` as a positive finite float [s], or ``error`` naming the value."""
-    try:
-        t = float(Ts)
-    except (TypeError, ValueError) as exc:
-        raise error(f"sampling period Ts = {Ts!r} must be a positive number of seconds") from exc
-    if not (np.isfinite(t) and t > 0):
-        raise error(f"sampling period Ts = {Ts!r} s must be positive and finite")
-    return t
 
 
 def log_grid(w_min: float = 1e-2, w_max: float | None = None, n: int = 400, *, Ts: float | None = None) -> np.ndarray:

@@ -47,6 +47,13 @@ __all__ = [
     "response_metrics",
     "violation_case",
     "ViolationResult",
+    "SettledMetrics",
+    "settled_metrics",
+    "settled_disturbance",
+    "DIST_WINDOWS",
+    "oscillation",
+    "violation_diagnosis",
+    "step_etfe_diagnosis",
 ]
 
 #: Working configuration of the experiments [rad]: link 2 hanging down, link 3 in line.
@@ -332,7 +339,7 @@ def violation_case(
     tool_mass: float = 3.0,
     cutoff: float = 1000.0,
     torque: float = 0.2,
-    n_samples: int = 5000,
+    n_samples: int = 12_500,
     seed: int = 0,
     realizations: int = 8,
 ) -> ViolationResult:
@@ -358,3 +365,186 @@ def violation_case(
     runs = step_disturbance(setup, {"before": (before.Q, None), "after": (after.Q, None)}, torque=torque,
                             n_samples=n_samples)
     return ViolationResult(setup, ident, before, after, runs)
+
+
+# --------------------------------------------------------------------- settled disturbance
+#: Windows [s] of the step-disturbance runs: every run starts with the first; a run that has
+#: not settled in it (see :func:`settled_metrics`) is repeated with the next. The PID baseline
+#: (Ki = 0.1) has a closed-loop mode of about 8 s and needs the 80 s window.
+DIST_WINDOWS = (5.0, 80.0)
+#: Settling band: a fraction of the peak deviation about the final value.
+SETTLE_BAND = 0.02
+
+
+@dataclass(frozen=True)
+class SettledMetrics:
+    """Step-disturbance metrics that do not depend on the window once ``settled``.
+
+    Deviation e(t) after the onset ``t_step``: ``peak`` max |e| [rad] at ``t_peak`` [s];
+    ``final`` e at the end of the record [rad]; ``settling_time`` [s after the onset]: the
+    last time |e − final| exceeds ``band``·peak; ``settled``: that time lies in the first half
+    of the record after the onset (the second half stays within the band). ``iae``
+    ∫|e| dt [rad·s] over the record when e returns to zero (|final| ≤ band·peak), else
+    inf (a steady offset makes the IAE grow with the window; ``final`` is then the number
+    to read). ``iae_half_change``: relative change of the IAE between half the window and
+    the whole window (the size of what a longer window could still add). ``window`` [s].
+    """
+
+    iae: float
+    peak: float
+    t_peak: float
+    final: float
+    settling_time: float
+    settled: bool
+    returns_to_zero: bool
+    iae_half_change: float
+    window: float
+    band: float
+    stable: bool
+    verdict: str
+
+
+def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable: bool = True,
+                    verdict: str = "stable") -> SettledMetrics:
+    """:class:`SettledMetrics` of a deviation record ``e`` sampled at ``t`` (uniform)."""
+    t, e = np.asarray(t, float), np.asarray(e, float)
+    keep = t >= t_step
+    t, e = t[keep], e[keep]
+    if t.size < 4:
+        raise ValueError("a settled-metrics record needs at least 4 samples after the onset")
+    dt = float(t[1] - t[0])
+    a = np.abs(e)
+    k = int(np.argmax(a))
+    peak, final = float(a[k]), float(e[-1])
+    out = np.flatnonzero(np.abs(e - final) > band * peak)
+    t_set = float(t[out[-1]] - t_step) if out.size else 0.0
+    span = float(t[-1] - t_step)
+    settled = t_set <= 0.5 * span
+    back = abs(final) <= band * peak
+    iae_full = float(np.sum(a) * dt)
+    half = t <= t_step + 0.5 * span
+    iae_half = float(np.sum(a[half]) * dt)
+    return SettledMetrics(iae_full if back else math.inf, peak, float(t[k] - t_step), final, t_set, bool(settled),
+                          bool(back), (iae_full - iae_half) / iae_full if iae_full > 0 else 0.0, span + t_step,
+                          float(band), bool(stable), verdict)
+
+
+def settled_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t_step: float = 0.1,
+                        windows=DIST_WINDOWS, band: float = SETTLE_BAND) -> dict:
+    """Fig. 9 with window-independent metrics: :func:`step_disturbance` for every design in
+    the first of ``windows`` [s]; each design that has not settled is run again in the next.
+    Returns label → (run, :class:`SettledMetrics`)."""
+    out, todo = {}, dict(designs)
+    for i, w in enumerate(windows):
+        n = int(round(w / setup.Ts))
+        res = step_disturbance(setup, todo, torque=torque, t_step=t_step, n_samples=n)
+        nxt = {}
+        for label, (run, m) in res.items():
+            sm = settled_metrics(run.t, run.q[:, 2] - setup.config[2], t_step, band, m.stable, m.verdict)
+            out[label] = (run, sm)
+            if not sm.settled and m.stable and i + 1 < len(windows):
+                nxt[label] = todo[label]
+        todo = nxt
+        if not todo:
+            break
+    return {k: out[k] for k in designs}
+
+
+# ------------------------------------------------------------------------ measured numbers
+def oscillation(t, y, t_from: float = 0.0) -> dict:
+    """Frequency [Hz and rad/s] and amplitude of a (limit-cycle) oscillation in ``y`` after
+    ``t_from``: the peak of the Hann-windowed spectrum of y − mean, refined by a parabola
+    through the three bins about it; amplitude half the peak-to-peak and √2 × RMS."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    keep = t >= t_from
+    y = y[keep] - np.mean(y[keep])
+    dt = float(t[1] - t[0])
+    F = np.abs(np.fft.rfft(y * np.hanning(y.size)))
+    k = int(np.argmax(F[1:-1])) + 1
+    a, b, c = np.log(F[k - 1:k + 2] + 1e-300)
+    shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
+    f = (k + shift) / (y.size * dt)
+    return {"freq_hz": float(f), "freq_rad_s": float(2 * np.pi * f), "half_ptp": float(0.5 * np.ptp(y)),
+            "rms_amplitude": float(np.sqrt(2) * np.std(y)), "samples_per_period": float(1 / (f * dt))}
+
+
+def _dist_run(setup: RobotSetup, params: RobotParams, Q, torque: float, n: int, t_step: float = 0.1,
+              quantize: bool = True) -> SimulationResult:
+    loop = ClosedLoop(params, _controllers_for(setup, Q, None), n_samples=n, quantize=quantize)
+    d3 = np.zeros(n)
+    d3[int(round(t_step / setup.Ts)):] = torque
+    return loop.run(r={2: setup.config[1], 3: setup.config[2]}, tau_d={3: d3}, x0=setup.x0())
+
+
+def violation_diagnosis(v: ViolationResult, torque: float = 0.2, t_step: float = 0.1) -> dict:
+    """The numbers behind Fig. 11 and 13, measured on the robot.
+
+    Fig. 11: frequency and amplitude of the limit cycle (deviation and torque) over the second
+    half of the run. Fig. 13: the deviation's settled value, its 2 % settling time and the time
+    constant of its approach (log-linear fit of |e − final| between 20 % and 2 % of the
+    peak), beside the PID's own offset (Q = 0) and 1 − g of step 2c; the torque chatter (RMS
+    and peak-to-peak of τ − mean over the second half) as run, with the encoder quantization
+    off and with Coulomb friction off, to show which causes it.
+    """
+    s = v.setup
+    run_b, _ = v.runs["before"]
+    run_a, m_a = v.runs["after"]
+    n = run_a.t.size
+    half = run_b.t[-1] / 2
+    lc_e = oscillation(run_b.t, run_b.q[:, 2] - s.config[2], half)
+    lc_tau = oscillation(run_b.t, run_b.torque[:, 2], half)
+    e = run_a.q[:, 2] - s.config[2]
+    sm = settled_metrics(run_a.t, e, t_step)
+    r = np.abs(e - sm.final)
+    after = run_a.t >= run_a.t[np.argmax((run_a.t > t_step) & (r < 0.2 * sm.peak))]
+    sel = after & (r < 0.2 * sm.peak) & (r > 0.02 * sm.peak)
+    tau_slow = float(-1.0 / np.polyfit(run_a.t[sel], np.log(r[sel]), 1)[0]) if sel.sum() > 10 else math.nan
+
+    def chatter(run):
+        k = run.t >= run.t[-1] / 2
+        x = run.torque[k, 2] - np.mean(run.torque[k, 2])
+        return {"rms": float(np.std(x)), "ptp": float(np.ptp(x))}
+
+    nofric = replace(s.params, joints=tuple(replace(j, coulomb=0.0) for j in s.params.joints))
+    q0 = _dist_run(s, s.params, None, torque, n, t_step)
+    return {
+        "limit_cycle": {"deviation": lc_e, "torque": lc_tau, "window_s": [float(half), float(run_b.t[-1])]},
+        "after": {"final_rad": sm.final, "peak_rad": sm.peak, "settling_time_s": sm.settling_time,
+                  "settled": sm.settled, "slow_time_constant_s": tau_slow, "window_s": sm.window,
+                  "pid_only_offset_rad": float(q0.q[-1, 2] - s.config[2]),
+                  "one_minus_gain": 1.0 - float(v.after.steps.gain),
+                  "chatter_nm": chatter(run_a),
+                  "chatter_no_quantization_nm": chatter(_dist_run(s, s.params, v.after.Q, torque, n, t_step, quantize=False)),
+                  "chatter_no_coulomb_nm": chatter(_dist_run(s, nofric, v.after.Q, torque, n, t_step)),
+                  "encoder_quantum_rad": float(s.params.quantum[2]), "coulomb_nm": float(s.params.coulomb[2]),
+                  "verdict": m_a.verdict},
+    }
+
+
+def step_etfe_diagnosis(setup: RobotSetup, reference: dict, amplitude: float = 0.5, f_max: float = 300.0) -> dict:
+    """Why the step ETFE differs from the H1 (multisine) estimate: the median gap [dB] of
+    |R̂_step| / |R̂_H1| on the H1 band up to ``f_max`` rad/s, for the paper's step as run, with
+    the torque saturation off, with the other joint locked, and for both changes; and the
+    number of samples at the torque limit. ``reference``: joint → FrequencyData (H1)."""
+    out = {j: {} for j in reference}
+    variants = {"as run": (JOINTS, True), "no saturation": (JOINTS, False)}
+    for j in reference:
+        variants[f"joint {j} alone"] = ((j,), True)
+        variants[f"joint {j} alone, no saturation"] = ((j,), False)
+    for name, (joints, sat) in variants.items():
+        ctr = {j: setup.controller(j) for j in joints}
+        run = ClosedLoop(setup.params, ctr, n_samples=N_SAMPLES, saturate=sat).run(
+            r={j: setup.config[j - 1] + np.full(N_SAMPLES, float(amplitude)) for j in joints}, x0=setup.x0())
+        for j in joints:
+            if j not in reference or ("alone" in name and f"joint {j}" not in name):
+                continue
+            fd = estimate_deviation_step(run.xi[:, j - 1], run.beta[:, j - 1], setup.Ts)
+            ref = reference[j]
+            band = (fd.omega >= ref.omega[0]) & (fd.omega <= min(ref.omega[-1], f_max))
+            gap = 20 * np.log10(np.abs(fd.values[band]) / np.interp(fd.omega[band], ref.omega, np.abs(ref.values)))
+            key = name.replace(f"joint {j} alone", "alone")
+            out[j][key] = float(np.median(gap))
+            if name == "as run":
+                out[j]["saturated_samples"] = int(np.sum(np.abs(run.torque[:, j - 1]) >= 0.999 * setup.params.tau_max[j - 1]))
+                out[j]["band_rad_s"] = [float(fd.omega[band][0]), float(fd.omega[band][-1])]
+    return out

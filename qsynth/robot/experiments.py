@@ -425,7 +425,7 @@ def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable
     half = t <= t_step + 0.5 * span
     iae_half = float(np.sum(a[half]) * dt)
     return SettledMetrics(iae_full if back else math.inf, peak, float(t[k] - t_step), final, t_set, bool(settled),
-                          bool(back), (iae_full - iae_half) / iae_full if iae_full > 0 else 0.0, span + t_step,
+                          bool(back), (iae_full - iae_half) / iae_full if iae_full > 0 else 0.0, float(t[-1] + dt),
                           float(band), bool(stable), verdict)
 
 
@@ -453,11 +453,11 @@ def settled_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t
 # ------------------------------------------------------------------------ measured numbers
 def oscillation(t, y, t_from: float = 0.0) -> dict:
     """Frequency [Hz and rad/s] and amplitude of a (limit-cycle) oscillation in ``y`` after
-    ``t_from``: the peak of the Hann-windowed spectrum of y − mean, refined by a parabola
+    ``t_from``: the peak of the Hann-windowed spectrum of y minus its linear trend, refined by a parabola
     through the three bins about it; amplitude half the peak-to-peak and √2 × RMS."""
     t, y = np.asarray(t, float), np.asarray(y, float)
     keep = t >= t_from
-    y = y[keep] - np.mean(y[keep])
+    y = y[keep] - np.polyval(np.polyfit(t[keep] - t_from, y[keep], 1), t[keep] - t_from)
     dt = float(t[1] - t[0])
     F = np.abs(np.fft.rfft(y * np.hanning(y.size)))
     k = int(np.argmax(F[1:-1])) + 1
@@ -514,6 +514,8 @@ def violation_diagnosis(v: ViolationResult, torque: float = 0.2, t_step: float =
                   "pid_only_offset_rad": float(q0.q[-1, 2] - s.config[2]),
                   "one_minus_gain": 1.0 - float(v.after.steps.gain),
                   "chatter_nm": chatter(run_a),
+                  "chatter_torque": oscillation(run_a.t, run_a.torque[:, 2], run_a.t[-1] - 1.0),
+                  "chatter_deviation": oscillation(run_a.t, e, run_a.t[-1] - 1.0),
                   "chatter_no_quantization_nm": chatter(_dist_run(s, s.params, v.after.Q, torque, n, t_step, quantize=False)),
                   "chatter_no_coulomb_nm": chatter(_dist_run(s, nofric, v.after.Q, torque, n, t_step)),
                   "encoder_quantum_rad": float(s.params.quantum[2]), "coulomb_nm": float(s.params.coulomb[2]),
@@ -545,6 +547,8 @@ def step_etfe_diagnosis(setup: RobotSetup, reference: dict, amplitude: float = 0
             key = name.replace(f"joint {j} alone", "alone")
             out[j][key] = float(np.median(gap))
             if name == "as run":
-                out[j]["saturated_samples"] = int(np.sum(np.abs(run.torque[:, j - 1]) >= 0.999 * setup.params.tau_max[j - 1]))
+                n_sat = int(np.sum(np.abs(run.torque[:, j - 1]) >= 0.999 * setup.params.tau_max[j - 1]))
+                out[j]["saturated_samples"] = n_sat
+                out[j]["saturated_ms"] = 1e3 * n_sat * setup.Ts
                 out[j]["band_rad_s"] = [float(fd.omega[band][0]), float(fd.omega[band][-1])]
     return out

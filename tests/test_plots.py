@@ -1,0 +1,133 @@
+"""Figures and the report's measured numbers (issue 11, "Figures and report")."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from qsynth.frequency_data import FrequencyData
+from qsynth.plots import disturbance_plot, gain_panels, gain_plot, identification_plot, log_axis, violation_plot
+from qsynth.robot.experiments import oscillation, settled_metrics
+
+
+def _labels(fig):
+    fig.canvas.draw()
+    return [[t.get_text() for t in ax.get_xticklabels(minor=m) if t.get_text()] for ax in fig.axes for m in (False, True)]
+
+
+@pytest.mark.parametrize("lo,hi", [(13.0, 250.0), (30.0, 45.0), (1e-2, 1e4)])
+def test_log_axis_labels_majors_only(lo, hi):
+    """No minor tick labels (they collided as "3×10¹4×10¹"), and at least two labelled majors."""
+    fig, ax = plt.subplots()
+    w = np.logspace(np.log10(lo), np.log10(hi), 50)
+    ax.semilogx(w, w)
+    ax.set_xlim(lo, hi)
+    log_axis(ax, lo, hi)
+    fig.canvas.draw()
+    minor = [t.get_text() for t in ax.get_xticklabels(minor=True) if t.get_text()]
+    major = [t.get_text() for t in ax.get_xticklabels() if t.get_text()
+             and lo <= t.get_position()[0] <= hi]
+    plt.close(fig)
+    assert minor == []
+    assert len(major) >= 2 or hi / lo < 2
+
+
+def test_gain_plot_data_as_points_bands_and_subtitle():
+    w = np.logspace(0, 3, 50)
+    fig = gain_panels(None, [{"lines": {"|R| fit": (w, 1 / (1 + 1j * w))},
+                              "points": {"|R| data": (w[10:30], 1 / (1 + 1j * w[10:30]))}, "bound": 0.95}],
+                      title="Fig. 7", subtitle="joint 3, P(s) = 1/(s (s + 1)); PID Kp = 1; design paper",
+                      data_band=(w[10], w[29]), model_band=(w[0], w[-1]))
+    ax = fig.axes[0]
+    data = [ln for ln in ax.get_lines() if ln.get_label() == "|R| data"][0]
+    assert data.get_linestyle() == "None" and data.get_marker() == "."
+    assert len(ax.patches) == 2  # the data band and the model band
+    text = fig._suptitle.get_text()
+    assert "P(s)" in text and "Kp" in text and "design" in text
+    assert ax.get_xscale() == "log" and "rad/s" in ax.get_xlabel()
+    plt.close(fig)
+
+
+def test_gain_plot_legacy_call_writes_png(tmp_path):
+    w = np.logspace(0, 2, 20)
+    p = gain_plot(tmp_path / "g.png", w, {"R": 1 / (1 + 1j * w)}, bound=0.95, title="t")
+    assert p.exists() and p.stat().st_size > 1000
+
+
+def test_identification_plot_has_gain_phase_coherence():
+    w = np.logspace(0, 2, 20)
+    fd = FrequencyData(w, 1 / (1 + 1j * w), np.full(20, 0.99), "H1")
+    fig = identification_plot(None, fd, w, 1 / (1 + 1j * w), step=FrequencyData(w, 2 / (1 + 1j * w), None, "step"),
+                              min_coherence=0.9, title="Joint 2", subtitle="nominal P(s); PID Kp = 0.632")
+    ylabels = [ax.get_ylabel() for ax in fig.axes]
+    assert any("dB" in y for y in ylabels) and any("phase" in y for y in ylabels)
+    assert any("coherence" in y for y in ylabels)
+    plt.close(fig)
+
+
+def test_violation_plot_separates_rad_and_torque():
+    t = np.arange(0, 1, 4e-4)
+    e = 1e-3 * np.sin(2 * np.pi * 230 * t)
+    tau = 30 * np.sign(np.sin(2 * np.pi * 230 * t + 2))
+    fig = violation_plot(None, t, e, tau, tau_max=30, onset=0.1, zoom=(0.9, 0.92), title="Fig. 11",
+                         subtitle="joint 3, P(s); PID Kp; Q_min Q_filter")
+    ylabels = [ax.get_ylabel() for ax in fig.axes]
+    assert any("mrad" in y for y in ylabels) and any("[Nm]" in y for y in ylabels)
+    assert not any("rad" in y and "Nm" in y for y in ylabels)  # no mixed axis
+    assert len(fig.axes) == 4  # deviation, torque, zoom with a twin axis
+    plt.close(fig)
+
+
+def _first_order_step(T, tau=8.0, t_step=0.1, dt=4e-4, offset=0.0):
+    """A deviation like the PID baseline's: a rise to a peak, then exp(−t/τ) back to ``offset``."""
+    t = np.arange(0, T, dt)
+    s = np.maximum(t - t_step, 0)
+    e = (1 - np.exp(-s / 0.3)) * (offset + (1 - offset) * np.exp(-s / tau))
+    return t, e
+
+
+def test_settled_metrics_window_independent():
+    """Doubling a settled window changes the IAE by < 1 % and leaves the peak unchanged."""
+    m1 = settled_metrics(*_first_order_step(80.0), t_step=0.1)
+    m2 = settled_metrics(*_first_order_step(160.0), t_step=0.1)
+    assert m1.settled and m2.settled and m1.returns_to_zero
+    assert abs(m2.iae / m1.iae - 1) < 0.01
+    assert m1.peak == pytest.approx(m2.peak, rel=1e-9)
+    assert abs(m1.iae_half_change) < 0.01
+    assert m1.settling_time == pytest.approx(m2.settling_time, abs=0.1)
+
+
+def test_settled_metrics_short_window_is_not_settled():
+    """The old 2 s window of Fig. 9: the slow PID is still moving, and the metric says so."""
+    m = settled_metrics(*_first_order_step(2.0), t_step=0.1)
+    assert not m.settled
+
+
+def test_settled_metrics_offset_has_no_iae():
+    m = settled_metrics(*_first_order_step(40.0, tau=1.0, offset=0.5), t_step=0.1)
+    assert m.settled and not m.returns_to_zero and m.iae == np.inf
+    assert m.final == pytest.approx(0.5, rel=1e-3)
+
+
+def test_oscillation_measures_frequency_and_amplitude():
+    t = np.arange(0, 5, 4e-4)
+    y = 0.3 + 4e-4 * np.sin(2 * np.pi * 230.5 * t + 0.3)
+    o = oscillation(t, y, 2.5)
+    assert o["freq_hz"] == pytest.approx(230.5, rel=2e-3)
+    assert o["half_ptp"] == pytest.approx(4e-4, rel=2e-2)
+    assert o["rms_amplitude"] == pytest.approx(4e-4, rel=2e-2)
+
+
+def test_disturbance_plot_marks_onset_and_every_design():
+    runs = {}
+    for k, tau in enumerate((8.0, 0.3, 0.5)):
+        t, e = _first_order_step(20.0, tau=tau)
+        runs[f"design {k}"] = (t, e * (1 if k == 0 else 0.03), settled_metrics(t, e, 0.1))
+    fig = disturbance_plot(None, runs, onset=0.1, title="Fig. 9", subtitle="joint 3, P(s); PID Kp; designs")
+    legend = [tx.get_text() for tx in fig.axes[0].get_legend().get_texts()]
+    assert all(f"design {k}" in legend for k in range(3))
+    assert any("onset" in s for s in legend)
+    plt.close(fig)

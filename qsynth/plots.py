@@ -114,7 +114,10 @@ def gain_panels(path, panels: list[dict], *, title: str = "", subtitle: str = ""
         ax.set_ylabel(p.get("ylabel", "gain [dB]"))
         ax.grid(True, which="major", alpha=0.35)
         ax.grid(True, which="minor", alpha=0.12)
-        ax.legend(loc=p.get("legend_loc", "best"), fontsize=7, ncol=p.get("ncol", 1))
+        if p.get("legend_loc") == "right":  # outside, beside the axis
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, ncol=p.get("ncol", 1), borderaxespad=0)
+        else:
+            ax.legend(loc=p.get("legend_loc", "best"), fontsize=7, ncol=p.get("ncol", 1))
     axes[-1].set_xlabel("frequency ω [rad/s]")
     if xlim is not None:
         lo, hi = xlim

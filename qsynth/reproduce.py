@@ -125,7 +125,8 @@ def run(out: Path, quick: bool = False) -> dict:
 
     # 2. identification -----------------------------------------------------------------------
     setup = RobotSetup()
-    say("2/5 identification on the robot: Q = 0, joints 2 and 3 together, multisine, 8 × 12 500 pairs")
+    say(f"2/5 identification on the robot: Q = 0, joints 2 and 3 together, multisine, "
+        f"{QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS} × 12 500 pairs; the paper's step and its diagnosis")
     ident_runs = QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS
     ident = identify(setup, realizations=ident_runs)
     step_ident = identify(setup, excitation="step", amplitude=0.5)
@@ -185,6 +186,7 @@ def run(out: Path, quick: bool = False) -> dict:
             "rs_norm": d.rs_norm, "rs_norm_data": data_problem.rs_verified(d.Q).value,
             "iae_ratio": None if m is None or not np.isfinite(m.iae) else m.iae / base.iae,
             "peak_ratio": None if m is None else m.peak / base.peak,
+            "iae_transient_ratio": None if m is None else m.iae_transient / base.iae_transient,
             "settling_time": None if m is None else m.settling_time,
             "final_deviation": None if m is None else m.final,
             "dist_window": None if m is None else m.window,
@@ -233,9 +235,9 @@ def run(out: Path, quick: bool = False) -> dict:
            "styles": {f"|R|, fit of order {fit3.order}": {"color": "k", "lw": 1.8},
                       "|Q_min| = |Y N⁻¹| (step 2a; makes S = 0; improper)": {"color": "0.5", "ls": "--"},
                       "|R| data (H1, coherence ≥ 0.9)": {"color": "k", "ms": 5}},
-           "ylabel": "|R|, |Q| [dB]", "ncol": 2, "legend_loc": "lower left"}
-    bottom = {"lines": {}, "points": {}, "styles": {}, "bound": problem.bound, "ylabel": "|R Q| [dB]", "ncol": 2,
-              "legend_loc": "lower left"}
+           "ylabel": "|R|, |Q| [dB]", "legend_loc": "right"}
+    bottom = {"lines": {}, "points": {}, "styles": {}, "bound": problem.bound, "ylabel": "|R Q| [dB]",
+              "legend_loc": "right"}
     for i, ((label, d), c) in enumerate(zip(shown, cmap)):
         Qw = freqresp(d.Q, w)
         top["lines"][f"|Q| {label}"] = (w, Qw)
@@ -252,10 +254,12 @@ def run(out: Path, quick: bool = False) -> dict:
     for label, d in shown:
         g = np.abs(Rw * freqresp(d.Q, w))
         wp = float(w[int(np.argmax(g))])
+        dc = complex(freqresp(d.Q, w[:1])[0] / freqresp(f3.Y_over_N, w[:1])[0])
         results["fig07"].append({"design": label, "max_rq_grid": float(g.max()), "at_rad_s": wp,
-                                 "in_data_band": bool(lo3 <= wp <= hi3)})
+                                 "in_data_band": bool(lo3 <= wp <= hi3), "q_over_qmin_low": abs(dc),
+                                 "low_rad_s": float(w[0])})
     figs["fig07"] = gain_panels(
-        out / "fig07_gain_R_Q_RQ.png", [top, bottom], data_band=fit3.band, model_band=(w[0], w[-1]),
+        out / "fig07_gain_R_Q_RQ.png", [top, bottom], data_band=fit3.band, model_band=(w[0], w[-1]), figsize=(12.0, 8.6),
         title="Fig. 7: gain of R, Q_min, Q and RQ for every design of the table (‖RQ‖∞ < 1)",
         subtitle=f"{who}; PID {gains3}; R identified on the robot (Q = 0)").name
 
@@ -278,12 +282,12 @@ def run(out: Path, quick: bool = False) -> dict:
         figs[key] = gain_panels(
             out / f"{key}_gain_{'violated' if key == 'fig10' else 'restored'}.png",
             [{"points": {"|R| data (H1; no model: the design uses the data)": (vw, Rv), "|R Q| on the data": (vw, Rv * Qv)},
-              "lines": {"|Q|": (wv, freqresp(d.Q, wv))}, "bound": d.bound,
+              "lines": {"|Q|": (wv, freqresp(d.Q, wv))}, "bound": d.bound, "legend_loc": "right",
               "styles": {"|R| data (H1; no model: the design uses the data)": {"color": "k", "ms": 5},
                          "|R Q| on the data": {"color": "C3", "ms": 5, "marker": "o"}, "|Q|": {"color": "C0"}}}],
             data_band=(vw[0], vw[-1]), model_band=(wv[0], wv[-1]),
             model_label="grey: no R data and no model (the design checks the data band only)",
-            marks=lc_mark, title=title, subtitle=vwho).name
+            marks=lc_mark, title=title, subtitle=vwho, figsize=(11.0, 5.6)).name
     for key, which, title in (("fig11", "before", "Fig. 11: 0.2 Nm step disturbance, condition violated"),
                               ("fig13", "after", "Fig. 13: 0.2 Nm step disturbance after step 2c")):
         runv, mv = v.runs[which]
@@ -313,6 +317,7 @@ def run(out: Path, quick: bool = False) -> dict:
     cols = [("method", "method", "s"), ("order", "Q order", "d"), ("weighted_h2", "‖WS‖₂", ".4f"),
             ("ratio_to_pointwise", "÷ pointwise", ".2f"), ("rs_norm", "‖RQ‖∞ exact", ".4f"),
             ("rs_norm_data", "‖RQ‖ data", ".4f"), ("iae_ratio", "dist IAE ÷ PID", ".4f"),
+            ("iae_transient_ratio", "∫|e−final| ÷ PID", ".4f"),
             ("peak_ratio", "dist peak ÷ PID", ".4f"), ("settling_time", "settle s", ".2f"),
             ("final_deviation", "final rad", ".2e"), ("status", "status", "s"), ("solve_time", "solve s", ".2f")]
     table = _table(table_rows, cols)
@@ -350,9 +355,10 @@ def _disturbance_sentence(results: dict) -> str:
          f"{b['settling_time']:.1f} s (window {b['window']:g} s), IAE {b['iae']:.4f} rad·s. Every run lasted until "
          f"it had settled (windows {', '.join(f'{w:g}' for w in DIST_WINDOWS)} s); largest IAE change between "
          f"half the window and the whole: {100 * abs(worst[1]['iae_half_change']):.2f} % ({worst[0]}).")
-    for k, m in offset.items():
-        s += (f" {k}: does not return to zero, steady offset {m['final']:.4f} rad (its IAE grows with the window "
-              f"and is not given; peak ratio {m['peak'] / b['peak']:.3f}).")
+    if offset:
+        s += (" Not returning to zero (a steady offset, so their IAE grows with the window and is not given; "
+              "the transient IAE ∫|e − final| dt is): "
+              + ", ".join(f"{k} {m['final']:+.4f} rad" for k, m in offset.items()) + ".")
     return s
 
 
@@ -462,7 +468,10 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"{dj['bound']:g}; each legend entry gives the design's exact ‖RQ‖∞. Where |RQ| is largest (grid): "
            + "; ".join(f"{p['design']} {p['max_rq_grid']:.3f} at {p['at_rad_s']:.3g} rad/s "
                        f"({'in the data' if p['in_data_band'] else 'where R is the model only'})"
-                       for p in results["fig07"]) + ".", "",
+                       for p in results["fig07"]) + ". |Q / Q_min| at "
+           f"{results['fig07'][0]['low_rad_s']:g} rad/s: "
+           + "; ".join(f"{p['design']} {p['q_over_qmin_low']:.3f}" for p in results["fig07"])
+           + " (compare the steady offsets of Fig. 9: the designs with |Q / Q_min| = 1 there return to zero).", "",
            "## Step command and step disturbance (Fig. 8, 9)", "",
            f"![Fig. 8]({figs['fig08']})", "",
            f"*Fig. 8* ({figs['fig08']}): 0.5 rad step command on joint 3 at 0.1 s; PID baseline against the "

@@ -142,6 +142,20 @@ def test_reproduce_quick(tmp_path, capsys):
         if r["status"] in ("optimal", "feasible"):
             assert r["rs_norm"] <= 0.95 * (1 + 1e-9)
     assert (tmp_path / "report.md").exists() and (tmp_path / "fig09_step_disturbance.png").exists()
+    # issue 11 (figures and report): every design in Fig. 9, each run settled, the IAE no longer
+    # moving with the window; captions in the paper's order with the measured numbers
+    dist = doc["designs_joint3"]["disturbance"]
+    assert set(dist) >= {r["method"] for r in rows if r["status"] in ("optimal", "feasible")}
+    for m in dist.values():
+        assert m["settled"], m
+        if m["returns_to_zero"]:
+            assert abs(m["iae_half_change"]) < 0.01, m
+    lc = doc["violation"]["diagnosis"]["limit_cycle"]["deviation"]
+    assert lc["freq_rad_s"] > doc["violation"]["data_band_rad_s"][1] and lc["half_ptp"] > 0
+    report = (tmp_path / "report.md").read_text()
+    captions = [report.index(f"*Fig. {k}*") for k in range(7, 14)]
+    assert captions == sorted(captions)
+    assert "Hz" in report and "settles" in report and "saturation" in report
 
 
 # --- issue 11: messages, exit status, orders, help -------------------------------------------

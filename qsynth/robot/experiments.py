@@ -386,11 +386,12 @@ class SettledMetrics:
     of the record after the onset (the second half stays within the band). ``iae``
     ∫|e| dt [rad·s] over the record when e returns to zero (|final| ≤ band·peak), else
     inf (a steady offset makes the IAE grow with the window; ``final`` is then the number
-    to read). ``iae_half_change``: relative change of the IAE between half the window and
+    to read). ``iae_transient`` ∫|e − final| dt [rad·s]: window-independent either way. ``iae_half_change``: relative change of the IAE between half the window and
     the whole window (the size of what a longer window could still add). ``window`` [s].
     """
 
     iae: float
+    iae_transient: float
     peak: float
     t_peak: float
     final: float
@@ -424,7 +425,8 @@ def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable
     iae_full = float(np.sum(a) * dt)
     half = t <= t_step + 0.5 * span
     iae_half = float(np.sum(a[half]) * dt)
-    return SettledMetrics(iae_full if back else math.inf, peak, float(t[k] - t_step), final, t_set, bool(settled),
+    iae_tr = float(np.sum(np.abs(e - final)) * dt)
+    return SettledMetrics(iae_full if back else math.inf, iae_tr, peak, float(t[k] - t_step), final, t_set, bool(settled),
                           bool(back), (iae_full - iae_half) / iae_full if iae_full > 0 else 0.0, float(t[-1] + dt),
                           float(band), bool(stable), verdict)
 

@@ -230,10 +230,10 @@ def run(out: Path, quick: bool = False) -> dict:
              and designs[r["label"]][0] is not None]
     cmap = design_colors(len(shown))
     top = {"lines": {f"|R|, fit of order {fit3.order}": (w, Rw),
-                     "|Q_min| = |Y N⁻¹| (step 2a; makes S = 0; improper)": (w, freqresp(f3.Y_over_N, w))},
+                     "|Q_min| = |Y N⁻¹|: step 2a (the paper's Q_minS; S = 0; improper)": (w, freqresp(f3.Y_over_N, w))},
            "points": {"|R| data (H1, coherence ≥ 0.9)": (fd3.omega[coh], fd3.values[coh])},
            "styles": {f"|R|, fit of order {fit3.order}": {"color": "k", "lw": 1.8},
-                      "|Q_min| = |Y N⁻¹| (step 2a; makes S = 0; improper)": {"color": "0.5", "ls": "--"},
+                      "|Q_min| = |Y N⁻¹|: step 2a (the paper's Q_minS; S = 0; improper)": {"color": "0.5", "ls": "--"},
                       "|R| data (H1, coherence ≥ 0.9)": {"color": "k", "ms": 5}},
            "ylabel": "|R|, |Q| [dB]", "legend_loc": "right"}
     bottom = {"lines": {}, "points": {}, "styles": {}, "bound": problem.bound, "ylabel": "|R Q| [dB]",
@@ -402,8 +402,8 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
     vd = vr["diagnosis"]
     lc, va = vd["limit_cycle"], vd["after"]
     rows = dj["rows"]
-    ratios = [(r["method"], r["iae_ratio"], r["peak_ratio"]) for r in rows
-              if r["iae_ratio"] is not None and r["method"] != "PID only (Q = 0)"]
+    ratios = [(r["method"], r["iae_transient_ratio"], r["peak_ratio"]) for r in rows
+              if r["iae_transient_ratio"] is not None and r["method"] != "PID only (Q = 0)"]
     best = min(ratios, key=lambda x: x[1]) if ratios else None
     worst = max(ratios, key=lambda x: x[1]) if ratios else None
     md = [
@@ -414,14 +414,14 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
         "(400 µs sampling, encoder quantization, 30 Nm torque limits, Coulomb friction). "
         "Every number below was computed by this run (`qsynth reproduce`). Units: rad, s, Nm, rad/s.",
         "",
-        "## The paper's two design cases (LTI)",
+        "## 5.1 Coprime factorization: the paper's two design cases (LTI)",
         "",
         "R from a perturbed plant (J×1.6, B×1.2, 0.6 ms delay; the paper's R is not published). "
         "'vs published' is max |Q − Q_pub| / max |Q_pub| over 0.01–100 rad/s.",
         "",
         "```", case_table, "```",
         "",
-        "## 5.2 Identification of R (Q = 0)",
+        "## 5.2 Experimental setup: identification of R (Q = 0)",
         "",
         "Q = 0; joints 2 and 3 excited together by interleaved periodic multisines (1–40 Hz, 0.02 rad peak); "
         "H1 over the periods of 12 500-pair runs; the paper's 0.5 rad step is shown beside it.",
@@ -451,7 +451,7 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"{e3['alone, no saturation']:+.1f} dB: joint 2 receives the same step at the same time, so its "
            f"interaction torque lands in joint 3's estimate (the interleaved multisine lines keep the two "
            f"apart in the H1 data).", "",
-           "## 5.3 Designs for joint 3, verified, and their disturbance rejection on the robot", "",
+           "## 5.3 Experimental results", "", "### Designs for joint 3, verified, and their disturbance rejection (table, Fig. 7)", "",
            "‖RQ‖∞ exact on the fitted R (Hamiltonian) and on the raw data. Disturbance: "
            f"{DIST_TORQUE:g} Nm step on joint 3 at {DIST_ONSET:g} s, command 0; IAE and peak of the deviation as "
            f"ratios to the PID baseline ({results['baseline_gains']}); "
@@ -462,8 +462,8 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"![Fig. 7]({figs['fig07']})", "",
            f"*Fig. 7* ({figs['fig07']}): top, |R| — identified data as points (coherence ≥ 0.9, green band "
            f"{ident.fits[3].band[0]:.3g}–{ident.fits[3].band[1]:.3g} rad/s) and its order-{ident.fits[3].order} "
-           f"fit, which alone defines R in the grey band outside the data — with Q_min = Y N⁻¹ (what step 2a "
-           f"computes: it makes S = 0 and is improper) and the |Q| of every design in the table. Bottom: |RQ| on "
+           f"fit, which alone defines R in the grey band outside the data — with Q_min = Y N⁻¹ (the paper's "
+           f"Q_minS: what step 2a computes; it makes S = 0 and is improper) and the |Q| of every design in the table. Bottom: |RQ| on "
            f"the fit (lines) and on the data (points) for the same designs, with the bound "
            f"{dj['bound']:g}; each legend entry gives the design's exact ‖RQ‖∞. Where |RQ| is largest (grid): "
            + "; ".join(f"{p['design']} {p['max_rq_grid']:.3f} at {p['at_rad_s']:.3g} rad/s "
@@ -472,7 +472,7 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"{results['fig07'][0]['low_rad_s']:g} rad/s: "
            + "; ".join(f"{p['design']} {p['q_over_qmin_low']:.3f}" for p in results["fig07"])
            + " (compare the steady offsets of Fig. 9: the designs with |Q / Q_min| = 1 there return to zero).", "",
-           "## Step command and step disturbance (Fig. 8, 9)", "",
+           "### Step command and step disturbance (Fig. 8, 9)", "",
            f"![Fig. 8]({figs['fig08']})", "",
            f"*Fig. 8* ({figs['fig08']}): 0.5 rad step command on joint 3 at 0.1 s; PID baseline against the "
            f"2-DOF compensator with the paper's algorithm ({PAPER_CUTOFF:g} rad/s). IAE PID {sc['iae_pid']:.4f}, "
@@ -482,11 +482,12 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            "friction error away slowly; the disturbance observer removes it).", "",
            f"![Fig. 9]({figs['fig09']})", "",
            f"*Fig. 9* ({figs['fig09']}): {DIST_TORQUE:g} Nm step disturbance on joint 3 (onset {DIST_ONSET:g} s "
-           f"marked), command 0, every design of the table. Left: the first 3 s; right: each whole record on a "
-           f"log time axis, ○ where it settles. {_disturbance_sentence(results)}"
-           + (f" Among the 2-DOF designs the IAE ratio to the PID baseline runs from {best[1]:.4f} ({best[0]}) "
-              f"to {worst[1]:.4f} ({worst[0]})." if best else ""), "",
-           "## 5.4 The stability condition violated, and restored by step 2c (Fig. 10–13)", "",
+           f"marked), command 0, every design of the table. Top left: the first 3 s; top right: the same, "
+           f"magnified to the 2-DOF designs [mrad]; bottom: each whole record on a log time axis, ○ where it settles. {_disturbance_sentence(results)}"
+           + (f" Among the 2-DOF designs the transient IAE ∫|e − final| dt, as a ratio to the PID baseline's, runs "
+              f"from {best[1]:.4f} ({best[0]}) to {worst[1]:.4f} ({worst[0]}); the peak ratio from "
+              f"{min(x[2] for x in ratios):.4f} to {max(x[2] for x in ratios):.4f}." if best else ""), "",
+           "### The stability condition violated, and restored by step 2c (Fig. 10–13)", "",
            f"Drives commissioned with a {vr['tool_mass_kg']:g} kg tool, run without it; R identified on the "
            f"robot as it is ({vr['data_band_rad_s'][0]:.3g}–{vr['data_band_rad_s'][1]:.3g} rad/s; the designs "
            f"use this data, there is no model beyond it); Q_filter corner {vr['cutoff_rad_s']:g} rad/s.", "",
@@ -500,14 +501,15 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"{lc['deviation']['samples_per_period']:.1f} samples per period) with deviation "
            f"±{1e3 * lc['deviation']['half_ptp']:.3f} mrad and the torque switching between ±"
            f"{lc['torque']['half_ptp']:.0f} Nm (measured over {lc['window_s'][0]:.2f}–{lc['window_s'][1]:.2f} s). "
-           f"Its frequency lies above the identified band (up to {vr['data_band_rad_s'][1]:.3g} rad/s): "
-           "the loop that the small-gain test flags fails where R is not even measured.", "",
+           f"Its frequency lies above the identified band (up to {vr['data_band_rad_s'][1]:.3g} rad/s, marked in "
+           "Fig. 10 and 12): the data flags the violation (a sufficient condition), it cannot show the "
+           "frequency at which the loop oscillates.", "",
            f"![Fig. 12]({figs['fig12']})", "",
            f"*Fig. 12* ({figs['fig12']}): after step 2c the gain of Q_min is {vr['gain_2c']:.3f} and "
            f"‖RQ‖ = {vr['rs_norm_after']:.3f} on the data ({vr['status_after']}).", "",
            f"![Fig. 13]({figs['fig13']})", "",
            f"*Fig. 13* ({figs['fig13']}): the same disturbance after step 2c, {va['window_s']:g} s. Robot: "
-           f"{vr['robot_after']}. The deviation that still rose at 2 s in the old 2 s plot settles: "
+           f"{vr['robot_after']}. The deviation, still rising at 2 s, settles: "
            f"{1e3 * va['final_rad']:.2f} mrad, within 2 % after {va['settling_time_s']:.2f} s, approached "
            f"with a slow mode of τ = {va['slow_time_constant_s']:.2f} s. It does not return to zero because "
            f"step 2c lowered the gain of Q_min: the PID alone (Q = 0) leaves {1e3 * va['pid_only_offset_rad']:.2f} "
@@ -517,11 +519,12 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"(quantum {va['encoder_quantum_rad']:.3g} rad) through the controller's high-frequency gain: with "
            f"quantization off its RMS is {va['chatter_no_quantization_nm']['rms']:.4f} Nm, with the "
            f"{va['coulomb_nm']:g} Nm Coulomb friction off it is {va['chatter_no_coulomb_nm']['rms']:.3f} Nm "
-           "(unchanged). It is a small quantization limit cycle: "
+           "(about the same: friction is not the cause). It is a small quantization limit cycle: "
            f"{va['chatter_torque']['freq_hz']:.0f} Hz, deviation ±{1e6 * va['chatter_deviation']['half_ptp']:.1f} µrad "
            f"over the last second, against an encoder quantum of {1e6 * va['encoder_quantum_rad']:.1f} µrad; the "
            "±0.3 Nm bursts of the earlier 2 s figure are this chatter (they vanish with quantization off).", "",
            "## Figures", ""]
-    md += [f"- {k}: {v}" for k, v in figs.items()]
+    order = ["ident_j2", "ident_j3"] + [f"fig{k:02d}" for k in range(7, 14)]
+    md += [f"- {k}: {figs[k]}" for k in sorted(figs, key=lambda k: order.index(k) if k in order else len(order))]
     md.append("")
     (out / "report.md").write_text("\n".join(md))

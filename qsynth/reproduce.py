@@ -226,11 +226,13 @@ def run(out: Path, quick: bool = False) -> dict:
     Rw = problem.R_response(w)
     fit3, fd3 = ident.fits[3], ident.data[3]
     coh = fd3.coherence >= 0.9 if fd3.coherence is not None else np.ones(len(fd3), bool)
+    # Q_min = Y N⁻¹ on the grid (factors that carry their own response, e.g. sampled ones, give it)
+    qmin_w = f3.q_min_response(w) if hasattr(f3, "q_min_response") else freqresp(f3.Y_over_N, w)
     shown = [(r["label"], r["design"]) for r in rows if r["design"].accepted and r["label"] in designs
              and designs[r["label"]][0] is not None]
     cmap = design_colors(len(shown))
     top = {"lines": {f"|R|, fit of order {fit3.order}": (w, Rw),
-                     "|Q_min| = |Y N⁻¹|: step 2a (the paper's Q_minS; S = 0; improper)": (w, freqresp(f3.Y_over_N, w))},
+                     "|Q_min| = |Y N⁻¹|: step 2a (the paper's Q_minS; S = 0; improper)": (w, qmin_w)},
            "points": {"|R| data (H1, coherence ≥ 0.9)": (fd3.omega[coh], fd3.values[coh])},
            "styles": {f"|R|, fit of order {fit3.order}": {"color": "k", "lw": 1.8},
                       "|Q_min| = |Y N⁻¹|: step 2a (the paper's Q_minS; S = 0; improper)": {"color": "0.5", "ls": "--"},
@@ -254,7 +256,7 @@ def run(out: Path, quick: bool = False) -> dict:
     for label, d in shown:
         g = np.abs(Rw * freqresp(d.Q, w))
         wp = float(w[int(np.argmax(g))])
-        dc = complex(freqresp(d.Q, w[:1])[0] / freqresp(f3.Y_over_N, w[:1])[0])
+        dc = complex(freqresp(d.Q, w[:1])[0] / qmin_w[0])
         results["fig07"].append({"design": label, "max_rq_grid": float(g.max()), "at_rad_s": wp,
                                  "in_data_band": bool(lo3 <= wp <= hi3), "q_over_qmin_low": abs(dc),
                                  "low_rad_s": float(w[0])})

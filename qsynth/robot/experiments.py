@@ -525,18 +525,20 @@ def violation_diagnosis(v: ViolationResult, torque: float = 0.2, t_step: float =
     }
 
 
-def step_etfe_diagnosis(setup: RobotSetup, reference: dict, amplitude: float = 0.5, f_max: float = 300.0) -> dict:
+def step_etfe_diagnosis(setup: RobotSetup, reference: dict, amplitude: float = 0.5, f_max: float = 300.0,
+                        controller_options: dict | None = None) -> dict:
     """Why the step ETFE differs from the H1 (multisine) estimate: the median gap [dB] of
     |R̂_step| / |R̂_H1| on the H1 band up to ``f_max`` rad/s, for the paper's step as run, with
     the torque saturation off, with the other joint locked, and for both changes; and the
-    number of samples at the torque limit. ``reference``: joint → FrequencyData (H1)."""
+    number of samples at the torque limit. ``reference``: joint → FrequencyData (H1);
+    ``controller_options``: passed to :meth:`RobotSetup.controller` (the identification's)."""
     out = {j: {} for j in reference}
     variants = {"as run": (JOINTS, True), "no saturation": (JOINTS, False)}
     for j in reference:
         variants[f"joint {j} alone"] = ((j,), True)
         variants[f"joint {j} alone, no saturation"] = ((j,), False)
     for name, (joints, sat) in variants.items():
-        ctr = {j: setup.controller(j) for j in joints}
+        ctr = {j: setup.controller(j, **(controller_options or {})) for j in joints}
         run = ClosedLoop(setup.params, ctr, n_samples=N_SAMPLES, saturate=sat).run(
             r={j: setup.config[j - 1] + np.full(N_SAMPLES, float(amplitude)) for j in joints}, x0=setup.x0())
         for j in joints:

@@ -10,10 +10,17 @@ import numpy as np
 
 from ..errors import ImproperError, UnstableError
 from ..lti import as_ss, is_stable, minreal, relative_degree, zpk_string
-from .problem import DesignProblem
+from .problem import DesignProblem, dc_gain, disturbance_sensitivity, noise_gain
 from .records import GivenSteps
 
-__all__ = ["Design", "Status", "make_design", "check_q"]
+__all__ = ["Design", "Status", "make_design", "check_q", "NOISE_TS", "DC_TOL"]
+
+#: Sampling period at which every Design reports |u/q| at 0.5 × Nyquist (the paper's 400 µs,
+#: :data:`qsynth.presets.TS`) [s].
+NOISE_TS = 400e-6
+#: |Q(0) − target| allowed by the DC condition, relative to max(1, |target|): rounding only,
+#: because :meth:`DesignProblem.impose_dc` sets the DC gain exactly.
+DC_TOL = 1e-9
 
 
 class Status:
@@ -70,6 +77,23 @@ class Design:
     steps : record
         What the synthesizer did, a frozen record with fixed fields (:mod:`qsynth.synth.records`:
         ``PaperSteps``, ``ConvexSteps``, ``FixedOrderSteps``, ``GivenSteps``).
+    objective_name : str
+        What ``objective`` measures (:attr:`DesignProblem.objective_name`).
+    output_norm, disturbance_norm : float
+        Exact ‖W S‖₂ and ‖W_d P S‖₂ of Q, whatever the objective.
+    q_dc : float
+        Q(0) = −C A⁻¹ B + D.
+    dc_mode : str
+        The DC condition of the problem ("zero", "observer", "free").
+    dc_disturbance_gain : float
+        |P S(0)| = |N(0)(Y(0) − N(0) Q(0))/U(0)|, the steady angle per unit constant torque
+        disturbance (0: integral action).
+    noise_gain : float
+        |u/q| = |C_Q| = |(X + D Q)/(Y − N Q)| at ω = 0.5 π/Ts, Ts = :data:`NOISE_TS`.
+    noise_gain_nominal : float
+        The same for Q = 0 (the nominal controller, e.g. the PID).
+    q_hf_bound : float or None
+        The bound on |Q| the problem imposed above ``q_hf_frequency`` (None: none).
     """
 
     method: str
@@ -87,6 +111,16 @@ class Design:
     weight_band: str
     steps: object = field(default_factory=GivenSteps)
     message: str = ""
+    objective_name: str = "output: ‖W S‖₂"
+    output_norm: float = float("nan")
+    disturbance_norm: float = float("nan")
+    q_dc: float = float("nan")
+    dc_mode: str = "free"
+    dc_disturbance_gain: float = float("nan")
+    noise_gain: float = float("nan")
+    noise_gain_nominal: float = float("nan")
+    q_hf_bound: float | None = None
+    q_hf_frequency: float | None = None
 
     @property
     def accepted(self) -> bool:
@@ -99,9 +133,12 @@ class Design:
 
     def summary(self) -> str:
         how = "exact" if self.rs_exact else "dense grid"
+        name = self.objective_name.split(":", 1)[-1].strip()
         return (
-            f"{self.method:<14} order {self.order:>3}  ‖WS‖₂ = {self.objective:.6g}  "
-            f"‖RQ‖∞ = {self.rs_norm:.4f} ({how}, bound {self.bound:.3g})  {self.status}  {self.solve_time:.3g} s"
+            f"{self.method:<14} order {self.order:>3}  {name} = {self.objective:.6g}  "
+            f"‖RQ‖∞ = {self.rs_norm:.4f} ({how}, bound {self.bound:.3g})  {self.status}  {self.solve_time:.3g} s  "
+            f"|PS(0)| = {self.dc_disturbance_gain:.3g}  |u/q|(½ Nyquist) = {self.noise_gain:.4g} "
+            f"(nominal {self.noise_gain_nominal:.4g})"
         )
 
 
@@ -116,6 +153,15 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
             f"verified ‖RQ‖∞ = {rs.value:.4f} exceeds the bound {problem.bound:.4f}"
         )
         status = Status.VIOLATED
+    f = problem.factors
+    q0 = dc_gain(Qm)
+    target = problem.dc_target
+    if (status in Status.ACCEPTED and status != Status.TRIVIAL and target is not None
+            and not abs(q0 - target) <= DC_TOL * max(1.0, abs(target))):
+        message = (message + "; " if message else "") + (
+            f"Q(0) = {q0:.6g} breaks the DC condition dc = {problem.dc_mode!r} (Q(0) = {target:.6g})")
+        status = Status.VIOLATED
+    wn = 0.5 * np.pi / NOISE_TS
     return Design(
         method=method,
         Q=Qm,
@@ -132,4 +178,14 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
         weight_band=problem.band,
         steps=GivenSteps() if steps is None else steps,
         message=message,
+        objective_name=problem.objective_name,
+        output_norm=problem.output_norm(Qm),
+        disturbance_norm=problem.disturbance_norm(Qm),
+        q_dc=q0,
+        dc_mode=problem.dc_mode,
+        dc_disturbance_gain=abs(dc_gain(disturbance_sensitivity(f, Qm))),
+        noise_gain=float(noise_gain(f, Qm, [wn])[0]),
+        noise_gain_nominal=float(noise_gain(f, 0.0, [wn])[0]),
+        q_hf_bound=problem.q_hf_bound,
+        q_hf_frequency=problem.q_hf_frequency,
     )

@@ -14,7 +14,51 @@ with trapezoid weights q_k, i.e. the one-sided integral over the grid's band (eq
 
 Constraint (paper eq. 9–12, with a margin): ``|R(jω) Q(jω)| ≤ bound = 1 − margin`` on the
 constraint grid; verified exactly (Hamiltonian H∞) when R is rational, and on R's frequency
-data made 10× denser when it is not.
+data made 10× denser when it is not. R must be stable (the small-gain theorem of eq. 9 needs
+R ∈ RH∞): an unstable rational R is an :class:`~qsynth.errors.UnstableError`.
+
+Objectives (``objective=``)
+---------------------------
+* ``"output"`` (default, eq. 11 weighted): J = ‖W S‖₂, S = (Y − N Q) U⁻¹ D.
+* ``"input-disturbance"``: J = ‖W_d P S‖₂ with P S = N (Y − N Q) U⁻¹, the path from a torque
+  disturbance at the plant input to the angle (what the paper's Fig. 9 measures). Default
+  W_d = ω_w/(s + ω_w), the same low-pass as W: above ω_w it is ω_w/s, the spectrum of a step
+  disturbance (so the norm weighs the step response of the disturbance path), and it is
+  bounded at DC so that J stays finite when P S(0) ≠ 0 (Ki = 0 without the DOB's integral
+  action). P S is strictly proper (N is), so W_d only needs to be stable and proper.
+* ``("sum", α)``, α ≥ 0: J² = ‖W S‖₂² + α ‖W_d P S‖₂².
+
+Every objective has the form J² ≈ Σ_t Σ_k |a_tk − b_tk Q(jω_k)|² over its terms t, and each
+term has a_tk = b_tk Q_min(jω_k) (both paths carry the factor Y − N Q), so the terms of one
+frequency combine exactly into one row: b̃_k = (Σ_t |b_tk|²)^½, ã_k = b̃_k Q_min(jω_k), and
+Σ_t |a_tk − b_tk Q|² = |ã_k − b̃_k Q|². The synthesizers and :meth:`pointwise_bound` see one
+row per frequency whatever the objective.
+
+Integral action (``dc=``)
+-------------------------
+At DC, P S(0) = N(0)(Y(0) − N(0) Q(0))/U(0). With an integrating nominal controller
+(Ki > 0: Y(0) = 1/C0(0) = 0) P S(0) = −N(0)² Q(0)/U(0), so a constant disturbance is rejected
+exactly when Q(0) = 0; with Ki = 0, Q(0) = Q_min(0) = Y(0)/N(0) gives the DOB's own integral
+action (design.md §6). ``dc="auto"`` (default) imposes Q(0) = 0 when the nominal controller
+integrates and nothing otherwise; ``"zero"``, ``"observer"`` (Q(0) = Q_min(0)) and ``"free"``
+choose explicitly. The synthesizers impose it as a linear equality on Q's coefficients and
+:meth:`DesignProblem.impose_dc` removes the solver's residual exactly.
+
+Noise and roll-off (``noise_factor=``)
+--------------------------------------
+The feedback controller equivalent to the 2-DOF structure is C_Q = (X + D Q)/(Y − N Q)
+(C_Q = C0 = X/Y at Q = 0), and its gain |u/q| near Nyquist carries encoder quantization to the
+torque (design.md §6). By the triangle inequality,
+
+    |Q(jω)| ≤ ρ_k(ω) = (k − 1)|X||Y| / (|Y||D| + k|X||N|)   ⇒   |C_Q(jω)| ≤ k |C0(jω)|.
+
+With ``noise_factor = k`` (default :data:`DEFAULT_NOISE_FACTOR` = 2) and no explicit
+``q_hf_bound``, the problem bounds |Q| ≤ q_hf_bound = min_{ω ≥ ω_n} ρ_k(ω) (ω up to 10⁴ × the
+grid's top and ω = ∞) above ω_n = ``q_hf_frequency``, default
+:data:`NOISE_CORNER_FRACTION` × the grid's top (3000 rad/s on the default grid, which covers
+0.5 × Nyquist = 3927 rad/s at the paper's Ts = 400 µs, and lies above where the DOB works). So
+|C_Q| ≤ k |C0| at every frequency above ω_n where the synthesizer enforces the bound (the
+constraint grid and its guards). ``noise_factor=None`` turns the default off.
 """
 
 from __future__ import annotations
@@ -24,15 +68,67 @@ from dataclasses import dataclass, field, replace
 import control as ct
 import numpy as np
 
-from ..errors import DataError, DesignError
+from ..errors import DataError, DesignError, UnstableError
 from ..factorization import CoprimeFactors
 from ..frequency_data import FrequencyData
-from ..lti import as_ss, freqresp, grid_hinf, h2_norm, hinf_norm, log_grid, quadrature_weights
+from ..lti import as_ss, freqresp, grid_hinf, h2_norm, hinf_norm, is_stable, log_grid, quadrature_weights
 
-__all__ = ["DesignProblem", "default_weight", "RSNorm", "DEFAULT_WEIGHT_CORNER"]
+__all__ = ["DesignProblem", "default_weight", "RSNorm", "DEFAULT_WEIGHT_CORNER", "OBJECTIVES", "DC_MODES",
+           "DEFAULT_NOISE_FACTOR", "NOISE_CORNER_FRACTION", "dc_gain", "noise_gain", "disturbance_sensitivity",
+           "integrates"]
 
 #: Corner of the default weight W = ω_w/(s + ω_w) [rad/s].
 DEFAULT_WEIGHT_CORNER = 10.0
+#: Objective names (``("sum", α)`` combines the first two).
+OBJECTIVES = ("output", "input-disturbance", "sum")
+#: DC conditions on Q (module docstring, "Integral action").
+DC_MODES = ("auto", "zero", "observer", "free")
+#: Default factor k of the noise bound |C_Q| ≤ k |C0| above the noise corner.
+DEFAULT_NOISE_FACTOR = 2.0
+#: Default noise corner as a fraction of the design grid's top frequency.
+NOISE_CORNER_FRACTION = 0.3
+#: |Y(0)| below this fraction of max |Y| on 1e-2 … 1e4 rad/s counts as Y(0) = 0 (general factors).
+INTEGRATOR_TOL = 1e-9
+
+
+def dc_gain(sys) -> float:
+    """G(0) = −C A⁻¹ B + D of a stable state-space system (or a scalar), exactly."""
+    G = as_ss(sys)
+    d = float(G.D[0, 0])
+    if G.nstates == 0:
+        return d
+    h = np.linalg.solve(np.asarray(G.A, float), np.asarray(G.B, float))
+    return float(-(np.asarray(G.C, float) @ h)[0, 0] + d)
+
+
+def integrates(factors: CoprimeFactors) -> bool:
+    """True when the nominal controller C0 = X/Y has a pole at s = 0, i.e. Y(0) = 0.
+
+    PID factorization: ``Ki > 0`` (``factors.info["gains"]``). General factors:
+    |Y(0)| ≤ :data:`INTEGRATOR_TOL` · max |Y(jω)| on 1e-2 … 1e4 rad/s.
+    """
+    info = factors.info or {}
+    if info.get("kind") == "pid" and "gains" in info:
+        return float(info["gains"].Ki) > 0
+    y0 = abs(dc_gain(factors.Y))
+    ymax = float(np.max(np.abs(freqresp(factors.Y, log_grid(1e-2, 1e4, 200)))))
+    return y0 <= INTEGRATOR_TOL * max(ymax, 1e-300)
+
+
+def disturbance_sensitivity(factors: CoprimeFactors, Q=0.0) -> ct.StateSpace:
+    """P S = N (Y − N Q) U⁻¹: torque disturbance at the plant input → angle (design.md §6)."""
+    Qs = as_ss(Q)
+    return factors.N * (factors.Y - factors.N * Qs) * factors.Uinv
+
+
+def noise_gain(factors: CoprimeFactors, Q, omega) -> np.ndarray:
+    """|u/q|(jω) = |C_Q(jω)| = |(X + D Q)/(Y − N Q)| on ``omega`` (design.md §6; X = 1 for the
+    PID factorization, and Q = 0 gives the nominal controller's |C0|)."""
+    w = np.atleast_1d(np.asarray(omega, float))
+    f = factors
+    q = freqresp(as_ss(Q), w)
+    X, Y, N, D = (freqresp(g, w) for g in (f.X, f.Y, f.N, f.D))
+    return np.abs((X + D * q) / (Y - N * q))
 
 
 def default_weight(corner: float = DEFAULT_WEIGHT_CORNER) -> ct.StateSpace:
@@ -71,9 +167,24 @@ class DesignProblem:
     rolloff : bool
         Require Q strictly proper.
     q_hf_bound : float, optional
-        Bound on |Q(jω)| above ``q_hf_frequency`` (default: the grid's top decade).
+        Bound on |Q(jω)| above ``q_hf_frequency`` (default: the grid's top decade). When given
+        it is used as is; when None it is derived from ``noise_factor``.
+    q_hf_frequency : float, optional
+        Where ``q_hf_bound`` starts [rad/s] (default: the grid's top / 10 for a given bound,
+        :data:`NOISE_CORNER_FRACTION` × the grid's top for the noise bound).
     extra_omega : array
         Constraint-only frequencies added by grid refinement.
+    objective : str or ("sum", float)
+        ``"output"`` (default: ‖W S‖₂, eq. 11), ``"input-disturbance"`` (‖W_d P S‖₂) or
+        ``("sum", α)`` (J² = ‖W S‖₂² + α ‖W_d P S‖₂²); see the module docstring.
+    disturbance_weight : LTI, optional
+        W_d, stable and proper (default :func:`default_weight`).
+    dc : {"auto", "zero", "observer", "free"}
+        The DC condition on Q (module docstring, "Integral action"); "auto" keeps the nominal
+        controller's integral action (Q(0) = 0 when it integrates).
+    noise_factor : float or None
+        k > 1 of the noise bound |C_Q| ≤ k |C0| above ``q_hf_frequency`` (default 2); None
+        turns it off. Ignored when ``q_hf_bound`` is given.
     """
 
     factors: CoprimeFactors
@@ -85,6 +196,10 @@ class DesignProblem:
     q_hf_bound: float | None = None
     q_hf_frequency: float | None = None
     extra_omega: tuple = ()
+    objective: object = "output"
+    disturbance_weight: object = None
+    dc: str = "auto"
+    noise_factor: float | None = DEFAULT_NOISE_FACTOR
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
@@ -99,6 +214,11 @@ class DesignProblem:
                 w = np.asarray(self.omega, float)
         elif isinstance(self.R, (ct.StateSpace, ct.TransferFunction)):
             object.__setattr__(self, "R", as_ss(self.R))
+            if self.R.nstates and not is_stable(self.R):
+                p = np.linalg.eigvals(np.asarray(self.R.A, float))
+                worst = complex(p[np.argmax(p.real)])
+                raise UnstableError(f"R has a pole at {worst.real:.6g}{worst.imag:+.6g}j, not in the open left "
+                                    "half-plane; the small-gain condition ‖RQ‖∞ < 1 (eq. 9) needs a stable R")
             w = log_grid(1e-2, 1e4, 400) if self.omega is None else np.asarray(self.omega, float)
         else:
             raise DataError(f"R must be a control.StateSpace or FrequencyData, got {type(self.R).__name__}")
@@ -111,7 +231,132 @@ class DesignProblem:
         object.__setattr__(self, "weight", W)
         if self.q_hf_bound is not None and not (np.isfinite(self.q_hf_bound) and self.q_hf_bound > 0):
             raise DesignError(f"high-frequency bound on |Q| = {self.q_hf_bound!r} must be positive")
+        if self.q_hf_frequency is not None and not (np.isfinite(self.q_hf_frequency) and self.q_hf_frequency > 0):
+            raise DesignError(f"high-frequency bound corner = {self.q_hf_frequency!r} rad/s must be positive")
         object.__setattr__(self, "extra_omega", tuple(sorted(float(x) for x in self.extra_omega)))
+        self._check_objective()
+        if self.dc not in DC_MODES:
+            raise DesignError(f"dc = {self.dc!r} must be one of {', '.join(map(repr, DC_MODES))}")
+        k = self.noise_factor
+        if k is not None and not (isinstance(k, (int, float, np.floating)) and np.isfinite(k) and k > 1):
+            raise DesignError(f"noise factor = {k!r} must be a number above 1 (|C_Q| ≤ k |C0|), or None for no bound")
+        if self.q_hf_bound is None and k is not None:
+            w0 = NOISE_CORNER_FRACTION * w[-1] if self.q_hf_frequency is None else float(self.q_hf_frequency)
+            object.__setattr__(self, "q_hf_frequency", w0)
+            object.__setattr__(self, "q_hf_bound", self.noise_q_bound(float(k), w0))
+
+    def _check_objective(self) -> None:
+        obj = self.objective
+        if isinstance(obj, str):
+            if obj not in ("output", "input-disturbance"):
+                raise DesignError(f"objective = {obj!r} must be 'output', 'input-disturbance' or ('sum', alpha)")
+            alpha = None
+        elif isinstance(obj, (tuple, list)) and len(obj) == 2 and obj[0] == "sum":
+            alpha = obj[1]
+            if not (isinstance(alpha, (int, float, np.floating)) and not isinstance(alpha, bool)
+                    and np.isfinite(alpha) and alpha >= 0):
+                raise DesignError(f"the weight alpha of objective ('sum', alpha) = {alpha!r} must be a non-negative number")
+            object.__setattr__(self, "objective", ("sum", float(alpha)))
+        else:
+            raise DesignError(f"objective = {obj!r} must be 'output', 'input-disturbance' or ('sum', alpha)")
+        Wd = default_weight() if self.disturbance_weight is None else as_ss(self.disturbance_weight)
+        if Wd.nstates and not is_stable(Wd):
+            raise DesignError("the disturbance weight W_d must be stable")
+        object.__setattr__(self, "disturbance_weight", Wd)
+
+    # -- objective, DC and noise ---------------------------------------------------------
+    @property
+    def objective_weights(self) -> tuple[float, float]:
+        """(weight of ‖W S‖₂², weight of ‖W_d P S‖₂²) in J²."""
+        obj = self.objective
+        if obj == "output":
+            return (1.0, 0.0)
+        if obj == "input-disturbance":
+            return (0.0, 1.0)
+        return (1.0, float(obj[1]))
+
+    @property
+    def objective_name(self) -> str:
+        """The objective as one phrase, e.g. ``"output: ‖W S‖₂"`` (every Design carries it)."""
+        obj = self.objective
+        if obj == "output":
+            return "output: ‖W S‖₂"
+        if obj == "input-disturbance":
+            return "input-disturbance: ‖W_d P S‖₂"
+        return f"sum: (‖W S‖₂² + {obj[1]:g}·‖W_d P S‖₂²)^½"
+
+    @property
+    def objective_label(self) -> str:
+        """The objective as given: "output", "input-disturbance" or "sum:α"."""
+        obj = self.objective
+        return obj if isinstance(obj, str) else f"sum:{obj[1]:g}"
+
+    @property
+    def dc_mode(self) -> str:
+        """The DC condition in force: "zero", "observer" or "free" ("auto" resolved)."""
+        if "dc_mode" not in self._cache:
+            m = self.dc
+            if m == "auto":
+                m = "zero" if integrates(self.factors) else "free"
+            self._cache["dc_mode"] = m
+        return self._cache["dc_mode"]
+
+    @property
+    def dc_target(self) -> float | None:
+        """The value Q(0) must take (0 or Q_min(0) = Y(0)/N(0)), None when free."""
+        m = self.dc_mode
+        if m == "free":
+            return None
+        if m == "zero":
+            return 0.0
+        n0 = dc_gain(self.factors.N)
+        if n0 == 0:
+            raise DesignError("dc = 'observer' needs N(0) ≠ 0, but the plant has a zero at s = 0")
+        return dc_gain(self.factors.Y) / n0
+
+    def impose_dc(self, Q) -> ct.StateSpace:
+        """Q with its DC gain set exactly to :attr:`dc_target` (unchanged when free).
+
+        A solver meets the equality Q(0) = q₀ only to its tolerance (~1e-8); with
+        h = −A⁻¹B, Q(0) = C h + D, so C' = C + (q₀ − Q(0)) hᵀ/‖h‖² gives Q'(0) = q₀ and changes
+        Q elsewhere only by that residual (a static Q gets D = q₀ instead).
+        """
+        Qs = as_ss(Q)
+        t = self.dc_target
+        if t is None:
+            return Qs
+        if Qs.nstates == 0:
+            return ct.ss([], [], [], [[t]])
+        A, B, C, D = (np.asarray(M, float) for M in (Qs.A, Qs.B, Qs.C, Qs.D))
+        h = -np.linalg.solve(A, B)[:, 0]
+        r = t - float(C[0] @ h + D[0, 0])
+        nh = float(h @ h)
+        if nh == 0.0:
+            return Qs
+        C2 = C + r * h[None, :] / nh
+        return ct.ss(A, B, C2, D)
+
+    def noise_rho(self, k: float, omega) -> np.ndarray:
+        """ρ_k(ω) = (k − 1)|X||Y| / (|Y||D| + k|X||N|): |Q| ≤ ρ_k ⇒ |C_Q| ≤ k |C0| (module docstring)."""
+        f = self.factors
+        w = np.asarray(omega, float)
+        X, Y, N, D = (np.abs(freqresp(g, w)) for g in (f.X, f.Y, f.N, f.D))
+        return (k - 1) * X * Y / np.maximum(Y * D + k * X * N, 1e-300)
+
+    def noise_q_bound(self, k: float, w0: float) -> float:
+        """min of ρ_k over ω ≥ w0 (up to 10⁴ × the grid's top) and at ω = ∞ (the D matrices)."""
+        f = self.factors
+        top = max(float(self.omega[-1]), w0)
+        w = np.logspace(np.log10(w0), np.log10(top) + 4, 400)
+        rho = float(np.min(self.noise_rho(k, w)))
+        X, Y, N, D = (abs(float(as_ss(g).D[0, 0])) for g in (f.X, f.Y, f.N, f.D))
+        den = Y * D + k * X * N
+        if den > 0:
+            rho = min(rho, (k - 1) * X * Y / den)
+        if not (np.isfinite(rho) and rho > 0):
+            raise DesignError(f"the noise bound |C_Q| ≤ {k:g}|C0| above {w0:.4g} rad/s leaves no room for Q "
+                              f"(|Q| ≤ {rho:.3g}); choose a higher corner or noise_factor=None")
+        return rho
 
     # -- derived quantities --------------------------------------------------------------
     @property
@@ -135,13 +380,34 @@ class DesignProblem:
         return self.R.at(omega) if isinstance(self.R, FrequencyData) else freqresp(self.R, omega)
 
     def objective_terms(self) -> tuple[np.ndarray, np.ndarray]:
-        """(a, b) with J(Q)² ≈ Σ |a_k − b_k Q(jω_k)|² on :attr:`omega`."""
+        """(a, b) with J(Q)² ≈ Σ |a_k − b_k Q(jω_k)|² on :attr:`omega`.
+
+        Output term: a = c W Y U⁻¹ D, b = c W N U⁻¹ D; input-disturbance term:
+        a = c W_d N Y U⁻¹, b = c W_d N N U⁻¹ (c_k = √(q_k/π)). With both, the rows of one
+        frequency are combined exactly (module docstring): b̃ = (|b₁|² + α|b₂|²)^½,
+        ã = b̃ · Σ conj(b_t) a_t / b̃², the least-squares ratio, which is Q_min(jω_k).
+        """
         if "ab" not in self._cache:
             w = self.omega
             f = self.factors
             c = np.sqrt(quadrature_weights(w) / np.pi)
-            common = c * freqresp(self.weight, w) * freqresp(f.Uinv, w) * freqresp(f.D, w)
-            self._cache["ab"] = (common * freqresp(f.Y, w), common * freqresp(f.N, w))
+            uinv, Yw, Nw = freqresp(f.Uinv, w), freqresp(f.Y, w), freqresp(f.N, w)
+            ws, wd = self.objective_weights
+            terms = []
+            if ws > 0:
+                common = np.sqrt(ws) * c * freqresp(self.weight, w) * uinv * freqresp(f.D, w)
+                terms.append((common * Yw, common * Nw))
+            if wd > 0:
+                common = np.sqrt(wd) * c * freqresp(self.disturbance_weight, w) * uinv * Nw
+                terms.append((common * Yw, common * Nw))
+            if not terms:  # ("sum", 0) has ws = 1, so this cannot happen; kept for clarity
+                raise DesignError("the objective has no term")
+            if len(terms) == 1:
+                self._cache["ab"] = terms[0]
+            else:
+                bb = np.sqrt(sum(np.abs(b) ** 2 for _, b in terms))
+                ab = sum(np.conj(b) * a for a, b in terms)
+                self._cache["ab"] = (ab / np.maximum(bb, 1e-300), bb.astype(complex))
         return self._cache["ab"]
 
     def hf_mask(self, omega) -> np.ndarray:
@@ -160,8 +426,23 @@ class DesignProblem:
         return float(np.sqrt(np.sum(np.abs(a - b * freqresp(Q, self.omega)) ** 2)))
 
     def objective_exact(self, Q) -> float:
-        """‖W S(Q)‖₂ from the Gramian of a state-space realization."""
+        """J(Q) exactly: the H2 norm of the stacked system [√w_S W S; √w_d W_d P S] from
+        Gramians, (w_S ‖W S‖₂² + w_d ‖W_d P S‖₂²)^½ (:attr:`objective_weights`)."""
+        ws, wd = self.objective_weights
+        total = 0.0
+        if ws > 0:
+            total += ws * self.output_norm(Q) ** 2
+        if wd > 0:
+            total += wd * self.disturbance_norm(Q) ** 2
+        return float(np.sqrt(total))
+
+    def output_norm(self, Q) -> float:
+        """‖W S(Q)‖₂ (eq. 11 weighted), exact."""
         return h2_norm(self.weight * self.factors.sensitivity(Q))
+
+    def disturbance_norm(self, Q) -> float:
+        """‖W_d P S(Q)‖₂, P S = N (Y − N Q) U⁻¹, exact."""
+        return h2_norm(self.disturbance_weight * disturbance_sensitivity(self.factors, Q))
 
     def rs_grid(self, Q, omega=None) -> float:
         w = self.constraint_omega if omega is None else omega

@@ -80,7 +80,7 @@ def test_hf_bound_holds_on_the_constraint_grid(case1):
     on every constraint frequency of the design, guards included, and it costs objective."""
     p = qs.DesignProblem(case1.factors, case1.R, q_hf_bound=0.3, q_hf_frequency=1e3)
     d = synthesize_convex(p, order=8)
-    free = synthesize_convex(case1, order=8)
+    free = synthesize_convex(qs.DesignProblem(case1.factors, case1.R, noise_factor=None), order=8)
     assert d.accepted
     w = p.with_extra_frequencies(d.steps.refinement.frequencies).constraint_omega
     w = w[p.hf_mask(w)]

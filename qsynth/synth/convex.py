@@ -5,12 +5,23 @@ problem of :class:`DesignProblem` is a second-order-cone program in θ:
 
     minimize    Σ_k |a_k − b_k Φ_k θ|²                           (‖W S‖₂², eq. 11 weighted)
     subject to  |R(jω_i) Φ_i θ| ≤ bound          on every constraint frequency   (eq. 12)
-                |Φ_i θ| ≤ q_hf_bound             where ``problem.hf_mask`` holds (optional)
+                |Φ_i θ| ≤ q_hf_bound             where ``problem.hf_mask`` holds (noise bound)
+                Φ(0) θ = q₀                      DC condition (``problem.dc_target``; Q(0) = 0
+                                                 keeps the PID's integral action)
+
+The DC row Φ(0) is the basis evaluated exactly at s = 0 (:meth:`Basis.evaluate` at ω = 0), so
+the equality is exact on Q, not on a grid point near DC; the solver meets it to its tolerance
+and :meth:`DesignProblem.impose_dc` removes that residual from the returned Q.
 
 Conditioning (design.md §4): the weighted evaluation matrix M = [Re bΦ; Im bΦ] is factored by
 an SVD, M = U S Vᵀ, and the program is solved in η = S Vᵀ θ, where the objective is
 ``‖η − Uᵀy‖²`` (identity Hessian); θ = V S⁻¹ η maps back. Directions with
 s < ``RANK_TOL``·s_max do not change the objective and are dropped. Orders up to 64 solve.
+Directions with s below ``SCALE_FLOOR``·s_max are scaled by that floor instead of by s
+(η_i = s_floor (Vᵀθ)_i, objective weight s_i/s_floor on them): the objective barely sees them,
+and scaling them by 1/s made the |Q| bound rows 1e10 large against a bound of 2e-3, which
+Clarabel could not resolve (measured on the PID baseline with the input-disturbance objective,
+orders 3–5: "inaccurate"/SolverError without the floor, optimal with it).
 
 Re-solving: one :class:`ConvexProgram` per basis holds the cvxpy problem. The bound is a
 Parameter, and refinement frequencies go into spare constraint slots whose rows are
@@ -32,16 +43,18 @@ import numpy as np
 
 from ..errors import DesignError
 from ..lti import freqresp
-from .basis import Basis, make_basis
+from .basis import Basis, Section, gobf_basis, make_basis
 from .design import Design, Status, make_design
 from .problem import DesignProblem
 from .records import ConvexSteps
 from .refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, zero_q
 
-__all__ = ["ConvexProgram", "synthesize_convex", "default_pole", "RANK_TOL"]
+__all__ = ["ConvexProgram", "synthesize_convex", "default_pole", "dc_pole", "RANK_TOL"]
 
 #: Relative singular-value cut of the weighted basis matrix.
 RANK_TOL = 1e-12
+#: Singular values below this fraction of the largest are floored in the variable scaling.
+SCALE_FLOOR = 1e-5
 #: The solve uses ``bound·(1 − SOLVE_TIGHTEN)`` so solver tolerance does not end above the bound.
 SOLVE_TIGHTEN = 1e-6
 
@@ -57,6 +70,26 @@ def default_pole(problem: DesignProblem) -> float:
     hit = np.nonzero(r >= problem.bound)[0]
     a = w[hit[0]] if hit.size else np.sqrt(w[0] * w[-1])
     return float(np.clip(a, lo, hi))
+
+
+def dc_pole(problem: DesignProblem, pole: float) -> float:
+    """Pole [rad/s] of the first basis section when the problem has a DC condition.
+
+    Q(0) = q₀ pins Q at DC, but the optimum follows Q_min above a low corner: with Ki > 0,
+    Q_min = Y N⁻¹ has a zero at s = 0 and rises to its plateau near the PID's integral corner
+    (≈ Ki/Kp), so Q ≈ Q_min needs a pole there, which a Laguerre basis at the (fast) default
+    pole does not have (measured on the PID baseline, order 8: ‖WS‖₂ 1.80 without it, 0.525
+    with it, equal to the optimum without the DC condition). The corner is the lowest
+    frequency where |Q_min(jω) − q₀| reaches 1/√2 of its median over [ω_lo, ``pole``],
+    clipped to [ω_lo/10, ``pole``]."""
+    w = problem.omega
+    lo = float(w[0])
+    grid = np.logspace(np.log10(lo) - 1, np.log10(max(pole, lo * 1.01)), 400)
+    m = np.abs(freqresp(problem.factors.Y_over_N, grid) - float(problem.dc_target))
+    ref = float(np.median(m[grid >= lo])) if np.any(grid >= lo) else float(np.median(m))
+    hit = np.nonzero(m >= ref / np.sqrt(2))[0]
+    p = grid[hit[0]] if hit.size else lo
+    return float(np.clip(p, lo / 10, pole))
 
 
 def _stack(M: np.ndarray) -> np.ndarray:
@@ -90,7 +123,9 @@ class ConvexProgram:
         y = np.concatenate([a.real, a.imag])
         U, S, Vt = np.linalg.svd(M, full_matrices=False)
         keep = S > RANK_TOL * (S[0] if S.size else 1.0)
-        self.T = Vt[keep].T / S[keep]  # θ = T η
+        Sf = np.maximum(S[keep], SCALE_FLOOR * (S[0] if S.size else 1.0))
+        self.T = Vt[keep].T / Sf  # θ = T η
+        self.dscale = S[keep] / Sf  # M θ = U diag(dscale) η: 1 except on floored directions
         self.rank = int(keep.sum())
         self.z = U[:, keep].T @ y
         self.const = float(y @ y - self.z @ self.z)
@@ -111,11 +146,23 @@ class ConvexProgram:
             m = problem.hf_mask(wc)
             if m.any():
                 H = Phi[m] @ self.T
-                cons.append(cp.SOC(self.hf_bound * np.ones(int(m.sum())), cp.vstack([H.real @ self.eta, H.imag @ self.eta]), axis=0))
+                # each point's cone |H_i η| ≤ q_hf scaled by 1/‖H_i‖ (T = V S⁻¹ makes the rows of
+                # very different sizes, and Clarabel stopped "inaccurate" at order 64 without this)
+                sc = 1.0 / np.maximum(np.linalg.norm(np.hstack([H.real, H.imag]), axis=1), 1e-300)
+                Hs = H * sc[:, None]
+                cons.append(cp.SOC(cp.multiply(self.hf_bound, sc), cp.vstack([Hs.real @ self.eta, Hs.imag @ self.eta]), axis=0))
             self.Hr = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
             self.Hi = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
             cons.append(cp.SOC(self.hf_bound * np.ones(self.n_slots), cp.vstack([self.Hr @ self.eta, self.Hi @ self.eta]), axis=0))
-        self.cvx = cp.Problem(cp.Minimize(cp.sum_squares(self.eta - self.z)), cons)
+        self.dc_target = problem.dc_target
+        if self.dc_target is not None:
+            # row scaled to unit norm: T = V S⁻¹ can make it 1e12 large, which Clarabel does not solve
+            e = (self._phi(np.array([0.0])) @ self.T).real[0]
+            ne = float(np.linalg.norm(e))
+            if ne > 0:
+                cons.append((e / ne) @ self.eta == float(self.dc_target) / ne)
+        resid = self.eta - self.z if np.all(self.dscale == 1.0) else cp.multiply(self.dscale, self.eta) - self.z
+        self.cvx = cp.Problem(cp.Minimize(cp.sum_squares(resid)), cons)
         self.solves = 0
 
     def _phi(self, w) -> np.ndarray:
@@ -143,8 +190,10 @@ class ConvexProgram:
     def q_of(self, eta) -> object:
         theta = self.T @ np.asarray(eta, float)
         if self.rolloff:
-            return self.basis.system(theta, 0.0)
-        return self.basis.system(theta[1:], theta[0])
+            Q = self.basis.system(theta, 0.0)
+        else:
+            Q = self.basis.system(theta[1:], theta[0])
+        return self.problem.impose_dc(Q) if self.dc_target is not None else Q
 
     def solve(self, extra_omega=(), bound: float | None = None) -> tuple:
         """Solve with ``extra_omega`` in the slots; returns (Q or None, info dict)."""
@@ -193,7 +242,8 @@ def synthesize_convex(
     basis : {"laguerre", "poles"}
         See :mod:`qsynth.synth.basis`; Laguerre is the default.
     pole : float, optional
-        Laguerre pole a [rad/s] (default :func:`default_pole`).
+        Laguerre pole a [rad/s] (default :func:`default_pole`). With a DC condition
+        (``problem.dc_target``) the first section's pole is :func:`dc_pole` instead.
     band : (float, float), optional
         Pole band of the "poles" basis (default 10 ω_lo … ω_hi/10).
     solver : str
@@ -223,6 +273,9 @@ def synthesize_convex(
     a = default_pole(problem) if pole is None else float(pole)
     bnd = (10 * w[0], w[-1] / 10) if band is None else band
     B = make_basis(basis, int(order), a, bnd)
+    if problem.dc_target is not None and int(order) >= 1:
+        # the DC condition: a first section at the low corner of Q_min − q₀ (see dc_pole)
+        B = gobf_basis([Section(dc_pole(problem, a))] + list(B.sections[: int(order) - 1]), f"dc+{B.name}")
     problem = problem.with_extra_frequencies(guard_frequencies(problem))
     prog = ConvexProgram(problem, B, n_slots=POINTS_PER_REFINEMENT * max_refinements, solver=solver, solver_options=solver_options)
     def solve(prob):

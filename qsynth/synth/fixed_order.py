@@ -23,7 +23,13 @@ The NLP (paper eq. 11–12 on the grid)
 -------------------------------------
     minimize    Σ_k |a_k − b_k Q(jω_k)|² / J_s²
     subject to  |R(jω_i)|² |Q(jω_i)|² / bound² ≤ 1     on the constraint grid (with guards)
-                |Q(jω_i)|² / q_hf² ≤ 1                   where the problem bounds |Q| (optional)
+                |Q(jω_i)|² / q_hf² ≤ 1                   where the problem bounds |Q| (noise bound)
+                Q(0) = q₀                                DC condition (``problem.dc_target``)
+
+The DC condition is one more constraint block (an equality on Re Q(j0); Im Q(j0) = 0 for any
+real Q) with q₀ a parameter of the shared structure. Starts are projected onto it (the
+minimum-norm change of the numerator), and every Q handed back goes through
+:meth:`DesignProblem.impose_dc`, which removes IPOPT's residual exactly.
 
 Why IPOPT ran out of iterations before, and what fixed it (measured on the reference suite,
 :mod:`qsynth.synth.suite`, with ``benchmarks/fixed_order_suite.py``):
@@ -127,14 +133,16 @@ class _Structure:
     objective scale J_s and the pole ceiling ω_top.
     """
 
-    def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, has_hf: bool, ipopt_options: dict):
+    def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, has_hf: bool, ipopt_options: dict,
+                 has_dc: bool = False):
+        self.has_dc = bool(has_dc)
         self.n = int(order)
         self.rolloff = bool(rolloff)
         self.nq, self.nr = self.n // 2, self.n % 2
         self.n_log = 2 * self.nq + self.nr
         self.nx = self.n_log + self.n + (0 if self.rolloff else 1)
         self.n_obj, self.n_con, self.has_hf = int(n_obj), int(n_con), bool(has_hf)
-        self.np = 5 * self.n_obj + 3 * self.n_con + 2
+        self.np = 5 * self.n_obj + 3 * self.n_con + 2 + (1 if self.has_dc else 0)
         x = ca.SX.sym("x", self.nx)
         p = ca.SX.sym("p", self.np)
         k = 0
@@ -148,6 +156,7 @@ class _Structure:
         wo, ar, ai, br, bi = (take(self.n_obj) for _ in range(5))
         wc, rc, hc = (take(self.n_con) for _ in range(3))
         js, top = take(1), take(1)
+        q_dc = take(1) if self.has_dc else None
         qr, qi = self.q_expr(x, wo)
         res = ca.vertcat(ar - (br * qr - bi * qi), ai - (br * qi + bi * qr)) / js
         f = ca.sumsqr(res)
@@ -166,10 +175,15 @@ class _Structure:
             al, be = x[2 * j], x[2 * j + 1]
             g_lin.append(al - be / 2 - log_zmin)
             g_top.append(ca.exp(al) / top - ca.exp(be) / top**2)
-        g = ca.vertcat(g_amp, *g_lin, *g_top)
+        g_dc = []
+        if self.has_dc:  # Re Q(j0) − q₀ = 0 (the DC condition)
+            dr, _ = self.q_expr(x, ca.DM([0.0]))
+            g_dc.append(dr - q_dc)
+        g = ca.vertcat(g_amp, *g_lin, *g_top, *g_dc)
         self.ng = int(g.shape[0])
-        self.lbg = np.concatenate([np.full(self.n_amp, -np.inf), np.zeros(self.nq), np.full(self.nq, -np.inf)])
-        self.ubg = np.concatenate([np.ones(self.n_amp), np.full(self.nq, np.inf), np.ones(self.nq)])
+        nd = len(g_dc)
+        self.lbg = np.concatenate([np.full(self.n_amp, -np.inf), np.zeros(self.nq), np.full(self.nq, -np.inf), np.zeros(nd)])
+        self.ubg = np.concatenate([np.ones(self.n_amp), np.full(self.nq, np.inf), np.ones(self.nq), np.zeros(nd)])
 
         opts = {**IPOPT_DEFAULTS, **(ipopt_options or {}), "max_iter": ITER_CHUNK}
         self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p},
@@ -217,12 +231,12 @@ _STRUCTURES: dict = {}
 _MAX_STRUCTURES = 24
 
 
-def _structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options) -> _Structure:
+def _structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options, has_dc: bool = False) -> _Structure:
     key = (int(order), bool(rolloff), int(n_obj), int(n_con), bool(has_hf),
-           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())))
+           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc))
     s = _STRUCTURES.pop(key, None)
     if s is None:
-        s = _Structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {})
+        s = _Structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {}, has_dc)
     _STRUCTURES[key] = s
     while len(_STRUCTURES) > _MAX_STRUCTURES:
         _STRUCTURES.pop(next(iter(_STRUCTURES)))
@@ -257,7 +271,9 @@ class FixedOrderNLP:
         self.bottom = float(w[0] / 10)
         self.wc = problem.constraint_omega
         self.has_hf = problem.q_hf_bound is not None
-        self.st = _structure(self.n, self.rolloff, w.size, self.wc.size + self.n_slots, self.has_hf, ipopt_options)
+        self.dc_target = problem.dc_target
+        self.st = _structure(self.n, self.rolloff, w.size, self.wc.size + self.n_slots, self.has_hf, ipopt_options,
+                             self.dc_target is not None)
         self.nq, self.nr, self.n_log, self.nx = self.st.nq, self.st.nr, self.st.n_log, self.st.nx
         lo, hi = np.log(self.bottom), np.log(self.top)
         log_zmin = float(np.log(2 * MIN_DAMPING))
@@ -309,7 +325,20 @@ class FixedOrderNLP:
         basis = gobf_basis(self.sections(x))
         c = x[self.n_log: self.n_log + self.n] * self.scales(x)
         d = 0.0 if self.rolloff else float(x[-1])
-        return basis.system(c, d)
+        Q = basis.system(c, d)
+        return self.problem.impose_dc(Q) if self.dc_target is not None else Q
+
+    def dc_projected(self, x) -> np.ndarray:
+        """``x`` with the minimum-norm change of its numerator that makes Q(0) = q₀ (the DC
+        condition; unchanged when the problem has none)."""
+        x = np.array(x, float)
+        if self.dc_target is None:
+            return x
+        e = self.columns(x, np.array([0.0]))[0].real
+        ee = float(e @ e)
+        if ee > 0:
+            x[self.n_log:] -= e * (float(e @ x[self.n_log:]) - self.dc_target) / ee
+        return x
 
     def objective_grid(self, x) -> float:
         """‖WS‖₂ on the grid at ``x`` (the NLP objective, unscaled)."""
@@ -382,7 +411,7 @@ class FixedOrderNLP:
         cands.append(_lstsq(b[:, None] * Pw, a))
         best, bestJ = None, np.inf
         for c in cands:
-            xc = self.feasible_scaled(np.concatenate([head, c]), pb)
+            xc = self.feasible_scaled(self.dc_projected(np.concatenate([head, c])), pb)
             J = self.objective_grid(xc)
             if J < bestJ:
                 best, bestJ = xc, J
@@ -406,8 +435,8 @@ class FixedOrderNLP:
             hb = pb.hf_mask(self.wc).astype(float) / q_hf
             if extra.size:
                 hs[: extra.size] = pb.hf_mask(extra).astype(float) / q_hf
-        return np.concatenate([self._p_obj, self.wc, ws, self._rc_base / bound, rs / bound, hb, hs,
-                               [self.js, self.top]])
+        tail = [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else [])
+        return np.concatenate([self._p_obj, self.wc, ws, self._rc_base / bound, rs / bound, hb, hs, tail])
 
     def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:
         """IPOPT from ``x0`` with ``extra_omega`` in the slots: one chunk of :data:`ITER_CHUNK`
@@ -571,7 +600,8 @@ def synthesize_fixed_order(
             rec["failure"] = "balanced truncation failed"
             continue
         v = gp.rs_verified(Qr)
-        if v.value <= problem.bound and (not problem.rolloff or abs(Qr.D[0, 0]) == 0) and _hf_holds(gp, Qr):
+        if (v.value <= problem.bound and (not problem.rolloff or abs(Qr.D[0, 0]) == 0) and _hf_holds(gp, Qr)
+                and _dc_holds(gp, Qr)):
             Jg = problem.objective_grid(Qr)
             rec.update(verified_as_given=True, objective_as_given=Jg)
             candidates.append((Jg, idx, Qr, None, None))
@@ -660,6 +690,15 @@ def _hf_holds(problem: DesignProblem, Q) -> bool:
     wc = problem.constraint_omega
     m = problem.hf_mask(wc)
     return not m.any() or float(np.max(np.abs(freqresp(Q, wc[m])))) <= problem.q_hf_bound
+
+
+def _dc_holds(problem: DesignProblem, Q) -> bool:
+    """The DC condition (a start that breaks it is not a candidate as given)."""
+    from .design import DC_TOL
+    from .problem import dc_gain
+
+    t = problem.dc_target
+    return t is None or abs(dc_gain(Q) - t) <= DC_TOL * max(1.0, abs(t))
 
 
 def _default_starts(problem: DesignProblem, reduce_from: int) -> list:

@@ -16,6 +16,14 @@ The default corner (``cutoff=None``) is the highest ω_c for which g = 1 keeps
 ‖R Q‖∞ ≤ bound. When no corner in the search band does (the condition already fails at low
 frequency), step 2c is needed and the corner is the one that, with its closed-form gain,
 gives the smallest weighted sensitivity on the grid.
+
+Integral action (the problem's DC condition, :attr:`DesignProblem.dc_target`): with Ki > 0,
+Y = 1/C_PID has a zero at s = 0, so Q_min = Y N⁻¹ has one too and Q = g Q_min Q_filter has
+Q(0) = 0 whatever g and ω_c: the DOB leaves the PID's integral action alone, no DC-blocking
+factor is needed. With Ki = 0 and ``dc="observer"``, Q(0) = g Q_min(0), which is the DOB's
+integral action when step 2c keeps g = 1; a lowered gain g < 1 breaks it, and the Design then
+says so (status VIOLATED). In both cases the rounding left in Q(0) by the minimal realization
+(≤ 1e-6 relative) is removed by :meth:`DesignProblem.impose_dc`.
 """
 
 from __future__ import annotations
@@ -28,13 +36,15 @@ import numpy as np
 from ..errors import DesignError
 from ..lti import freqresp, relative_degree
 from .design import Design, Status, make_design
-from .problem import DesignProblem
+from .problem import DesignProblem, dc_gain
 from .records import PaperSteps
 
-__all__ = ["synthesize_paper", "paper_filter", "TRIVIAL_GAIN"]
+__all__ = ["synthesize_paper", "paper_filter", "TRIVIAL_GAIN", "DC_ROUNDING"]
 
 #: Below this gain factor of step 2c the design is reported as TRIVIAL (Q ≈ 0).
 TRIVIAL_GAIN = 1e-3
+#: A DC residual |Q(0) − q₀| below this (relative to max(1, |q₀|)) is rounding and is removed.
+DC_ROUNDING = 1e-6
 
 
 def paper_filter(cutoff: float, extra_poles=()) -> ct.TransferFunction:
@@ -160,7 +170,10 @@ def synthesize_paper(
     else:
         g = float(gain)
         steps["gain_rule"] = "given"
-    Q = _q(qmin, g, cutoff, ex)
+    Q = ct.ss(_q(qmin, g, cutoff, ex))
+    t = problem.dc_target
+    if t is not None and abs(dc_gain(Q) - t) <= DC_ROUNDING * max(1.0, abs(t)):
+        Q = problem.impose_dc(Q)
     steps["gain"] = float(g)
     steps = PaperSteps(**{**steps, "extra_poles": tuple(float(p) for p in ex)})
     if g < TRIVIAL_GAIN:

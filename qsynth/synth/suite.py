@@ -33,6 +33,11 @@ from .problem import DesignProblem
 
 __all__ = ["ReferenceProblem", "reference_problems", "reference_problem", "known_optimum_problem", "KnownOptimum"]
 
+#: Options of every reference problem: the problem of eq. 11–12 as the suite measured it, without
+#: the default noise bound of :class:`DesignProblem` (the known optimum's closed form, and the
+#: suite's recorded figures, assume none). The DC condition stays at its default.
+_REFERENCE = {"noise_factor": None}
+
 
 @dataclass(frozen=True)
 class ReferenceProblem:
@@ -62,7 +67,7 @@ def known_optimum_problem(c: float = 2.0, r: float = 1.0, a: float = 20.0, k: fl
     U = ct.ss(U_tf)
     f = CoprimeFactors(N=N, D=D, X=X, Y=Y, U=U, Uinv=ss_inverse(U, "U"), plant=1 / s, controller=k * (s + a) / c,
                        Y_over_N=ct.tf([float(c)], [1.0]), info={"construction": "known optimum (Y N⁻¹ = c)"})
-    prob = DesignProblem(f, ct.ss([], [], [], [[float(r)]]), margin=margin)
+    prob = DesignProblem(f, ct.ss([], [], [], [[float(r)]]), margin=margin, **_REFERENCE)
     rho = prob.bound / r
     if not c > rho:
         raise ValueError(f"known optimum needs c = {c} > bound/r = {rho}")
@@ -77,31 +82,31 @@ def _case1():
 
 def _paper_case():
     plant, gains, f = _case1()
-    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.6, 1.2, 0.6e-3), pade_order=3))
+    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.6, 1.2, 0.6e-3), pade_order=3), **_REFERENCE)
 
 
 def _paper_case2():
     plant, gains = presets.paper_case2()
     f = factorize(plant, gains)
-    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.8, 1.0, 0.6e-3), pade_order=3))
+    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.8, 1.0, 0.6e-3), pade_order=3), **_REFERENCE)
 
 
 def _resonance_between_points():
     w = log_grid(1e-2, 1e4, 150)
     wr = float(np.sqrt(w[120] * w[121]))
     plant, gains, f = _case1()
-    return DesignProblem(f, deviation(f, perturbed_plant(plant, resonance=(wr, 0.005))), omega=w)
+    return DesignProblem(f, deviation(f, perturbed_plant(plant, resonance=(wr, 0.005))), omega=w, **_REFERENCE)
 
 
 def _resonance_in_band():
     plant, gains, f = _case1()
-    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.3, 1.0, resonance=(300.0, 0.02))))
+    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.3, 1.0, resonance=(300.0, 0.02))), **_REFERENCE)
 
 
 def _delay(inertia, damping, delay, order):
     def build():
         plant, gains, f = _case1()
-        return DesignProblem(f, deviation(f, perturbed_plant(plant, inertia, damping, delay), pade_order=order))
+        return DesignProblem(f, deviation(f, perturbed_plant(plant, inertia, damping, delay), pade_order=order), **_REFERENCE)
     return build
 
 
@@ -109,31 +114,31 @@ def _non_minimum_phase():
     plant, gains, f = _case1()
     z = 200.0
     tf = plant.scaled(1.2, 1.0).tf * ct.tf([-1 / z, 1.0], [1 / z, 1.0])  # an all-pass zero at +200 rad/s
-    return DesignProblem(f, deviation(f, PerturbedPlant(tf, 0.0, "J×1.2, all-pass zero at +200 rad/s")))
+    return DesignProblem(f, deviation(f, PerturbedPlant(tf, 0.0, "J×1.2, all-pass zero at +200 rad/s")), **_REFERENCE)
 
 
 def _integral_baseline():
     plant, gains = presets.paper_pid_baseline()
     f = factorize(plant, gains)
-    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.5, 1.0, 0.6e-3), pade_order=3))
+    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.5, 1.0, 0.6e-3), pade_order=3), **_REFERENCE)
 
 
 def _integral_axis():
     plant = JointPlant(Kt=1.0, J=0.05, B=0.2)
     gains = PIDGains(Kp=2.0, Ki=1.0, Kv=0.3, tau_d=presets.TAU_D)
     f = factorize(plant, gains)
-    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.4, 1.0, 0.8e-3), pade_order=3))
+    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.4, 1.0, 0.8e-3), pade_order=3), **_REFERENCE)
 
 
 def _frequency_data():
     plant, gains, f = _case1()
-    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.6, 1.2, 0.6e-3)))
+    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.6, 1.2, 0.6e-3)), **_REFERENCE)
 
 
 def _frequency_data_resonance():
     plant, gains, f = _case1()
     R = deviation(f, perturbed_plant(plant, 1.2, 1.0, 0.4e-3, resonance=(150.0, 0.05)))
-    return DesignProblem(f, R)
+    return DesignProblem(f, R, **_REFERENCE)
 
 
 def _robot():
@@ -141,7 +146,7 @@ def _robot():
 
     setup = RobotSetup()
     ident = identify(setup)
-    return DesignProblem(setup.factors(3), ident.fits[3].model)
+    return DesignProblem(setup.factors(3), ident.fits[3].model, **_REFERENCE)
 
 
 def reference_problems(include_slow: bool = True) -> tuple[ReferenceProblem, ...]:

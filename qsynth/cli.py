@@ -23,7 +23,7 @@ import warnings
 from pathlib import Path
 
 from .errors import QsynthError, SolverFailure
-from .limits import ORDER_RANGES, TS_RANGE
+from .limits import FIT_ERROR_MAX, PADE_MAX, ORDER_RANGES, TS_RANGE
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_NOT_USABLE", "EXIT_USAGE", "EXIT_INTERRUPTED"]
 
@@ -100,6 +100,42 @@ def _count(name, low=1):
         return v
 
     return parse
+
+
+def _pade_order(text):
+    v = _count("Padé order")(text)
+    if v > PADE_MAX:
+        raise argparse.ArgumentTypeError(
+            f"Padé order {v} is above {PADE_MAX}: beyond it the loop realization of R loses accuracy to rounding "
+            "(measured: 2 % error at order 16, 21 % at 25) while the Padé model itself is already exact to rounding")
+    return v
+
+
+def _objective(text):
+    """``output``, ``input-disturbance`` or ``sum:ALPHA`` (checked fully by DesignProblem)."""
+    if text in ("output", "input-disturbance"):
+        return text
+    if text.startswith("sum:"):
+        try:
+            alpha = float(text[4:])
+        except ValueError:
+            alpha = float("nan")
+        if math.isfinite(alpha) and alpha >= 0:
+            return ("sum", alpha)
+    raise argparse.ArgumentTypeError(
+        f"objective must be 'output', 'input-disturbance' or 'sum:ALPHA' with ALPHA ≥ 0, got {text!r}")
+
+
+def _noise_factor(text):
+    if text.lower() in ("off", "none"):
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"noise factor must be a number above 1 or 'off', got {text!r}") from None
+    if not (math.isfinite(v) and v > 1):
+        raise argparse.ArgumentTypeError(f"noise factor must be a number above 1 or 'off', got {text!r}")
+    return v
 
 
 def _order(text):
@@ -202,8 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="true B / nominal B (default 1.2; 1 with --plant-tf)")
     g.add_argument("--delay", type=_nonnegative("delay", " (the true plant's dead time in seconds)"), default=0.6e-3,
                    help="true plant delay [s] (default 0.6e-3)")
-    g.add_argument("--pade", type=_count("Padé order"), default=3,
-                   help="Padé order of the delay for exact verification (default 3)")
+    g.add_argument("--pade", type=_pade_order, default=3,
+                   help=f"Padé order of the delay for exact verification, 1–{PADE_MAX} (default 3)")
     g.add_argument("--r-data", type=Path, help="CSV of R frequency data (omega_rad_s,re,im[,coherence]), e.g. from "
                    "identify (default: none, R from --inertia/--damping/--delay)")
     g.add_argument("--r-model", type=Path, help="JSON model of R written by 'qsynth identify' (default: none)")
@@ -218,6 +254,16 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--ts", type=_sampling_period, default=400e-6,
                    help=f"sampling period for the coefficients [s], {_fmt(TS_RANGE[0])}–{_fmt(TS_RANGE[1])} "
                    "and with π/Ts above the loop bandwidth (default 400e-6)")
+    g.add_argument("--objective", type=_objective, default="output", metavar="{output,input-disturbance,sum:ALPHA}",
+                   help="output: ‖W S‖₂ (paper eq. 11); input-disturbance: ‖W_d P S‖₂ (torque disturbance to "
+                   "angle, Fig. 9); sum:ALPHA: (‖W S‖₂² + ALPHA ‖W_d P S‖₂²)^½ (default output)")
+    g.add_argument("--dc", choices=["auto", "zero", "observer", "free"], default="auto",
+                   help="DC condition on Q: auto keeps the PID's integral action (Q(0) = 0 when Ki > 0); "
+                   "observer asks the DOB for it when Ki = 0 (Q(0) = Q_min(0)); free imposes nothing (default auto)")
+    g.add_argument("--noise-factor", type=_noise_factor, default=2.0, metavar="K|off",
+                   help="bound |u/q| = |C_Q| ≤ K |C_PID| above --noise-corner through |Q|; off: no bound (default 2)")
+    g.add_argument("--noise-corner", type=_positive("noise corner"), default=None,
+                   help="where the noise bound starts [rad/s] (default: 0.3 × the design grid's top)")
     d.add_argument("--json", action="store_true", help="print the result as JSON")
     d.add_argument("--bode", type=Path, metavar="PNG",
                    help="write a gain plot of R, Q and RQ; the folder must exist (default: none)")
@@ -237,6 +283,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fit only where coherence exceeds this (default 0.9)")
     i.add_argument("--out", type=Path, default=Path("."),
                    help="folder for R.csv and R_model.json, created if missing; its parent must exist (default .)")
+    i.add_argument("--accept-fit", action="store_true",
+                   help=f"write the rational model even when its max relative error against the coherent data "
+                   f"exceeds {FIT_ERROR_MAX:g}")
 
     # export (issue 13): the code lives in qsynth/export.py
     x = sub.add_parser("export", help="C99 code of the discrete 2-DOF controller, with test vectors",

@@ -13,11 +13,13 @@ from .deviation import PerturbedPlant, deviation
 from .errors import DataError
 from .factorization import factorize, factorize_general
 from .frequency_data import FrequencyData
+from .limits import FIT_ERROR_MAX
 from .io import read_frequency_data, read_model, read_record, write_frequency_data, write_model
 from .lti import freqresp, is_stable, log_grid, zpk_string
 from .loop import closed_loop
 from .plant import JointPlant, PIDGains
 from .synth import DesignProblem, synthesize
+from .synth.problem import noise_gain
 
 __all__ = ["design_command", "identify_command", "discrete_coefficients", "discrete_zpk", "second_order_sections",
            "sos_response", "loop_bandwidth"]
@@ -232,7 +234,9 @@ def design_command(args) -> dict:
         R = deviation(f, pert, pade_order=args.pade if args.delay > 0 else None)
         true_plant = pert.rational(args.pade if args.delay > 0 else None)
         source = f"perturbed plant (J×{inertia:g}, B×{damping:g}, delay {args.delay * 1e3:g} ms, Padé {args.pade})"
-    problem = DesignProblem(f, R, margin=args.margin)
+    problem = DesignProblem(f, R, margin=args.margin, objective=getattr(args, "objective", "output"),
+                            dc=getattr(args, "dc", "auto"), noise_factor=getattr(args, "noise_factor", 2.0),
+                            q_hf_frequency=getattr(args, "noise_corner", None))
     opts = {}
     if args.method == "paper":
         if args.order is not None:
@@ -259,6 +263,8 @@ def design_command(args) -> dict:
                          f"{math.pi / args.ts:.4g} rad/s: Tustin at Ts = {args.ts:g} s warps it")
     lower = problem.pointwise_bound()
     coeffs = discrete_coefficients(d.Q, args.ts)
+    w_noise = 0.5 * math.pi / args.ts
+    ng, ng0 = (float(noise_gain(f, q, [w_noise])[0]) for q in (d.Q, 0.0))
     out = {
         "method": d.method,
         "status": d.status,
@@ -271,8 +277,23 @@ def design_command(args) -> dict:
         "rs_norm_exact": d.rs_exact,
         "rs_peak_frequency_rad_s": d.rs_peak_frequency,
         "bound": d.bound,
-        "weighted_h2": d.objective,
-        "weighted_h2_q0": problem.objective_exact(0.0),
+        "objective": problem.objective_label,
+        "objective_name": d.objective_name,
+        "objective_value": d.objective,
+        "objective_value_q0": problem.objective_exact(0.0),
+        "weighted_h2": d.output_norm,
+        "weighted_h2_q0": problem.output_norm(0.0),
+        "disturbance_h2": d.disturbance_norm,
+        "disturbance_h2_q0": problem.disturbance_norm(0.0),
+        "dc_mode": d.dc_mode,
+        "q_dc": d.q_dc,
+        "dc_disturbance_gain": d.dc_disturbance_gain,
+        "noise_gain_half_nyquist": ng,
+        "noise_gain_half_nyquist_pid": ng0,
+        "noise_frequency_rad_s": w_noise,
+        "noise_factor": problem.noise_factor if getattr(args, "noise_factor", 2.0) is not None else None,
+        "q_hf_bound": problem.q_hf_bound,
+        "q_hf_frequency_rad_s": problem.q_hf_frequency,
         "pointwise_bound": lower,
         "ratio_to_pointwise_bound": d.objective / lower if lower > 0 else None,
         "weight": f"W = 10/(s + 10), band {problem.band}",
@@ -311,7 +332,16 @@ def design_command(args) -> dict:
         print(f"              a = {_fmt_row(coeffs['a'])}")
         at = f" at {d.rs_peak_frequency:.4g} rad/s" if math.isfinite(d.rs_peak_frequency) else ""
         print(f"‖RQ‖∞         {d.rs_norm:.4f}{at}, {how}; bound {d.bound:.3g}")
-        print(f"‖W S‖₂        {d.objective:.5g}  (Q = 0: {out['weighted_h2_q0']:.5g}; pointwise bound {lower:.4g})")
+        print(f"objective     {d.objective_name} = {d.objective:.5g}  (Q = 0: {out['objective_value_q0']:.5g}; "
+              f"pointwise bound {lower:.4g})")
+        print(f"‖W S‖₂        {d.output_norm:.5g}  (Q = 0: {out['weighted_h2_q0']:.5g})")
+        print(f"‖W_d P S‖₂    {d.disturbance_norm:.5g}  (Q = 0: {out['disturbance_h2_q0']:.5g})")
+        print(f"DC            Q(0) = {d.q_dc:.4g} (dc {d.dc_mode}); constant-disturbance gain |P S(0)| = "
+              f"{d.dc_disturbance_gain:.3g}")
+        hf = (f"; |Q| ≤ {problem.q_hf_bound:.4g} above {problem.q_hf_frequency:.4g} rad/s"
+              if problem.q_hf_bound is not None else "; no high-frequency bound")
+        print(f"noise         |u/q| at 0.5 × Nyquist ({w_noise:.4g} rad/s) {ng:.4g}, PID {ng0:.4g} "
+              f"(ratio {ng / ng0:.3g}){hf}")
         if loop_stable is not None:
             print(f"closed loop   with the true plant: {'stable' if loop_stable else 'UNSTABLE'} (poles computed)")
         if d.message:
@@ -346,12 +376,19 @@ def identify_command(args) -> dict:
     out_dir = Path(args.out)
     csv_path = write_frequency_data(out_dir / "R.csv", fd)
     fit = fit_rational(fd, args.fit_order, min_coherence=args.min_coherence)
+    if fit.rel_error > FIT_ERROR_MAX and not getattr(args, "accept_fit", False):
+        raise DataError(f"the rational fit of order {fit.order} has max relative error {fit.rel_error:.3g} against the "
+                        f"{fit.n_points} coherent points (rms {fit.rms_rel_error:.3g}), above {FIT_ERROR_MAX:g}; the "
+                        f"model was not written (R.csv was): try another --fit-order, or --accept-fit to write it")
     model_path = write_model(out_dir / "R_model.json", fit.model, order=fit.order, rel_error=fit.rel_error,
                              band_rad_s=list(fit.band), source=str(args.record))
     coh = "none (single record)" if fd.coherence is None else f"median {np.median(fd.coherence):.3f}"
     print(f"record        {args.record}: {xi.size} samples at Ts = {args.ts:g} s ({xi.size * args.ts:g} s)")
     print(f"estimate      {len(fd)} frequencies {fd.omega[0]:.4g}–{fd.omega[-1]:.4g} rad/s, coherence {coh}")
-    print(f"fit           order {fit.order}, max relative error {fit.rel_error:.3g} on {fit.band[0]:.4g}–{fit.band[1]:.4g} rad/s")
+    accepted = "" if fit.rel_error <= FIT_ERROR_MAX else f" (above {FIT_ERROR_MAX:g}: written because of --accept-fit)"
+    print(f"fit           order {fit.order}, error against the {fit.n_points} coherent points: max relative "
+          f"{fit.rel_error:.3g}, rms {fit.rms_rel_error:.3g}, on {fit.band[0]:.4g}–{fit.band[1]:.4g} rad/s{accepted}")
     print(f"              {zpk_string(fit.model)}")
     print(f"wrote         {csv_path} and {model_path} (use with 'qsynth design --r-data' or '--r-model')")
-    return {"frequency_data": str(csv_path), "model": str(model_path), "fit_rel_error": fit.rel_error}
+    return {"frequency_data": str(csv_path), "model": str(model_path), "fit_rel_error": fit.rel_error,
+            "fit_rms_rel_error": fit.rms_rel_error, "fit_points": fit.n_points}

@@ -23,6 +23,7 @@ import control as ct
 import numpy as np
 
 from .errors import DataError, GainsError
+from .limits import PADE_MAX
 from .factorization import CoprimeFactors
 from .frequency_data import FrequencyData
 from .lti import freqresp, log_grid
@@ -62,6 +63,10 @@ class PerturbedPlant:
             return self.tf
         if pade_order is None or int(pade_order) < 1:
             raise DataError(f"a plant with delay {self.delay:g} s needs a Padé order ≥ 1, got {pade_order!r}")
+        if int(pade_order) > PADE_MAX:
+            raise DataError(f"Padé order {int(pade_order)} is above {PADE_MAX}: beyond it the rational model of R loses "
+                            f"accuracy to rounding (see qsynth.limits); use an order from 1 to {PADE_MAX}, or pade_order=None "
+                            "for R as exact frequency data")
         num, den = ct.pade(self.delay, int(pade_order))
         return self.tf * ct.tf(num, den)
 

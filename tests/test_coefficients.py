@@ -60,7 +60,9 @@ def test_sections_of_a_designed_convex_q_of_order_16():
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)
     R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, delay=0.6e-3), pade_order=3)
-    d = qs.synthesize(qs.DesignProblem(f, R), "convex", order=16)
+    # without the default noise bound: the test needs a Q whose direct form loses digits, and
+    # the bound |Q| ≤ 2e-3 above 3000 rad/s keeps this one tame (direct-form error 3.5e-11)
+    d = qs.synthesize(qs.DesignProblem(f, R, noise_factor=None), "convex", order=16)
     assert d.order >= 8
     Qd = ct.sample_system(d.Q, TS, method="tustin")
     _check(Qd)

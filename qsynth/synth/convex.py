@@ -146,11 +146,7 @@ class ConvexProgram:
             m = problem.hf_mask(wc)
             if m.any():
                 H = Phi[m] @ self.T
-                # each point's cone |H_i η| ≤ q_hf scaled by 1/‖H_i‖ (T = V S⁻¹ makes the rows of
-                # very different sizes, and Clarabel stopped "inaccurate" at order 64 without this)
-                sc = 1.0 / np.maximum(np.linalg.norm(np.hstack([H.real, H.imag]), axis=1), 1e-300)
-                Hs = H * sc[:, None]
-                cons.append(cp.SOC(cp.multiply(self.hf_bound, sc), cp.vstack([Hs.real @ self.eta, Hs.imag @ self.eta]), axis=0))
+                cons.append(cp.SOC(self.hf_bound * np.ones(int(m.sum())), cp.vstack([H.real @ self.eta, H.imag @ self.eta]), axis=0))
             self.Hr = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
             self.Hi = cp.Parameter((self.n_slots, r), value=np.zeros((self.n_slots, r)))
             cons.append(cp.SOC(self.hf_bound * np.ones(self.n_slots), cp.vstack([self.Hr @ self.eta, self.Hi @ self.eta]), axis=0))

@@ -9,7 +9,7 @@ import control as ct
 import numpy as np
 
 from ..errors import ImproperError, UnstableError
-from ..lti import as_ss, is_stable, minreal, relative_degree, zpk_string
+from ..lti import as_ss, freqresp, is_stable, minreal, relative_degree, zpk_string
 from .problem import DesignProblem, dc_gain, disturbance_sensitivity, noise_gain
 from .records import GivenSteps
 
@@ -21,6 +21,11 @@ NOISE_TS = 400e-6
 #: |Q(0) − target| allowed by the DC condition, relative to max(1, |target|): rounding only,
 #: because :meth:`DesignProblem.impose_dc` sets the DC gain exactly.
 DC_TOL = 1e-9
+#: |Q| above the noise bound by more than this (relative; solver tolerances stay below) is noted
+#: in the Design's message. The noise bound is a design target, not part of the certificate.
+HF_NOTE_TOL = 1e-3
+#: A DC residual below this (relative) is rounding, removed exactly by ``impose_dc``.
+DC_ROUNDING = 1e-6
 
 
 class Status:
@@ -146,6 +151,9 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
     """Evaluate ``Q`` on ``problem`` and wrap it as a :class:`Design` (``started`` = perf_counter at start)."""
     Qs = check_q(Q)
     Qm = minreal(Qs, tol=1e-9) if Qs.nstates else Qs
+    target = problem.dc_target
+    if target is not None and abs(dc_gain(Qm) - target) <= DC_ROUNDING * max(1.0, abs(target)):
+        Qm = problem.impose_dc(Qm)  # the minimal realization moved Q(0) by rounding (~1e-11): remove it
     rs = problem.rs_verified(Qm)
     elapsed = time.perf_counter() - started
     if status in Status.ACCEPTED and not rs.value <= problem.bound * (1 + 1e-9):
@@ -155,13 +163,21 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
         status = Status.VIOLATED
     f = problem.factors
     q0 = dc_gain(Qm)
-    target = problem.dc_target
     if (status in Status.ACCEPTED and status != Status.TRIVIAL and target is not None
             and not abs(q0 - target) <= DC_TOL * max(1.0, abs(target))):
         message = (message + "; " if message else "") + (
             f"Q(0) = {q0:.6g} breaks the DC condition dc = {problem.dc_mode!r} (Q(0) = {target:.6g})")
         status = Status.VIOLATED
     wn = 0.5 * np.pi / NOISE_TS
+    if problem.q_hf_bound is not None and status in Status.ACCEPTED:
+        wc = problem.constraint_omega
+        m = problem.hf_mask(wc)
+        peak = float(np.max(np.abs(freqresp(Qm, wc[m])))) if m.any() else 0.0
+        if peak > problem.q_hf_bound * (1 + HF_NOTE_TOL):
+            why = " (the paper's algorithm does not enforce it)" if method == "paper" else ""
+            message = (message + "; " if message else "") + (
+                f"|Q| reaches {peak:.3g} above {problem.q_hf_frequency:.4g} rad/s, {peak / problem.q_hf_bound:.3g}× the "
+                f"noise bound {problem.q_hf_bound:.3g}{why}")
     return Design(
         method=method,
         Q=Qm,

@@ -220,6 +220,11 @@ def _scale_to_bound(problem: DesignProblem, Q, rs_value: float, bound: float, tr
 TRIVIAL_GAIN = 1e-3
 
 
+def _objective_symbol(problem: DesignProblem) -> str:
+    """The objective's symbol, e.g. "‖W S‖₂" (from :attr:`DesignProblem.objective_name`)."""
+    return problem.objective_name.split(": ", 1)[-1]
+
+
 def zero_q() -> ct.StateSpace:
     return ct.ss([], [], [], [[0.0]])
 
@@ -236,7 +241,7 @@ def trivial_message(problem: DesignProblem) -> str | None:
     if j0 > 0 and pw >= j0 * (1 - TRIVIAL_GAIN):
         w = problem.omega
         return (f"only Q ≈ 0 fits: with min |R| = {np.min(np.abs(problem.R_response(w))):.3g} on the grid, even the "
-                f"non-causal optimum improves ‖WS‖₂ = {j0:.4g} by {100 * (1 - pw / j0):.3g} % (< {100 * TRIVIAL_GAIN:g} %); "
+                f"non-causal optimum improves {_objective_symbol(problem)} = {j0:.4g} by {100 * (1 - pw / j0):.3g} % (< {100 * TRIVIAL_GAIN:g} %); "
                 f"Q = 0 returned")
     return None
 
@@ -248,6 +253,6 @@ def no_gain_message(problem: DesignProblem, Q, structure: str) -> str | None:
     j = problem.objective_grid(Q)
     if j0 > 0 and j >= j0 * (1 - TRIVIAL_GAIN):
         pw = problem.pointwise_bound()
-        return (f"{structure} cannot improve ‖WS‖₂ = {j0:.4g} of Q = 0 by {100 * TRIVIAL_GAIN:g} % within "
+        return (f"{structure} cannot improve {_objective_symbol(problem)} = {j0:.4g} of Q = 0 by {100 * TRIVIAL_GAIN:g} % within "
                 f"‖RQ‖∞ ≤ {problem.bound:.3g} (best {j:.4g}), although the non-causal optimum reaches {pw:.4g}")
     return None

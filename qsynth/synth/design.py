@@ -68,7 +68,8 @@ class Design:
     order : int
         McMillan degree of Q (minimal realization).
     objective : float
-        Exact ‖W S(Q)‖₂ (Gramian); ``objective_grid`` is the same on the design grid.
+        The problem's objective J(Q), exact (Gramians; ‖W S(Q)‖₂ by default, see
+        ``objective_name``); ``objective_grid`` is the same on the design grid.
     rs_norm : float
         Verified ‖R Q‖∞: exact when ``rs_exact``, else on R's data 10× denser.
     rs_norm_grid : float

@@ -150,7 +150,8 @@ class RSNorm:
 
 @dataclass(frozen=True, eq=False)
 class DesignProblem:
-    """The shared problem: minimize ‖W S(Q)‖₂ subject to ‖R Q‖∞ ≤ 1 − margin.
+    """The shared problem: minimize J(Q) (default ‖W S(Q)‖₂, eq. 11) subject to ‖R Q‖∞ ≤ 1 − margin,
+    the DC condition on Q and the noise bound on |Q| above a corner (module docstring).
 
     Parameters
     ----------

@@ -17,19 +17,21 @@ import argparse
 import time
 import warnings
 
-import qsynth as qs
-
 
 def cases():
+    import qsynth as qs
+
     yield "case 1 (Ki=0)", qs.presets.paper_case1()
     yield "PID baseline (Ki=0.1)", qs.presets.paper_pid_baseline()
     yield "axis J.05 B.2 (Ki=1)", (qs.JointPlant(1.0, 0.05, 0.2), qs.PIDGains(Kp=2.0, Ki=1.0, Kv=0.3, tau_d=1e-3))
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="convex order 8 and fixed order 2 only")
     args = ap.parse_args()
+    import qsynth as qs
+
     methods = [("paper", {}), ("convex", {"order": 8}), ("fixed-order", {"order": 2})]
     if not args.quick:
         methods += [("convex", {"order": 16}), ("fixed-order", {"order": 3})]

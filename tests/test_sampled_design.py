@@ -114,8 +114,10 @@ def test_continuous_and_discrete_designs_side_by_side():
     fc = qs.factorize(plant, gains)
     fd = qs.factorize(plant, gains, Ts=TS)
     pp = qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3)
-    pc = qs.DesignProblem(fc, qs.deviation(fc, pp, pade_order=3))
-    pd = qs.DesignProblem(fd, qs.deviation(fd, pp))
+    # without the default noise bound: verify() checks ‖RQ‖∞ only, so both programs must have
+    # the same feasible set for the comparison below to mean anything
+    pc = qs.DesignProblem(fc, qs.deviation(fc, pp, pade_order=3), noise_factor=None)
+    pd = qs.DesignProblem(fd, qs.deviation(fd, pp), noise_factor=None)
     dc = synthesize(pc, "convex", order=8)
     dd = synthesize(pd, "convex", order=8)
     tustin = qs.synth.verify(pd, pd.axis.realize(dc.Q), "continuous design, Tustin")

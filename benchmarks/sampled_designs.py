@@ -7,7 +7,8 @@ independent route — python-control's ZOH of the perturbed plant on a fine grid
 whole fine samples), lifted to Ts, with our own interconnection; not through R. The same
 continuous designs run as their Tustin images are shown beside them.
 
-    uv run python benchmarks/sampled_designs.py
+    uv run python benchmarks/sampled_designs.py                   # the default noise bound on
+    uv run python benchmarks/sampled_designs.py --noise-factor off  # paper eq. 11–12 alone
 """
 
 from __future__ import annotations
@@ -28,7 +29,16 @@ METHODS = [("paper", {}), ("convex", {"order": 8}), ("convex", {"order": 16}), (
 
 
 def main(argv=None) -> int:
-    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args(argv)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--noise-factor", default="2", help="the problems' noise bound factor k, or 'off' (default 2)")
+    args = ap.parse_args(argv)
+    if args.noise_factor == "off":
+        nf = None
+    else:
+        try:
+            nf = float(args.noise_factor)
+        except ValueError:
+            ap.error(f"--noise-factor {args.noise_factor!r} must be a number or 'off'")
     import numpy as np
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -42,11 +52,11 @@ def main(argv=None) -> int:
     fd = qs.factorize(plant, gains, tau=qs.presets.TAU, Ts=Ts)
     fc = qs.factorize(plant, gains, tau=qs.presets.TAU)
     worst = 0.0
-    n_bad = 0
+    n_bad = n_tustin_bad = n_runs = 0
     for case, K in CASES:
         pp = qs.perturbed_plant(plant, **case)
-        pd = qs.DesignProblem(fd, qs.deviation(fd, pp))
-        pc = qs.DesignProblem(fc, qs.deviation(fc, pp, pade_order=4))
+        pd = qs.DesignProblem(fd, qs.deviation(fd, pp), noise_factor=nf)
+        pc = qs.DesignProblem(fc, qs.deviation(fc, pp, pade_order=4), noise_factor=nf)
         Pl = lifted_sampled_plant(pp.tf, Ts, pp.delay, K)
         print(f"\n== {pp.label} (Ts = {Ts * 1e6:g} µs, bound {pd.bound:g})")
         print(f"   {'design':<16} {'in z: ‖RQ‖∞':>12} {'‖WS‖₂':>8} {'loop max|z|':>12} {'status':>9}   "
@@ -60,11 +70,14 @@ def main(argv=None) -> int:
             vt = verify(pd, Qt)
             zt = float(np.max(np.abs(loop_poles(fd, Qt, Pl))))
             ok = d.accepted and d.rs_norm <= pd.bound and zmax < 1
+            n_runs += 1
+            n_tustin_bad += zt >= 1
             n_bad += not ok
             worst = max(worst, zmax)
             print(f"   {label:<16} {d.rs_norm:>12.4f} {d.objective:>8.4f} {zmax:>12.6f} {d.status:>9}   "
                   f"{vt.rs_norm:>26.4f} {zt:>12.6f}{'  UNSTABLE' if zt >= 1 else ''}")
-    print(f"\nDesigns in z: {n_bad} not certified or not stable; largest loop |z| {worst:.6f}")
+    print(f"\nDesigns in z: {n_bad} not certified or not stable; largest loop |z| {worst:.6f}. "
+          f"Continuous designs as Tustin images: {n_tustin_bad} of {n_runs} sampled loops unstable.")
     return 0 if n_bad == 0 else 1
 
 

@@ -126,3 +126,17 @@ def test_continuous_and_discrete_designs_side_by_side():
     # when that one is feasible there
     if tustin.accepted:
         assert dd.objective_grid <= tustin.objective_grid * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.6e-3])
+def test_paper_algorithm_in_z_with_a_plant_delay_in_the_factors(delay):
+    """Factors that carry a plant delay (delay states at z = 0): the paper's algorithm must still
+    find a useful corner. The delay states once came back from the polynomial step as 1e-13
+    coefficients, the filter missed them, and the corner collapsed to 0.05 rad/s (Q ≈ 0)."""
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains, Ts=TS, delay=delay)
+    prob = qs.DesignProblem(f, qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3)))
+    d = synthesize(prob, "paper")
+    assert d.accepted and d.rs_norm <= prob.bound
+    assert d.steps.cutoff > 10.0
+    assert d.objective < 0.5 * prob.objective_exact(0.0)

@@ -93,8 +93,13 @@ def qmin_discrete(factors) -> ct.TransferFunction:
     each factor (z − z_s) of N becomes (1 − z_s). Those zeros are artefacts of the hold, near
     z = −1; inverted they would be poles of Q at or near Nyquist (a Q that rings at π/Ts, or
     an unstable one), which no low-pass filter removes. Q_min(1) is unchanged."""
+    from ..lti import zpk_tf
+
     Ts = factors.Ts
-    tN, tY = ct.tf(factors.N), ct.tf(factors.Y)
+    # N in zeros/poles/gain form: ct.tf(N) of a factor with delay states leaves 1e-13 numerator
+    # coefficients where exact zeros belong, and with them the wrong relative degree
+    # (qsynth.discrete_factors.q_min_tf measured the same)
+    tN, tY = zpk_tf(factors.N), ct.tf(factors.Y)
     nN, dN = np.asarray(tN.num[0][0], float), np.asarray(tN.den[0][0], float)
     nY, dY = np.asarray(tY.num[0][0], float), np.asarray(tY.den[0][0], float)
     nN = np.trim_zeros(nN, "f")
@@ -102,9 +107,24 @@ def qmin_discrete(factors) -> ct.TransferFunction:
     bad = (zN.real < 0) | (np.abs(zN) >= 1.0)
     kept = np.real_if_close(np.poly(zN[~bad])) if (~bad).any() else np.array([1.0])
     gain = nN[0] * np.prod(1.0 - zN[bad]).real
-    num = np.polymul(nY, dN)
-    den = np.real(np.polymul(dY, gain * np.asarray(kept, complex)))
+    num = _exact_origin(np.polymul(nY, _exact_origin(dN)))
+    den = _exact_origin(np.real(np.polymul(dY, gain * np.asarray(kept, complex))))
     return ct.minreal(ct.tf(num, den, Ts), tol=1e-9, verbose=False)
+
+
+def _exact_origin(poly, rel: float = 1e-10) -> np.ndarray:
+    """``poly`` (descending powers of z) with trailing coefficients below ``rel`` × its largest
+    set to 0: the delay states of N put poles exactly at z = 0, which the realization-to-
+    polynomial step returns as coefficients of 1e-16…1e-13; left in, they become spurious
+    zeros of Q_min near the origin instead of exact delays (and the filter's extra poles,
+    :func:`_extra_poles_discrete`, would miss them)."""
+    p = np.array(poly, float)
+    tol = rel * float(np.max(np.abs(p))) if p.size else 0.0
+    k = p.size
+    while k > 1 and abs(p[k - 1]) <= tol:
+        k -= 1
+    p[k:] = 0.0
+    return p
 
 
 def _extra_poles_discrete(qmin: ct.TransferFunction, cutoff: float, count: int, Ts: float) -> tuple[float, ...]:

@@ -193,7 +193,6 @@ class _Structure:
         self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p},
                                 {"print_time": False, "error_on_fail": False, "ipopt": opts})
         self.objective = ca.Function("J", [x, p], [f])
-        self.q_numeric = None
 
     def q_expr(self, x, w):
         """(Re Q(jω), Im Q(jω)) for a CasADi vector ω, with the sections of basis.py."""
@@ -520,9 +519,15 @@ def _start_poles(Q: ct.StateSpace, n: int, top: float, axis) -> np.ndarray:
     return p
 
 
+def _system_key(q) -> tuple:
+    Q = as_ss(q)
+    return tuple(np.asarray(M, float).tobytes() for M in (Q.A, Q.B, Q.C, Q.D)) + (str(Q.dt),)
+
+
 def _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options):
     ipo = tuple(sorted((k, str(v)) for k, v in (ipopt_options or {}).items()))
-    st = None if starts is None else tuple(id(q) for q in starts)
+    # starts by content, not id(): an id can be reused by a later object once the first is freed
+    st = None if starts is None else tuple(_system_key(q) for q in starts)
     return ("fixed-order", int(order), st, int(n_random), int(seed), int(max_refinements), int(reduce_from), ipo)
 
 

@@ -21,7 +21,7 @@ import time
 def main(argv=None) -> int:
     argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args(argv)
     import qsynth as qs
-    from qsynth.robot.experiments import RobotSetup, identify, step_disturbance
+    from qsynth.experiments import RobotSetup, identify, step_disturbance
     from qsynth.synth import synthesize
 
     setup = RobotSetup()

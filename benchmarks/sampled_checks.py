@@ -60,7 +60,7 @@ def z_fit() -> None:
 def sampled_identification() -> None:
     from dataclasses import replace
 
-    from qsynth.robot.experiments import RobotSetup, identify
+    from qsynth.experiments import RobotSetup, identify
     from qsynth.robot.model import nominal_joint_plant
     from qsynth.robot.params import paper_robot
 

@@ -23,14 +23,14 @@ command line checks them before loading python-control, SciPy, cvxpy or CasADi).
 
 from __future__ import annotations
 
-import math
 import numbers
 
-__all__ = ["ORDER_RANGES", "TS_RANGE", "DEFAULT_TS", "PADE_MAX", "FIT_ERROR_MAX", "check_order", "sampling_period"]
+# The sampling period and its validator are defined in the robot package (a foundation that
+# imports nothing else from qsynth); its timing module imports only the standard library.
+from .robot.timing import DEFAULT_TS
+from .robot.timing import sampling_period as _sampling_period
 
-#: Sampling period of the paper's controller [s] (§5.2): 400 µs, Nyquist π/Ts = 7854 rad/s.
-#: The one definition (re-exported as ``qsynth.lti.DEFAULT_TS``).
-DEFAULT_TS = 400e-6
+__all__ = ["ORDER_RANGES", "TS_RANGE", "DEFAULT_TS", "PADE_MAX", "FIT_ERROR_MAX", "check_order", "sampling_period"]
 
 #: method → (lowest, highest) order of Q accepted.
 ORDER_RANGES = {"convex": (0, 64), "fixed-order": (1, 8)}
@@ -58,13 +58,8 @@ def check_order(method: str, order, error=ValueError) -> int:
 
 def sampling_period(Ts, error=None) -> float:
     """``Ts`` as a positive finite float [s], or ``error`` (default :class:`qsynth.errors.DataError`)
-    naming the value: the one validator of a sampling period."""
+    naming the value: :func:`qsynth.robot.timing.sampling_period`, the one validator, with
+    qsynth's default error."""
     if error is None:
         from .errors import DataError as error
-    try:
-        t = float(Ts)
-    except (TypeError, ValueError) as exc:
-        raise error(f"sampling period Ts = {Ts!r} must be a positive number of seconds") from exc
-    if not (math.isfinite(t) and t > 0):
-        raise error(f"sampling period Ts = {Ts!r} s must be positive and finite")
-    return t
+    return _sampling_period(Ts, error)

@@ -50,7 +50,7 @@ def joint3_design(quick: bool = False, setup=None, ident=None) -> Joint3Design:
     joint 3 at 400 µs by the paper's algorithm at :data:`PAPER_CUTOFF`: the same steps and
     settings as :func:`run` (its "paper (cutoff 100)" row)."""
     import qsynth as qs
-    from qsynth.robot.experiments import RobotSetup, identify
+    from qsynth.experiments import RobotSetup, identify
     from qsynth.synth.paper import synthesize_paper
 
     n_real = QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS
@@ -104,7 +104,7 @@ def run(out: Path, quick: bool = False) -> dict:
     from qsynth.paper_cases import paper_cases, sampled_paper_cases
     from qsynth.frequency_data import FrequencyData
     from qsynth.plots import design_colors, disturbance_plot, gain_panels, identification_plot, response_plot, violation_plot
-    from qsynth.robot.experiments import (RobotSetup, identify, settled_disturbance, step_command,
+    from qsynth.experiments import (RobotSetup, identify, settled_disturbance, step_command,
                                           step_etfe_diagnosis, violation_case, violation_diagnosis)
     from qsynth.synth.compare import order_table
 
@@ -356,7 +356,7 @@ def run(out: Path, quick: bool = False) -> dict:
 
 def _disturbance_sentence(results: dict) -> str:
     """Fig. 9 in one paragraph: the baseline's settled numbers and the window checks."""
-    from qsynth.robot.experiments import DIST_WINDOWS
+    from qsynth.experiments import DIST_WINDOWS
 
     dj = results["designs_joint3"]
     b = dj["pid_baseline_disturbance"]
@@ -405,7 +405,7 @@ def _etfe_sentence(results: dict) -> str:
 
 
 def _write_report(out: Path, case_table: str, table: str, results: dict, figs: dict, ident) -> None:
-    from qsynth.robot.experiments import DIST_WINDOWS
+    from qsynth.experiments import DIST_WINDOWS
 
     idr = results["identification"]
     sc, vr = results["step_command"], results["violation"]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.robot.experiments import RobotSetup, identify, step_disturbance, violation_case
+from qsynth.experiments import RobotSetup, identify, step_disturbance, violation_case
 from qsynth.robot.model import robot_model
 from qsynth.robot.params import paper_robot
 

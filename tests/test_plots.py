@@ -10,7 +10,7 @@ import pytest
 
 from qsynth.frequency_data import FrequencyData
 from qsynth.plots import disturbance_plot, gain_panels, gain_plot, identification_plot, log_axis, violation_plot
-from qsynth.robot.experiments import oscillation, settled_metrics
+from qsynth.experiments import oscillation, settled_metrics
 
 
 def _labels(fig):

@@ -4,7 +4,7 @@ depend on the window once each run has settled."""
 import pytest
 
 import qsynth as qs
-from qsynth.robot.experiments import RobotSetup, settled_disturbance
+from qsynth.experiments import RobotSetup, settled_disturbance
 
 
 @pytest.mark.slow

@@ -292,7 +292,7 @@ def robot_identified_r():
     from dataclasses import replace
 
     from qsynth.identification import estimate_deviation, multisine_lines
-    from qsynth.robot.experiments import OffsetController, RobotSetup
+    from qsynth.experiments import OffsetController, RobotSetup
     from qsynth.robot.model import nominal_joint_plant
     from qsynth.robot.params import paper_robot
     from qsynth.robot.simulate import ClosedLoop
@@ -374,7 +374,7 @@ def test_z_fit_of_the_robot_r_holds_to_nyquist():
 
 
 def test_robot_setup_runs_a_discrete_q_on_the_sampled_factors():
-    from qsynth.robot.experiments import RobotSetup, step_disturbance
+    from qsynth.experiments import RobotSetup, step_disturbance
 
     setup = RobotSetup()
     f = setup.sampled_factors(3)
@@ -425,7 +425,7 @@ def test_sampled_identification_gives_the_discrete_r_and_a_z_fit():
     and β is quantization noise): β/ξ is the discrete R of the sampled factors, fit in z."""
     from dataclasses import replace
 
-    from qsynth.robot.experiments import RobotSetup, identify
+    from qsynth.experiments import RobotSetup, identify
     from qsynth.robot.model import nominal_joint_plant
     from qsynth.robot.params import paper_robot
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..lti import sampling_period
+from .timing import sampling_period
 from .params import Component, RobotParams
 
 __all__ = [

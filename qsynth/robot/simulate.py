@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..lti import DEFAULT_TS, sampling_period
+from .timing import DEFAULT_TS, sampling_period
 from .model import robot_model
 from .model import quantize as quantize_np
 from .params import RobotParams
@@ -54,7 +54,7 @@ __all__ = [
     "N_SAMPLES",
 ]
 
-#: Sampling period of the paper's controller [s] (§5.2); the one definition is lti.DEFAULT_TS.
+#: Sampling period of the paper's controller [s] (§5.2); the one definition is robot.timing.DEFAULT_TS.
 TS = DEFAULT_TS
 #: Samples per run: 12 500 × 400 µs = 5 s, the paper's identification record (§5.2).
 N_SAMPLES = 12_500

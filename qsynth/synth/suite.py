@@ -142,7 +142,7 @@ def _frequency_data_resonance():
 
 
 def _robot():
-    from ..robot.experiments import RobotSetup, identify
+    from ..experiments import RobotSetup, identify
 
     setup = RobotSetup()
     ident = identify(setup)

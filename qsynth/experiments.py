@@ -1,4 +1,5 @@
-"""The paper's experiments (§5.2–5.3) on the simulated robot.
+"""The paper's experiments (§5.2–5.3) on the simulated robot: the job layer above the robot
+package (:mod:`qsynth.robot`, which imports nothing else from qsynth) and the synthesizers.
 
 - :func:`identify` — Q = 0, joints 2 and 3 moving together, 12 500 (ξ, β) pairs per joint;
   R estimated as frequency data with coherence and as a stable rational fit (§5.2).
@@ -25,16 +26,17 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from ..controller import TwoDOFController
-from ..factorization import CoprimeFactors, factorize
-from ..frequency_data import FrequencyData
-from ..identification import RationalFit, estimate_deviation, estimate_deviation_step, fit_rational, multisine_lines
-from ..lti import is_discrete
-from ..plant import JointPlant, PIDGains
-from ..presets import TAU, TS, paper_case1
-from .model import nominal_joint_plant
-from .params import RobotParams, paper_robot
-from .simulate import N_SAMPLES, ClosedLoop, SimulationResult
+from .controller import TwoDOFController
+from .factorization import CoprimeFactors, factorize
+from .frequency_data import FrequencyData
+from .identification import RationalFit, estimate_deviation, estimate_deviation_step, fit_rational, multisine_lines
+from .lti import is_discrete
+from .plant import JointPlant, PIDGains
+from .presets import TAU, TS, paper_case1
+from .robot.model import nominal_joint_plant
+from .robot.params import RobotParams, paper_robot
+from .robot.simulate import N_SAMPLES, ClosedLoop, SimulationResult
+from .synth import Design, DesignProblem, synthesize
 
 __all__ = [
     "HANGING",
@@ -153,8 +155,8 @@ class IdentificationResult:
 
     excitation: str
     run: SimulationResult
-    data: dict  # joint -> FrequencyData
-    fits: dict  # joint -> RationalFit
+    data: dict[int, FrequencyData]  # joint -> H1 estimate
+    fits: dict[int, RationalFit]  # joint -> stable rational fit
 
     def xi(self, joint: int) -> np.ndarray:
         return self.run.xi[:, joint - 1]
@@ -354,9 +356,9 @@ class ViolationResult:
 
     setup: RobotSetup
     identification: IdentificationResult
-    before: object  # Design (violated)
-    after: object  # Design (2c)
-    runs: dict  # "before"/"after" -> (run, metrics)
+    before: Design  # violated
+    after: Design  # step 2c
+    runs: dict[str, tuple[SimulationResult, "ResponseMetrics"]]  # "before"/"after" -> (run, metrics)
 
 
 def violation_case(
@@ -378,8 +380,6 @@ def violation_case(
     frequency data. The step-disturbance run then goes unstable; the paper's step 2c lowers
     the gain of Q_min until the condition holds, and the run is stable again.
     """
-    from ..synth import DesignProblem, synthesize
-
     params = replace(paper_robot(), calibration_payload=float(tool_mass), payload_mass=0.0)
     setup = RobotSetup(params=params)
     ident = identify(setup, seed=seed, realizations=realizations)

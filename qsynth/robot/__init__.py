@@ -5,6 +5,9 @@
   constants and the nominal per-joint plant (:func:`nominal_joint_plant`).
 - :mod:`.simulate`: the sampled-data closed loop as one CasADi graph (:class:`ClosedLoop`,
   :func:`simulate`) with Python-loop and solve_ivp references.
+- :mod:`.batch`: the same closed loop with the robot's uncertain parameters (payload,
+  friction, plant delay, working configuration) as inputs of one compiled graph, mapped over
+  many runs (:class:`BatchLoop`; the Monte-Carlo campaign of :mod:`qsynth.campaign`).
 - :mod:`.timing`: the controller's sampling period and its validator (standard library only).
 
 The package is a foundation: it imports nothing from qsynth outside ``qsynth.robot``
@@ -28,6 +31,7 @@ _LAZY = {
     "N_SAMPLES": ".simulate", "TS": ".simulate", "ClosedLoop": ".simulate", "DiscretePID": ".simulate",
     "SimulationError": ".simulate", "SimulationResult": ".simulate", "StabilityBounds": ".simulate",
     "simulate": ".simulate",
+    "BatchLoop": ".batch", "BatchRuns": ".batch",
     "DEFAULT_TS": ".timing", "sampling_period": ".timing",
 }
 

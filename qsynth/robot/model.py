@@ -102,7 +102,8 @@ def _lagrangian(params: RobotParams, payload: float) -> _Symbolic:
     links = (
         (R1, p1, params.link1),
         (R2, p2, params.link2),
-        (R3, p3, params.link3 + ((tip,) if payload > 0 else ())),
+        # a symbolic payload (qsynth.robot.batch) is always present; a numeric one when positive
+        (R3, p3, params.link3 + ((tip,) if not isinstance(payload, (int, float)) or payload > 0 else ())),
     )
     T = 0
     V = 0

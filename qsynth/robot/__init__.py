@@ -31,7 +31,7 @@ _LAZY = {
     "N_SAMPLES": ".simulate", "TS": ".simulate", "ClosedLoop": ".simulate", "DiscretePID": ".simulate",
     "SimulationError": ".simulate", "SimulationResult": ".simulate", "StabilityBounds": ".simulate",
     "simulate": ".simulate",
-    "BatchLoop": ".batch", "BatchRuns": ".batch",
+    "BatchLoop": ".batch", "BatchRuns": ".batch", "linearized_joint": ".batch",
     "DEFAULT_TS": ".timing", "sampling_period": ".timing",
 }
 

@@ -26,6 +26,7 @@ in one call.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from typing import Mapping
@@ -33,12 +34,12 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
-from .model import _check_locked, _lagrangian, drive_constants
+from .model import _check_joint, _check_locked, _lagrangian, drive_constants
 from .params import RobotParams
 from .simulate import Controller, SimulationError, StabilityBounds, _have_compiler
 from .timing import sampling_period
 
-__all__ = ["BatchLoop", "BatchRuns", "PARAMETERS"]
+__all__ = ["BatchLoop", "BatchRuns", "PARAMETERS", "linearized_joint"]
 
 #: Names of the leading entries of a run's parameter vector (then one q0 per controlled joint).
 PARAMETERS = ("payload", "friction", "delay")
@@ -239,3 +240,32 @@ class BatchLoop:
                | np.any(np.abs(qd) > vmax, axis=2))
         first = np.where(bad.any(axis=1), bad.argmax(axis=1), N)
         return BatchRuns(q, qd, tq, first == N, first, self.Ts, self.controlled, wall)
+
+
+@functools.lru_cache(maxsize=8)
+def _linearization_functions(params: RobotParams):
+    m = ca.SX.sym("m")
+    s = _lagrangian(params, m)
+    dg = ca.jacobian(s.g, s.q)
+    return ca.Function("lin", [s.q, m], [s.M, dg])
+
+
+def linearized_joint(params: RobotParams, joint: int, config, payload: float = 0.0,
+                     friction: float = 1.0) -> tuple[float, float, float, float]:
+    """``(Kt, J, B, K)`` of ``joint`` linearized at rest at ``config`` with ``payload`` kg at the tip:
+    ``P(s) = Kt / (J s² + B s + K)`` with ``J = M_jj(config)``, ``B = friction ×`` the drive's viscous
+    coefficient and ``K = ∂g_j/∂q_j(config)`` (the gravity stiffness), the other joints held.
+
+    Left out, as the nonlinear simulation keeps them: coupling through the off-diagonal M, the
+    Coulomb friction (its smoothed slope at rest is an artefact of the tanh, not a damping the
+    joint has in motion) and the torque limit.
+    """
+    j = _check_joint(joint)
+    cfg = np.asarray(config, dtype=float)
+    if cfg.shape != (3,) or not np.all(np.isfinite(cfg)):
+        raise SimulationError(f"config = {config!r} must be three finite angles in rad")
+    if not (np.isfinite(payload) and payload >= 0 and np.isfinite(friction) and friction >= 0):
+        raise SimulationError(f"payload = {payload!r} kg and friction = {friction!r} must be non-negative")
+    M, dg = (np.array(a) for a in _linearization_functions(params)(cfg, float(payload)))
+    kt, viscous = drive_constants(params)
+    return float(kt[j]), float(M[j, j]), float(friction * viscous[j]), float(dg[j, j])

@@ -46,11 +46,12 @@ from .experiments import HANGING, LIMIT_CYCLE_FRACTION, LIMIT_CYCLE_WINDOW, Robo
 from .lti import hinf_norm
 from .controller import TwoDOFController
 from .robot.batch import BatchLoop, linearized_joint
+from .robot.params import paper_robot
 from .synth import Design, DesignProblem, synthesize
 
 __all__ = ["CampaignRanges", "CampaignSettings", "Sample", "Row", "CampaignRound", "CampaignResult", "CampaignError",
            "draw_samples", "sample_plant", "sample_deviation", "run_campaign", "write_csv", "read_csv",
-           "plot_worst", "JOINT"]
+           "plot_worst", "result_dict", "campaign_command", "JOINT"]
 
 #: The joint whose Q the campaign tests (the paper's joint 3).
 JOINT = 3
@@ -118,6 +119,12 @@ class CampaignSettings:
     designs' transients (the paper's Q settles within 2 % in about 1.5 s on the nominal robot,
     README), and the limit-cycle test looks at its last 0.5 s. ``chunk`` samples make one
     task; their 2 × ``chunk`` runs are one call of the compiled graph (``Function.map``).
+
+    ``commissioned_payload`` [kg]: the tool the drives were commissioned with (their Kt, and so
+    the per-unit plant every design uses, :attr:`RobotParams.calibration_payload`). 1.5 kg, the
+    middle of the payload range: a sampled robot is up to 1.5 kg lighter or heavier than its
+    nominal plant. (Heavier is the benign side for the observer; a lighter robot than the
+    commissioned one is the paper's violation case, Fig. 10–13.)
     """
 
     torque: float = 0.5
@@ -125,6 +132,7 @@ class CampaignSettings:
     t_step: float = 0.1
     window: float = 1.5
     chunk: int = 8
+    commissioned_payload: float = 1.5
 
     def __post_init__(self):
         for name in ("torque", "amplitude", "t_step", "window"):
@@ -136,6 +144,18 @@ class CampaignSettings:
                                 f"{LIMIT_CYCLE_WINDOW:g} s")
         if isinstance(self.chunk, bool) or int(self.chunk) != self.chunk or self.chunk < 1:
             raise CampaignError(f"chunk = {self.chunk!r} must be a positive integer")
+        cp = self.commissioned_payload
+        if not (isinstance(cp, (int, float)) and math.isfinite(cp) and cp >= 0):
+            raise CampaignError(f"commissioned_payload = {cp!r} kg must be a non-negative finite mass")
+
+    def setup(self) -> RobotSetup:
+        """The robot (drives commissioned with :attr:`commissioned_payload`) at the hanging pose."""
+        return RobotSetup(params=replace(paper_robot(), calibration_payload=float(self.commissioned_payload)))
+
+    def nominal(self) -> "Sample":
+        """The robot the first design is for: hanging pose, the commissioned payload, friction ×1,
+        no plant delay (index −1)."""
+        return Sample(-1, HANGING[1], HANGING[2], float(self.commissioned_payload), 1.0, 0.0)
 
     def n_samples(self, Ts: float) -> int:
         return int(round((self.t_step + self.window) / Ts))
@@ -155,9 +175,6 @@ class Sample:
     @property
     def config(self) -> tuple[float, float, float]:
         return (0.0, self.q2, self.q3)
-
-
-NOMINAL = Sample(-1, HANGING[1], HANGING[2], 0.0, 1.0, 0.0)
 
 
 def draw_samples(n: int, seed: int = 0, ranges: CampaignRanges = CampaignRanges()) -> tuple[Sample, ...]:
@@ -240,7 +257,7 @@ _WORKER: dict = {}  # per process: context key -> (setup, BatchLoop, Q)
 def _worker_state(ctx: _Context):
     if ctx.key not in _WORKER:
         _WORKER.clear()  # a new design (redesign round): the old graph is no longer needed
-        setup = RobotSetup()
+        setup = ctx.settings.setup()
         Q = ctx.q()
         inner = {2: TwoDOFController.from_factors(setup.sampled_factors(2), None),
                  JOINT: TwoDOFController.from_factors(setup.sampled_factors(JOINT), Q)}
@@ -314,8 +331,8 @@ def evaluate_chunk(task) -> tuple[list[Row], dict]:
 class CampaignRound:
     """One design and its evaluation on every sample.
 
-    ``models``: the samples whose R the design used ("nominal" is the robot at the working
-    configuration without payload, friction ×1, no plant delay); ``design``: the synthesizer's
+    ``models``: the samples whose R the design used ("nominal": :meth:`CampaignSettings.nominal`);
+    ``design``: the synthesizer's
     result; ``rows``: one :class:`Row` per sample, by index.
     """
 
@@ -429,8 +446,8 @@ def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRang
         raise CampaignError(f"max_rounds = {max_rounds!r} must be 1, 2 or 3")
     options = dict(options or {})
     engine = ProcessEngine(2) if engine is None else engine
-    setup = RobotSetup()
-    models, labels = [sample_deviation(setup, NOMINAL)], ["nominal"]
+    setup = settings.setup()
+    models, labels = [sample_deviation(setup, settings.nominal())], ["nominal"]
     rounds, envs = [], {}
     t0 = time.perf_counter()
     with engine:
@@ -558,3 +575,33 @@ def result_dict(result: CampaignResult) -> dict:
                    for r in result.rounds],
     }
 
+
+
+def campaign_command(args, engine) -> CampaignResult:
+    """Run ``qsynth campaign`` (options parsed and checked by :mod:`qsynth.cli`) on ``engine``."""
+    import json
+
+    ranges, settings = CampaignRanges(), CampaignSettings()
+    options = {k: v for k, v in (("order", args.order), ("cutoff", args.cutoff)) if v is not None}
+    print(f"campaign      {args.n} samples, seed {args.seed}, engine {engine.name} ({engine.workers} workers), "
+          f"design {args.method}{' ' + str(options) if options else ''}{', --redesign' if args.redesign else ''}")
+    print(f"ranges        {ranges.describe()}")
+    print(f"runs          step disturbance {settings.torque:g} Nm and step command {settings.amplitude:g} rad on "
+          f"joint 3 at {settings.t_step:g} s, metrics over the {settings.window:g} s after the step; "
+          f"{settings.chunk} samples a task; drives commissioned with a {settings.commissioned_payload:g} kg tool")
+    out = Path(args.out)
+    out.mkdir(exist_ok=True)
+    res = run_campaign(args.n, args.seed, ranges=ranges, settings=settings, method=args.method, options=options,
+                       redesign=args.redesign, engine=engine, progress=lambda line: print(line, flush=True))
+    for rnd in res.rounds:
+        if len(res.rounds) > 1:
+            write_csv(out / f"campaign_round{rnd.round}.csv", rnd.rows)
+    csv_path = write_csv(out / "campaign.csv", res.final.rows)
+    fig = plot_worst(out / "worst.png", res)
+    (out / "campaign.json").write_text(json.dumps(result_dict(res), indent=1, default=str), encoding="utf-8")
+    n = len(res.samples)
+    print(f"time          {res.elapsed:.1f} s for {sum(len(r.rows) for r in res.rounds)} evaluations in "
+          f"{len(res.rounds)} round(s): {n * len(res.rounds) / res.elapsed:.2f} evaluations/s "
+          f"(worker threads: {dict(res.worker_thread_env).get('OPENBLAS_NUM_THREADS')} BLAS thread)")
+    print(f"wrote         {csv_path}, {fig}, {out / 'campaign.json'}")
+    return res

@@ -1,4 +1,4 @@
-"""Command line: ``qsynth reproduce | design | identify | export``.
+"""Command line: ``qsynth reproduce | design | identify | export | campaign``.
 
 Every failure a user can cause ends with one line ``qsynth: error: …``. Exit status: 0 when
 the job succeeded (for ``design``: the design is usable), 1 when a design was computed but is
@@ -295,6 +295,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"write the rational model even when its max relative error against the coherent data "
                    f"exceeds {FIT_ERROR_MAX:g}")
 
+    c = sub.add_parser("campaign", help="Monte-Carlo campaign: one Q of joint 3 on N random robots",
+                       description=_wrap("Draw N robots (pose q2, q3, payload 0–3 kg at the tool, friction scale, plant "
+                                         "delay; the ranges are printed), design Q of joint 3 against the nominal robot's "
+                                         "R, and evaluate it on each: the exact ‖RQ‖∞ of the sample's sampled R and two "
+                                         "nonlinear runs on the robot (step disturbance, step command). Writes "
+                                         "DIR/campaign.csv (one row a sample), DIR/campaign.json and DIR/worst.png."),
+                       epilog=EXIT_EPILOG)
+    c.add_argument("--n", type=_count("--n"), required=True, help="number of samples (at least 1)")
+    c.add_argument("--out", type=Path, required=True,
+                   help="output folder, created if missing; its parent must exist")
+    c.add_argument("--seed", type=_count("--seed", low=0), default=0, help="seed of numpy's default_rng (default 0)")
+    c.add_argument("--redesign", action="store_true",
+                   help="add the worst sample's R to the design's models and design again, at most 3 rounds")
+    c.add_argument("--method", choices=["paper", "convex", "fixed-order"], default="paper", help="synthesizer")
+    c.add_argument("--order", type=_order, help="order of Q for convex / fixed-order (default: the method's)")
+    c.add_argument("--cutoff", type=_positive("cutoff"),
+                   help="paper: filter corner [rad/s] (default: highest feasible)")
+    c.add_argument("--workers", type=_count("--workers"), default=2,
+                   help="worker processes of the process pool or the LocalCluster (default 2)")
+    eng = c.add_mutually_exclusive_group()
+    eng.add_argument("--cluster", choices=["local", "serial"],
+                     help="local: a dask.distributed LocalCluster (optional extra 'dask'); serial: this process "
+                     "(default: a local process pool)")
+    eng.add_argument("--scheduler", metavar="ADDRESS", help="a running dask scheduler, e.g. tcp://host:8786 "
+                     "(default: none)")
+
     # export (issue 13): the code lives in qsynth/export.py
     x = sub.add_parser("export", help="C99 code of the discrete 2-DOF controller, with test vectors",
                        description="Write C99 code (double and float) of the controller's per-sample step, "
@@ -342,6 +368,18 @@ def _check_args(args) -> None:
     elif args.command == "identify":
         _input_file("record", args.record)
         _output_dir("--out", args.out)
+    elif args.command == "campaign":
+        _output_dir("--out", args.out)
+        if args.cluster is not None and args.scheduler is not None:  # argparse's group already refuses it
+            raise CLIError("give --cluster or --scheduler, not both")
+        if args.method == "paper" and args.order is not None:
+            raise CLIError("--order applies to the convex and fixed-order methods; the paper's algorithm picks its own")
+        if args.method != "paper" and args.cutoff is not None:
+            raise CLIError(f"--cutoff applies to the paper's method, not '{args.method}'")
+        if args.order is not None:
+            lo, hi = ORDER_RANGES[args.method]
+            if not lo <= args.order <= hi:
+                raise CLIError(f"--order {args.order} is outside the {args.method} range {lo}–{hi}")
     elif args.command == "export":
         _output_dir("--c", args.c)
         _input_file("--design", args.design)
@@ -475,6 +513,17 @@ def _run(args) -> int:
 
         out = design_command(args)
         return EXIT_OK if out.get("usable", True) else EXIT_NOT_USABLE
+    if args.command == "campaign":
+        from .engines import EngineError, make_engine  # standard library only
+
+        try:
+            engine = make_engine(args.cluster, args.scheduler, args.workers)
+        except EngineError as exc:
+            raise CLIError(str(exc)) from None
+        from .campaign import campaign_command
+
+        campaign_command(args, engine)
+        return EXIT_OK
     if args.command == "export":
         from .export import export_command
 

@@ -112,7 +112,7 @@ class DaskEngine:
         try:
             if self.address is None:
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                             env=dict(THREAD_ENV), dashboard_address=None, silence_logs=40)
+                                             env=dict(THREAD_ENV), dashboard_address=None, silence_logs=50)  # CRITICAL: workers that lose the closing scheduler log ERRORs
                 self._client = Client(self._cluster, timeout=self.timeout)
             else:
                 self._client = Client(self.address, timeout=self.timeout)

@@ -1,0 +1,236 @@
+"""The Monte-Carlo campaign (issue 12): samples, the sample's R, the engines, the command line."""
+
+import math
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+
+import qsynth as qs
+from qsynth.campaign import (CampaignError, CampaignRanges, CampaignSettings, Sample, _Context,
+                             _q_matrices, draw_samples, evaluate_chunk, read_csv, run_campaign, sample_deviation,
+                             write_csv)
+from qsynth.cli import main
+from qsynth.engines import DaskEngine, EngineError, ProcessEngine, SerialEngine
+from qsynth.experiments import RobotSetup
+from qsynth.robot import ClosedLoop, linearized_joint
+
+ROOT = Path(__file__).resolve().parents[1]
+#: R of the campaign against an independent interconnection of the same discrete systems.
+R_RTOL = 1e-7
+#: the campaign's graph against ClosedLoop for the nominal robot (same arithmetic, other graph).
+RUN_TOL = 1e-9
+
+try:
+    import distributed  # noqa: F401
+    HAVE_DASK = True
+except ImportError:
+    HAVE_DASK = False
+
+
+SETTINGS = CampaignSettings()
+NOMINAL = SETTINGS.nominal()
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return SETTINGS.setup()
+
+
+def test_samples_are_seeded_within_their_ranges_and_validated():
+    r = CampaignRanges()
+    a, b, c = draw_samples(50, 7), draw_samples(50, 7), draw_samples(50, 8)
+    assert a == b and a != c
+    assert [s.index for s in a] == list(range(50))
+    for name in ("q2", "q3", "payload", "friction", "delay"):
+        v = np.array([getattr(s, name) for s in a])
+        lo, hi = getattr(r, name)
+        assert np.all((v >= lo) & (v <= hi)) and np.ptp(v) > 0.5 * (hi - lo)
+    # the first samples do not depend on how many are drawn... (one (n, 5) draw: they do not)
+    assert draw_samples(10, 7) == a[:10]
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(CampaignError, match="n = "):
+            draw_samples(bad)
+    with pytest.raises(CampaignError, match="delay"):
+        CampaignRanges(delay=(0.0, 400e-6))
+    with pytest.raises(CampaignError, match="payload"):
+        CampaignRanges(payload=(-1.0, 3.0))
+    with pytest.raises(CampaignError, match="chunk"):
+        CampaignSettings(chunk=0)
+
+
+def test_the_sample_r_is_the_sampled_loop_of_the_linearized_joint(setup):
+    """Independent route (as tests/test_experiments.exact_sampled_r): the controller's (r, q) → β
+    closed around z⁻¹·ZOH{Kt/(J s² + B s + K)}, with the joint linearized by hand from the model."""
+    s = Sample(0, -math.pi / 2 + 0.2, 0.8, 0.2, 1.3, 0.0)
+    R = sample_deviation(setup, s)
+    kt, J, B, K = linearized_joint(setup.params, 3, s.config, s.payload, s.friction)
+    m = qs.robot.robot_model(setup.params.with_payload(s.payload))
+    assert J == pytest.approx(float(np.array(m.mass_matrix(s.config))[2, 2]), rel=1e-12)
+    assert B == pytest.approx(1.3 * float(m.viscous[2]), rel=1e-12)
+    # gravity stiffness by central differences of the model's gravity torque
+    h = 1e-6
+    g = [float(np.array(m.gravity(np.add(s.config, [0, 0, d]))).ravel()[2]) for d in (h, -h)]
+    assert K == pytest.approx((g[0] - g[1]) / (2 * h), rel=1e-6)
+    Ts = setup.Ts
+    C = setup.controller(3, sampled=True).inner.as_statespace()
+    G = ct.ss(ct.sample_system(ct.tf([kt], [J, B, K]), Ts, "zoh") * ct.tf([1.0], [1.0, 0.0], Ts))
+    Cs = ct.ss(C.A, C.B, C.C, C.D, Ts, inputs=["r", "q"], outputs=["u", "xi", "beta"], name="C")
+    Gs = ct.ss(G.A, G.B, G.C, G.D, Ts, inputs="u", outputs="q", name="G")
+    loop = ct.interconnect([Cs, Gs], inplist=["r"], outlist=["beta"], check_unused=False)
+    w = np.logspace(-1, math.log10(0.9 * math.pi / Ts), 40)
+    truth = np.array([complex(loop(np.exp(1j * x * Ts))) for x in w])
+    got = qs.lti.freqresp(R, w)
+    assert np.max(np.abs(got - truth) / np.abs(truth)) < R_RTOL
+
+
+def test_the_nominal_sample_metrics_match_closed_loop(setup):
+    """The campaign's row of the nominal robot against the same step disturbance on ClosedLoop."""
+    problem = qs.DesignProblem(setup.sampled_factors(3), sample_deviation(setup, NOMINAL))
+    d = qs.synthesize(problem, "paper")
+    settings = CampaignSettings(chunk=1)
+    rows, env = evaluate_chunk((_Context(_q_matrices(d.Q), settings), [NOMINAL]))
+    row = rows[0]
+    n = settings.n_samples(setup.Ts)
+    k0 = int(round(settings.t_step / setup.Ts))
+    td = np.zeros(n)
+    td[k0:] = settings.torque
+    ctrl = {2: setup.controller(2, sampled=True), 3: setup.controller(3, d.Q)}  # both on the sampled factors
+    run = ClosedLoop(setup.params.with_payload(NOMINAL.payload), ctrl, n_samples=n).run(
+        r={2: setup.config[1], 3: setup.config[2]},
+        tau_d={3: td}, x0=setup.x0())
+    e = run.q[k0:, 2] - setup.config[2]
+    assert row.stable and run.stable
+    assert row.dist_peak == pytest.approx(float(np.max(np.abs(e))), abs=RUN_TOL)
+    assert row.dist_iae == pytest.approx(float(np.sum(np.abs(e)) * setup.Ts), abs=RUN_TOL)
+    assert row.rs_norm == pytest.approx(d.rs_norm, rel=1e-6)
+    assert row.j_ratio == pytest.approx(1.0, rel=1e-12)
+
+
+def _csv_text(tmp_path, name, res):
+    return write_csv(tmp_path / f"{name}.csv", res.final.rows).read_text()
+
+
+#: 4 samples in 2 tasks: the pool's two workers share them
+ENGINE_SETTINGS = CampaignSettings(chunk=2)
+
+
+@pytest.fixture(scope="module")
+def serial_text(tmp_path_factory):
+    res = run_campaign(4, 3, settings=ENGINE_SETTINGS, engine=SerialEngine())
+    return _csv_text(tmp_path_factory.mktemp("serial"), "serial", res)
+
+
+def test_the_process_pool_gives_the_serial_rows(tmp_path, serial_text):
+    pool = run_campaign(4, 3, settings=ENGINE_SETTINGS, engine=ProcessEngine(2))
+    assert _csv_text(tmp_path, "pool", pool) == serial_text
+    assert dict(pool.worker_thread_env)["OPENBLAS_NUM_THREADS"] == "1"
+    assert dict(pool.worker_thread_env)["OMP_NUM_THREADS"] == "1"
+    rows = read_csv(tmp_path / "pool.csv")
+    assert len(rows) == 4 and [int(r["index"]) for r in rows] == [0, 1, 2, 3]
+    assert len({r["rs_norm"] for r in rows}) == 4  # four different robots
+
+
+@pytest.mark.slow
+def test_a_dask_local_cluster_gives_the_serial_rows(tmp_path, serial_text):
+    if not HAVE_DASK:
+        pytest.skip("dask.distributed is an optional extra (uv sync --extra dask)")
+    dask = run_campaign(4, 3, settings=ENGINE_SETTINGS, engine=DaskEngine(None, 2))
+    assert _csv_text(tmp_path, "dask", dask) == serial_text
+    assert dict(dask.worker_thread_env)["OPENBLAS_NUM_THREADS"] == "1"
+
+
+def test_the_tool_removed_breaks_the_certificate_of_the_nominal_design(setup):
+    """The paper's Q designed for the nominal robot (commissioned with its 1.5 kg tool) on the robot
+    without the tool: ‖RQ‖∞ exceeds 1 (the paper's violation case); the nominal robot and a
+    heavier one stay certified."""
+    problem = qs.DesignProblem(setup.sampled_factors(3), sample_deviation(setup, NOMINAL))
+    d = qs.synthesize(problem, "paper")
+    light = Sample(0, -math.pi / 2, 0.0, 0.0, 1.0, 300e-6)
+    heavy = Sample(1, -math.pi / 2, 0.0, 3.0, 1.0, 300e-6)
+    rows, _ = evaluate_chunk((_Context(_q_matrices(d.Q), CampaignSettings(chunk=3)), [NOMINAL, light, heavy]))
+    assert rows[0].rs_norm < 1 and rows[2].rs_norm < 1
+    assert rows[1].rs_norm > 1
+    assert rows[1].j_ratio < 0.5 < 1.0 < rows[2].j_ratio
+
+
+def _cli(argv, capsys):
+    code = main(argv)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.parametrize("n", ["0", "-3", "x"])
+def test_cli_refuses_a_sample_count_below_one(n, tmp_path, capsys):
+    code, out, err = _cli(["campaign", "--n", n, "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and err.count("\n") == 1 and err.startswith("qsynth: error:") and "--n" in err
+    assert "Traceback" not in err + out
+
+
+def test_cli_refuses_a_file_as_the_output_folder(tmp_path, capsys):
+    f = tmp_path / "file.csv"
+    f.write_text("x")
+    code, out, err = _cli(["campaign", "--n", "3", "--out", str(f)], capsys)
+    assert code == 2 and err.count("\n") == 1 and "is a file" in err and "Traceback" not in err
+
+
+def test_cli_refuses_both_engines(tmp_path, capsys):
+    code, out, err = _cli(["campaign", "--n", "3", "--out", str(tmp_path / "o"), "--cluster", "local",
+                           "--scheduler", "tcp://127.0.0.1:8786"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "--scheduler" in err and "--cluster" in err
+
+
+def test_cli_without_dask_says_how_to_install_it(tmp_path):
+    """dask hidden from the import system (sys.modules[...] = None): one line, exit 2."""
+    script = ("import sys; sys.modules['distributed'] = None; sys.modules['dask'] = None\n"
+              "from qsynth.cli import main\n"
+              f"sys.exit(main(['campaign', '--n', '2', '--out', {str(tmp_path / 'o')!r}, '--cluster', 'local']))\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "dask" in proc.stderr and "--extra dask" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "o").exists()
+
+
+def test_an_unreachable_scheduler_is_an_engine_error():
+    if not HAVE_DASK:
+        pytest.skip("dask.distributed is an optional extra")
+    with pytest.raises(EngineError, match="127.0.0.1:9"):
+        with DaskEngine("tcp://127.0.0.1:9", timeout=1.0):
+            pass
+
+
+def test_cli_writes_the_csv_and_the_figure(tmp_path, capsys):
+    out_dir = tmp_path / "c"
+    code, out, err = _cli(["campaign", "--n", "3", "--out", str(out_dir), "--cluster", "serial", "--seed", "5"], capsys)
+    assert code == 0, err
+    rows = read_csv(out_dir / "campaign.csv")
+    assert len(rows) == 3 and (out_dir / "worst.png").stat().st_size > 10_000
+    assert "payload 0…3 kg" in out and "3/3 samples" in out and "evaluations/s" in out
+    ref = draw_samples(3, 5)
+    assert [float(r["payload"]) for r in rows] == [s.payload for s in ref]
+
+
+def _multi_model_available() -> bool:
+    setup = SETTINGS.setup()
+    R0 = sample_deviation(setup, NOMINAL)
+    try:
+        qs.DesignProblem(setup.sampled_factors(3), R=[R0, R0])
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+@pytest.mark.slow
+def test_redesign_adds_the_worst_sample_and_does_not_get_worse():
+    if not _multi_model_available():
+        pytest.skip("multi-model DesignProblem(factors, R=[...]) is not in qsynth.synth yet")
+    settings = CampaignSettings(chunk=4)
+    res = run_campaign(8, 0, settings=settings, redesign=True, engine=SerialEngine())
+    first = res.rounds[0]
+    assert len(res.rounds) >= 2 and res.rounds[1].models == ("nominal", f"sample {first.worst.index}")
+    worst_after = res.rounds[1].rows[first.worst.index]
+    assert worst_after.rs_norm <= max(res.rounds[1].design.rs_norm, 0.95) + 1e-6

@@ -27,12 +27,16 @@ class FrequencyData:
         data is computed, not measured).
     label : str
         What the data is (for tables and figures).
+    averages : int, optional
+        Number of Welch averages behind the coherence (the H1 estimate's variance shrinks with
+        it; :func:`qsynth.synth.models.coherence_radius`). None when not known.
     """
 
     omega: np.ndarray
     values: np.ndarray
     coherence: np.ndarray | None = None
     label: str = ""
+    averages: int | None = None
 
     def __post_init__(self):
         w = np.array(self.omega, dtype=float, copy=True).ravel()
@@ -67,6 +71,11 @@ class FrequencyData:
         object.__setattr__(self, "omega", w)
         object.__setattr__(self, "values", v)
         object.__setattr__(self, "coherence", c)
+        if self.averages is not None:
+            a = self.averages
+            if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or a < 1:
+                raise DataError(f"number of averages = {a!r} must be a positive integer")
+            object.__setattr__(self, "averages", int(a))
 
     @classmethod
     def from_system(cls, sys, omega, label: str = "") -> "FrequencyData":
@@ -104,7 +113,7 @@ class FrequencyData:
         dense = np.concatenate([lw[:-1, None] + t[None, :] * np.diff(lw)[:, None]]).ravel()
         w = np.exp(np.append(dense, lw[-1]))
         coh = None if self.coherence is None else np.interp(np.log(w), lw, self.coherence)
-        return FrequencyData(w, self.at(w), coh, self.label)
+        return FrequencyData(w, self.at(w), coh, self.label, self.averages)
 
     def where_coherent(self, threshold: float = 0.9) -> "FrequencyData":
         """Only the points whose coherence exceeds ``threshold`` (all points if none is known)."""
@@ -113,7 +122,7 @@ class FrequencyData:
         keep = self.coherence > threshold
         if keep.sum() < 2:
             raise DataError(f"fewer than 2 points have coherence above {threshold:g}")
-        return FrequencyData(self.omega[keep], self.values[keep], self.coherence[keep], self.label)
+        return FrequencyData(self.omega[keep], self.values[keep], self.coherence[keep], self.label, self.averages)
 
     def __len__(self) -> int:
         return self.omega.size

@@ -167,7 +167,10 @@ def estimate_deviation(
     if keep.sum() < 2:
         raise DataError(f"only {int(keep.sum())} frequency bins carry excitation; R needs at least 2")
     H = pxy[keep] / pxx[keep]
-    return FrequencyData(2 * np.pi * f[keep], H, np.clip(np.nan_to_num(coh[keep]), 0.0, 1.0), label or "R (H1, Welch)")
+    step = seg - kw["noverlap"]
+    averages = 1 + (n - seg) // step if step > 0 else 1  # Welch segments behind each bin
+    return FrequencyData(2 * np.pi * f[keep], H, np.clip(np.nan_to_num(coh[keep]), 0.0, 1.0), label or "R (H1, Welch)",
+                         averages)
 
 
 def estimate_deviation_step(xi, beta, Ts: float, *, min_pulse: float = 1e-8, label: str = "") -> FrequencyData:

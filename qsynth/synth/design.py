@@ -10,7 +10,9 @@ import numpy as np
 
 from ..errors import DesignError, ImproperError, UnstableError
 from ..lti import as_ss, freqresp, is_stable, minreal, relative_degree, zpk_string
-from .problem import DesignProblem, dc_gain, disturbance_sensitivity, noise_gain
+from .problem import DesignProblem, RSNorm, dc_gain, disturbance_sensitivity, noise_gain
+from .certificate import certify
+from .models import ModelCheck
 from .records import GivenSteps
 
 __all__ = ["Design", "Status", "make_design", "check_q", "NOISE_TS", "DC_TOL"]
@@ -100,6 +102,9 @@ class Design:
         The same for Q = 0 (the nominal controller, e.g. the PID).
     q_hf_bound : float or None
         The bound on |Q| the problem imposed above ``q_hf_frequency`` (None: none).
+    certificate : Certificate
+        What the robust-stability claim proves against what (:mod:`qsynth.synth.certificate`):
+        every model with its norm by each route, the roll-off and DC statements, accepted or not.
     """
 
     method: str
@@ -127,11 +132,14 @@ class Design:
     noise_gain_nominal: float = float("nan")
     q_hf_bound: float | None = None
     q_hf_frequency: float | None = None
+    certificate: object = None
 
     @property
     def accepted(self) -> bool:
-        """A usable design: an accepted status and the verified constraint holding."""
-        return self.status in Status.ACCEPTED and self.rs_norm <= self.bound * (1 + 1e-9)
+        """A usable design: an accepted status, the verified constraint holding and, where
+        there is one, an accepted :attr:`certificate` (every model, every route)."""
+        ok = self.status in Status.ACCEPTED and self.rs_norm <= self.bound * (1 + 1e-9)
+        return ok and (self.certificate is None or self.certificate.accepted)
 
     @property
     def zpk(self) -> str:
@@ -167,7 +175,13 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
     target = problem.dc_target
     if target is not None and abs(dc_gain(Qm) - target) <= DC_ROUNDING * max(1.0, abs(target)):
         Qm = problem.impose_dc(Qm)  # the minimal realization moved Q(0) by rounding (~1e-11): remove it
-    rs = problem.rs_verified(Qm)
+    single = len(problem.models) == 1 and problem.models[0].data is None
+    checks = None if single else problem.model_checks(Qm)
+    if single:
+        rs = problem.rs_verified(Qm)
+    else:
+        worst = max(checks, key=lambda c: c.norm)
+        rs = RSNorm(worst.norm, worst.peak_frequency, problem.rs_exact, problem.rs_grid(Qm))
     elapsed = time.perf_counter() - started
     if status in Status.ACCEPTED and not rs.value <= problem.bound * (1 + 1e-9):
         message = (message + "; " if message else "") + (
@@ -191,6 +205,16 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
             message = (message + "; " if message else "") + (
                 f"|Q| reaches {peak:.3g} above {problem.q_hf_frequency:.4g} rad/s, {peak / problem.q_hf_bound:.3g}× the "
                 f"noise bound {problem.q_hf_bound:.3g}{why}")
+    noise = float(noise_gain(f, Qm, [wn])[0])
+    noise0 = float(noise_gain(f, 0.0, [wn])[0])
+    ps0 = abs(dc_gain(disturbance_sensitivity(f, Qm)))
+    if checks is None:  # one rational model: the Hamiltonian value just computed is its check
+        m = problem.models[0]
+        checks = (ModelCheck(label=m.label, kind="rational", order=m.order, norm=rs.value, peak_frequency=rs.peak_frequency,
+                             exact=rs.value, exact_peak=rs.peak_frequency, fit_error=None, data_norm=None, radius=None,
+                             band=None, outside_norm=None, r_outside=None, q_outside=None, unresolved_norm=None,
+                             holds=bool(rs.value <= problem.bound * (1 + 1e-9))),)
+    cert = certify(problem, Qm, status, Status.ACCEPTED, checks, noise, noise0, q0, ps0)
     return Design(
         method=method,
         Q=Qm,
@@ -212,9 +236,10 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
         disturbance_norm=problem.disturbance_norm(Qm),
         q_dc=q0,
         dc_mode=problem.dc_mode,
-        dc_disturbance_gain=abs(dc_gain(disturbance_sensitivity(f, Qm))),
-        noise_gain=float(noise_gain(f, Qm, [wn])[0]),
-        noise_gain_nominal=float(noise_gain(f, 0.0, [wn])[0]),
+        dc_disturbance_gain=ps0,
+        noise_gain=noise,
+        noise_gain_nominal=noise0,
         q_hf_bound=problem.q_hf_bound,
         q_hf_frequency=problem.q_hf_frequency,
+        certificate=cert,
     )

@@ -68,11 +68,11 @@ from dataclasses import dataclass, field, replace
 import control as ct
 import numpy as np
 
-from ..errors import DataError, DesignError, UnstableError
+from ..errors import DataError, DesignError
 from ..factorization import CoprimeFactors
 from ..frequency_data import FrequencyData
-from ..lti import (as_ss, freqresp, grid_hinf, h2_norm, hinf_norm, is_discrete, is_stable, log_grid, quadrature_weights,
-                   timebase)
+from ..lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete, is_stable, log_grid, quadrature_weights, timebase
+from .models import UNRESOLVED_FACTOR, DeviationModel, ModelCheck, deviation_model
 
 __all__ = ["DesignProblem", "default_weight", "RSNorm", "DEFAULT_WEIGHT_CORNER", "Axis", "OBJECTIVES", "DC_MODES",
            "DEFAULT_NOISE_FACTOR", "NOISE_CORNER_FRACTION", "dc_gain", "noise_gain", "disturbance_sensitivity",
@@ -238,8 +238,10 @@ class DesignProblem:
     Parameters
     ----------
     factors : CoprimeFactors
-    R : control.StateSpace or FrequencyData
-        Plant deviation (rational: exact verification; data: dense-grid verification).
+    R : control.StateSpace, FrequencyData, DeviationModel, or a list of them
+        Plant deviation(s). One model or a model set (poses, payloads): every synthesizer keeps
+        ‖R_k Q‖∞ ≤ bound for every k. A rational model is verified exactly; frequency data get
+        a stable rational fit, a coherence radius and an out-of-band bound (:mod:`.models`).
     omega : array, optional
         Objective/constraint grid [rad/s] (default 1e-2 … 1e4 rad/s, 400 points, clipped to
         the band of frequency-data R).
@@ -268,6 +270,12 @@ class DesignProblem:
     noise_factor : float or None
         k > 1 of the noise bound |C_Q| ≤ k |C0| above ``q_hf_frequency`` (default 2); None
         turns it off. Ignored when ``q_hf_bound`` is given.
+    r_outside : float, optional
+        Assumed bound on |R| outside the band of frequency data (default: the largest |R| the
+        data show, enlarged by the coherence radius); stated in every certificate.
+    unresolved_factor : float
+        At a peak the data do not resolve, |R| is taken as this factor times what the data and
+        the fit show there (default :data:`~qsynth.synth.models.UNRESOLVED_FACTOR`).
     """
 
     factors: CoprimeFactors
@@ -283,6 +291,9 @@ class DesignProblem:
     disturbance_weight: object = None
     dc: str = "auto"
     noise_factor: float | None = DEFAULT_NOISE_FACTOR
+    r_outside: float | None = None
+    unresolved_factor: float = UNRESOLVED_FACTOR
+    models: tuple = field(default=(), compare=False, repr=False)
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
@@ -291,42 +302,29 @@ class DesignProblem:
             raise DesignError(f"robust-stability margin = {m!r} must lie in [0, 1)")
         Ts = getattr(self.factors, "Ts", None)
         top = 1e4 if Ts is None else np.pi / Ts
-        if isinstance(self.R, FrequencyData):
-            lo, hi = self.R.omega[0], self.R.omega[-1]
-            if Ts is not None and lo >= top:
-                raise DataError(f"R's frequency data start at {lo:.6g} rad/s, above the Nyquist frequency "
-                                f"π/Ts = {top:.6g} rad/s of the discrete factors")
-            if self.omega is None:
-                w = log_grid(max(1e-2, lo), min(top, hi), 400)
-            else:
-                w = np.asarray(self.omega, float)
-        elif isinstance(self.R, (ct.StateSpace, ct.TransferFunction)):
-            R = as_ss(self.R)
-            r_ts = timebase(R) if is_discrete(R) else None
-            static = R.nstates == 0
-            if Ts is not None and r_ts != Ts and not (static and r_ts is None):
-                what = "continuous" if r_ts is None else f"discrete with dt = {r_ts:g} s"
-                raise DesignError(f"R is {what} but the factors are discrete with Ts = {Ts:g} s; give R on the "
-                                  "factors' time base (qs.deviation(discrete_factors, plant) samples it exactly)")
-            if Ts is None and r_ts is not None:
-                raise DesignError(f"R is discrete with dt = {r_ts:g} s but the factors are continuous; "
-                                  f"factorize with Ts = {r_ts:g} for a discrete problem")
-            if Ts is not None and static and r_ts is None:
-                R = ct.ss([], [], [], R.D, Ts)
-            if R.nstates and not is_stable(R):
-                p = np.linalg.eigvals(np.asarray(R.A, float))
-                if r_ts is None:
-                    worst = complex(p[np.argmax(p.real)])
-                    where = f"{worst.real:.6g}{worst.imag:+.6g}j, not in the open left half-plane"
-                else:
-                    worst = complex(p[np.argmax(np.abs(p))])
-                    where = f"z = {worst.real:.6g}{worst.imag:+.6g}j (|z| = {abs(worst):.6g}), not inside the unit circle"
-                raise UnstableError(f"R has a pole at {where}; the small-gain condition ‖RQ‖∞ < 1 (eq. 9) needs a "
-                                    "stable R")
-            object.__setattr__(self, "R", R)
-            w = log_grid(1e-2, top, 400) if self.omega is None else np.asarray(self.omega, float)
+        given = self.R
+        many = isinstance(given, (list, tuple))
+        items = list(given) if many else [given]
+        if not items:
+            raise DataError("the model set R is empty; give at least one deviation")
+        for k, item in enumerate(items):
+            if not isinstance(item, (ct.StateSpace, ct.TransferFunction, FrequencyData, DeviationModel)):
+                where = f" (model {k + 1} of {len(items)})" if many else ""
+                raise DataError(f"R must be a control.StateSpace or FrequencyData{where}, got {type(item).__name__}")
+        models = tuple(
+            deviation_model(item, Ts, label=(f"R{k + 1}" if many else "R"), r_outside=self.r_outside,
+                            unresolved_factor=self.unresolved_factor)
+            for k, item in enumerate(items))
+        object.__setattr__(self, "models", models)
+        if not many:
+            m = models[0]
+            object.__setattr__(self, "R", m.model if m.data is None and not isinstance(given, DeviationModel) else given)
         else:
-            raise DataError(f"R must be a control.StateSpace or FrequencyData, got {type(self.R).__name__}")
+            object.__setattr__(self, "R", tuple(items))
+        his = [m.band[1] for m in models if m.band is not None]
+        if Ts is None and his:
+            top = max(top, max(his))
+        w = log_grid(1e-2, top, 400) if self.omega is None else np.asarray(self.omega, float)
         if w.ndim != 1 or w.size < 2 or np.any(~np.isfinite(w)) or np.any(np.diff(w) <= 0) or w[0] <= 0:
             raise DataError("the design grid must be 1-D, positive and strictly increasing")
         if Ts is not None and w[-1] > top * (1 + 1e-12):
@@ -357,6 +355,8 @@ class DesignProblem:
             raise DesignError(f"noise factor = {k!r} must be a number above 1 (|C_Q| ≤ k |C0|), or None for no bound")
         if self.q_hf_bound is None and k is not None:
             w0 = NOISE_CORNER_FRACTION * w[-1] if self.q_hf_frequency is None else float(self.q_hf_frequency)
+            if self.q_hf_frequency is None and his:  # above measured data only the roll-off holds (.models)
+                w0 = min(w0, min(his))
             object.__setattr__(self, "q_hf_frequency", w0)
             object.__setattr__(self, "q_hf_bound", self.noise_q_bound(float(k), w0))
 
@@ -501,8 +501,10 @@ class DesignProblem:
 
     @property
     def constraint_omega(self) -> np.ndarray:
-        """Objective grid plus refinement frequencies (sorted, unique)."""
-        return np.unique(np.concatenate([self.omega, np.asarray(self.extra_omega, float)]))
+        """Objective grid plus refinement frequencies and the data points (and unresolved
+        intervals) of frequency-data models (sorted, unique)."""
+        extra = [m.constraint_frequencies() for m in self.models]
+        return np.unique(np.concatenate([self.omega, np.asarray(self.extra_omega, float), *extra]))
 
     @property
     def band(self) -> str:
@@ -511,10 +513,21 @@ class DesignProblem:
 
     @property
     def R_is_rational(self) -> bool:
-        return isinstance(self.R, ct.StateSpace)
+        """Every model's envelope is defined on the whole axis (frequency data come with a stable
+        rational fit and an assumed bound outside their band), so the constraint may look at any ω."""
+        return True
+
+    @property
+    def rs_exact(self) -> bool:
+        """Every model is rational, so the verified ‖R_k Q‖∞ are all Hamiltonian values."""
+        return all(m.data is None for m in self.models)
 
     def R_response(self, omega) -> np.ndarray:
-        return self.R.at(omega) if isinstance(self.R, FrequencyData) else freqresp(self.R, omega)
+        """R(jω) for one rational model (complex); otherwise the envelope max_k |R_k| (real):
+        the constraint is on magnitudes, so |R_k Q| ≤ bound ∀k ⇔ max_k |R_k| |Q| ≤ bound."""
+        if len(self.models) == 1 and self.models[0].data is None:
+            return freqresp(self.models[0].model, omega)
+        return np.max(np.vstack([m.envelope(omega) for m in self.models]), axis=0)
 
     def objective_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """(a, b) with J(Q)² ≈ Σ |a_k − b_k Q(jω_k)|² on :attr:`omega`.
@@ -585,17 +598,22 @@ class DesignProblem:
         w = self.constraint_omega if omega is None else omega
         return float(np.max(np.abs(self.R_response(w) * freqresp(Q, w))))
 
+    def model_checks(self, Q) -> tuple[ModelCheck, ...]:
+        """Every model's ‖R_k Q‖∞ by each route it has (:meth:`DeviationModel.check`)."""
+        Qs = as_ss(Q)
+        return tuple(m.check(Qs, self.bound) for m in self.models)
+
     def rs_verified(self, Q) -> RSNorm:
-        """‖R Q‖∞: exact (Hamiltonian) for rational R, else on R's data made 10× denser."""
+        """max_k ‖R_k Q‖∞: exact (Hamiltonian) for a rational model; for frequency data the
+        larger of the exact value on its fit, the dense check of the data with the coherence
+        radius, the out-of-band assumption and the unresolved peaks (:mod:`.models`)."""
         grid_value = self.rs_grid(Q)
-        if self.R_is_rational:
-            h = hinf_norm(self.R * as_ss(Q))
+        if len(self.models) == 1 and self.models[0].data is None:
+            h = hinf_norm(self.models[0].model * as_ss(Q))
             return RSNorm(h.value, h.peak_frequency, True, grid_value)
-        dense = self.R.densified(10)
-        lo, hi = self.omega[0], self.omega[-1]
-        keep = (dense.omega >= lo) & (dense.omega <= hi)
-        g = grid_hinf(dense.values[keep] * freqresp(Q, dense.omega[keep]), dense.omega[keep])
-        return RSNorm(g.value, g.peak_frequency, False, grid_value)
+        checks = self.model_checks(Q)
+        worst = max(checks, key=lambda c: c.norm)
+        return RSNorm(worst.norm, worst.peak_frequency, self.rs_exact, grid_value)
 
     def pointwise_bound(self) -> float:
         """Lower bound: the non-causal optimum with Q(jω_k) free at each grid point.

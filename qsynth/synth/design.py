@@ -211,9 +211,7 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
     if checks is None:  # one rational model: the Hamiltonian value just computed is its check
         m = problem.models[0]
         checks = (ModelCheck(label=m.label, kind="rational", order=m.order, norm=rs.value, peak_frequency=rs.peak_frequency,
-                             exact=rs.value, exact_peak=rs.peak_frequency, fit_error=None, data_norm=None, radius=None,
-                             band=None, outside_norm=None, r_outside=None, q_outside=None, unresolved_norm=None,
-                             holds=bool(rs.value <= problem.bound * (1 + 1e-9))),)
+                             exact=rs.value, exact_peak=rs.peak_frequency, holds=bool(rs.value <= problem.bound * (1 + 1e-9))),)
     cert = certify(problem, Qm, status, Status.ACCEPTED, checks, noise, noise0, q0, ps0)
     return Design(
         method=method,

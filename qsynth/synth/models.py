@@ -98,15 +98,15 @@ class ModelCheck:
     peak_frequency: float
     exact: float  #: ‖R̂ Q‖∞ on the rational model, Hamiltonian (whole axis)
     exact_peak: float
-    fit_error: float | None  #: max relative error of the fit at the coherent points
-    data_norm: float | None  #: on the data (10× interpolated) with the coherence radius, inside the band
-    radius: float | None  #: largest relative coherence radius inside the band
-    band: tuple | None  #: the data's band [rad/s]
-    outside_norm: float | None  #: the assumed |R| × |Q| outside the band, largest (dense grid)
-    r_outside: float | None  #: assumed |R| above the band
-    r_below: float | None  #: assumed |R| below the band
-    q_outside: float | None  #: sup |Q| above the band
-    unresolved_norm: float | None  #: assumed |R| × sup |Q| on the unresolved intervals
+    fit_error: float | None = None  #: max relative error of the fit at the coherent points
+    data_norm: float | None = None  #: on the data (10× interpolated) with the coherence radius, inside the band
+    radius: float | None = None  #: largest relative coherence radius inside the band
+    band: tuple | None = None  #: the data's band [rad/s]
+    outside_norm: float | None = None  #: the assumed |R| × |Q| outside the band, largest (dense grid)
+    r_outside: float | None = None  #: assumed |R| above the band
+    r_below: float | None = None  #: assumed |R| below the band
+    q_outside: float | None = None  #: sup |Q| above the band
+    unresolved_norm: float | None = None  #: assumed |R| × sup |Q| on the unresolved intervals
     unresolved: tuple = ()
     holds: bool = False
 

@@ -118,7 +118,7 @@ class CampaignSettings:
     ``t_step + window`` s; the metrics cover the ``window`` after the step. 1.5 s holds the
     designs' transients (the paper's Q settles within 2 % in about 1.5 s on the nominal robot,
     README), and the limit-cycle test looks at its last 0.5 s. ``chunk`` samples make one
-    task; their 2 × ``chunk`` runs are one call of the compiled graph (``Function.map``).
+    task (each sample's two runs are one call of the compiled graph, ``Function.map`` over 2).
 
     ``commissioned_payload`` [kg]: the tool the drives were commissioned with (their Kt, and so
     the per-unit plant every design uses, :attr:`RobotParams.calibration_payload`). 1.5 kg, the
@@ -262,7 +262,12 @@ def _worker_state(ctx: _Context):
         inner = {2: TwoDOFController.from_factors(setup.sampled_factors(2), None),
                  JOINT: TwoDOFController.from_factors(setup.sampled_factors(JOINT), Q)}
         n = ctx.settings.n_samples(setup.Ts)
-        loop = BatchLoop(setup.params, inner, n, batch=2 * ctx.settings.chunk)
+        # One call of the graph is one sample's two runs (Function.map over 2). Measured on this
+        # 2-core machine, one BLAS thread (benchmarks/campaign.py): 32 runs of 4000 samples took
+        # 17.3 ms a run one by one, 17.8 with map(4), 19.2 with map(16), 19.0 with map(32), and a
+        # larger map costs a longer compile (1.8 s at 1, 2.2 s at 32): batching more runs in one
+        # map is not faster here, the compiled mapaccum already runs at native speed.
+        loop = BatchLoop(setup.params, inner, n, batch=2)
         _WORKER[ctx.key] = (setup, loop, Q)
     return _WORKER[ctx.key]
 
@@ -303,21 +308,20 @@ def evaluate_chunk(task) -> tuple[list[Row], dict]:
     ctx, samples = task
     setup, loop, Q = _worker_state(ctx)
     s = ctx.settings
-    pad = list(samples) + [samples[-1]] * (s.chunk - len(samples))  # fixed batch: one compiled graph
-    P, R, TD, k0 = _inputs(setup, pad, s, loop.n_samples)
-    runs = loop.run(P, R, TD)
     tau_max = setup.params.tau_max[JOINT - 1]
     j_nom = setup.plant(JOINT).J
     rows = []
-    for i, smp in enumerate(samples):
+    for smp in samples:
+        P, R, TD, k0 = _inputs(setup, [smp], s, loop.n_samples)
+        runs = loop.run(P, R, TD)  # [0]: disturbance, [1]: command
         rs, w_peak, note = _rs(setup, smp, Q)
         kt, J, B, K = linearized_joint(setup.params, JOINT, smp.config, smp.payload, smp.friction)
         ok = []
-        for b in (2 * i, 2 * i + 1):
+        for b in (0, 1):
             ok.append(bool(runs.stable[b]) and not _limit_cycle(runs.torque[b, :, 1], setup.Ts, tau_max))
         d_ok, c_ok = ok
-        e_d = runs.q[2 * i, k0:, 1] - smp.q3
-        e_c = runs.q[2 * i + 1, k0:, 1] - (smp.q3 + s.amplitude)
+        e_d = runs.q[0, k0:, 1] - smp.q3
+        e_c = runs.q[1, k0:, 1] - (smp.q3 + s.amplitude)
         d_iae, d_peak = (float(np.sum(np.abs(e_d)) * setup.Ts), float(np.max(np.abs(e_d)))) if d_ok else (math.inf,) * 2
         c_iae = float(np.sum(np.abs(e_c)) * setup.Ts) if c_ok else math.inf
         c_over = float(max(0.0, np.max(e_c)) / s.amplitude) if c_ok else math.inf
@@ -516,19 +520,17 @@ def plot_worst(path, result: CampaignResult, k: int = 5, rnd: CampaignRound | No
     rnd = result.final if rnd is None else rnd
     order = sorted(rnd.rows, key=lambda r: (-(r.rs_norm if math.isfinite(r.rs_norm) else 1e300), r.index))[:k]
     picked = [result.samples[r.index] for r in order]
-    ctx = _Context(_q_matrices(rnd.design.Q), replace_chunk(result.settings, len(picked)))
+    ctx = _Context(_q_matrices(rnd.design.Q), result.settings)
     setup, loop, Q = _worker_state(ctx)
-    P, R, TD, k0 = _inputs(setup, picked, ctx.settings, loop.n_samples)
-    runs = loop.run(P, R, TD)
+    runs = [loop.run(*_inputs(setup, [s], ctx.settings, loop.n_samples)[:3]) for s in picked]
     t = np.arange(loop.n_samples) * setup.Ts
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
     w = log_grid(1.0, Ts=setup.Ts, n=600)
     for i, (row, s) in enumerate(zip(order, picked)):
         lab = f"#{s.index}: {s.payload:.2f} kg, q3 {s.q3:.2f}, ×{s.friction:.2f}, {s.delay * 1e6:.0f} µs"
-        n_ok = int(runs.first_bad[2 * i])
-        ax[0, 0].plot(t[:n_ok], runs.q[2 * i, :n_ok, 1] - s.q3, label=lab)
-        n_ok = int(runs.first_bad[2 * i + 1])
-        ax[0, 1].plot(t[:n_ok], runs.q[2 * i + 1, :n_ok, 1] - s.q3, label=lab)
+        for b, a in ((0, ax[0, 0]), (1, ax[0, 1])):
+            n_ok = int(runs[i].first_bad[b])
+            a.plot(t[:n_ok], runs[i].q[b, :n_ok, 1] - s.q3, label=lab)
         if math.isfinite(row.rs_norm):
             rq = np.abs(freqresp(sample_deviation(setup, s), w) * freqresp(Q, w))
             ax[1, 0].semilogx(w, rq, label=f"#{s.index}: ‖RQ‖∞ {row.rs_norm:.3f}")
@@ -556,10 +558,6 @@ def plot_worst(path, result: CampaignResult, k: int = 5, rnd: CampaignRound | No
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def replace_chunk(settings: CampaignSettings, chunk: int) -> CampaignSettings:
-    return replace(settings, chunk=int(chunk))
 
 
 def result_dict(result: CampaignResult) -> dict:

@@ -1,0 +1,48 @@
+"""Per-sample cost of the campaign (qsynth/campaign.py): Function.map batching and the certificate.
+
+Times 32 closed-loop runs of the campaign's length (4000 samples, 1.6 s) on one compiled
+BatchLoop graph mapped over 1, 4, 16 and 32 runs (best of 3), and the sample's R with its exact
+‖RQ‖∞. Run with one BLAS thread, as the campaign's workers are::
+
+    OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 uv run python benchmarks/campaign.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import qsynth as qs
+from qsynth.campaign import CampaignSettings, _inputs, _rs, draw_samples, sample_deviation
+from qsynth.controller import TwoDOFController
+from qsynth.robot import BatchLoop
+
+
+def main() -> None:
+    st = CampaignSettings()
+    setup = st.setup()
+    d = qs.synthesize(qs.DesignProblem(setup.sampled_factors(3), sample_deviation(setup, st.nominal())), "paper")
+    inner = {2: TwoDOFController.from_factors(setup.sampled_factors(2), None),
+             3: TwoDOFController.from_factors(setup.sampled_factors(3), d.Q)}
+    n = st.n_samples(setup.Ts)
+    samples = list(draw_samples(16, 1))
+    P, R, TD, _ = _inputs(setup, samples, st, n)  # 32 runs: disturbance and command of 16 samples
+    for B in (1, 4, 16, 32):
+        t = time.perf_counter()
+        loop = BatchLoop(setup.params, inner, n, batch=B)
+        build = time.perf_counter() - t
+        best = float("inf")
+        for _ in range(3):
+            t = time.perf_counter()
+            for k in range(32 // B):
+                idx = [k * B + i for i in range(B)]
+                loop.run(P[idx], R[idx], TD[idx])
+            best = min(best, time.perf_counter() - t)
+        print(f"batch {B}: build {build:.2f} s, 32 runs of {n} samples in {best:.3f} s ({best / 32 * 1e3:.2f} ms/run)")
+    t = time.perf_counter()
+    for s in samples:
+        _rs(setup, s, d.Q)
+    print(f"R + exact hinf: {(time.perf_counter() - t) / len(samples) * 1e3:.1f} ms/sample")
+
+
+if __name__ == "__main__":
+    main()

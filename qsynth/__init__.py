@@ -53,7 +53,7 @@ _LAZY = {
     # submodules reachable as attributes, as when the package imported them eagerly
     "controller": ".controller", "export": ".export", "factorization": ".factorization", "frequency_data": ".frequency_data",
     "identification": ".identification", "loop": ".loop", "plant": ".plant", "synth": ".synth",
-    "experiments": ".experiments",
+    "experiments": ".experiments", "campaign": ".campaign", "engines": ".engines",
 }
 
 #: names that are both a submodule and the public function it defines

@@ -14,6 +14,7 @@ finish; the caller orders the results, so the engine never changes what is compu
 from __future__ import annotations
 
 import os
+import signal
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from .errors import QsynthError
@@ -34,8 +35,10 @@ class EngineError(QsynthError, RuntimeError):
 
 
 def pin_threads() -> None:
-    """Worker initializer: one BLAS/OpenMP thread (before numpy is imported in the worker)."""
+    """Worker initializer: one BLAS/OpenMP thread (before numpy is imported in the worker), and
+    Ctrl-C left to the parent, which shuts the pool down (a worker would print a traceback)."""
     os.environ.update(THREAD_ENV)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def thread_env() -> dict:

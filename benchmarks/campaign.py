@@ -5,16 +5,30 @@ BatchLoop graph mapped over 1, 4, 16 and 32 runs (best of 3), and the sample's R
 ‖RQ‖∞. Run with one BLAS thread, as the campaign's workers are::
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 uv run python benchmarks/campaign.py
+
+It prints one line per batch size and one for the certificate.
 """
 
 from __future__ import annotations
 
-import time
+import argparse
 
-import qsynth as qs
-from qsynth.campaign import CampaignSettings, _inputs, _rs, draw_samples, sample_deviation
-from qsynth.controller import TwoDOFController
-from qsynth.robot import BatchLoop
+
+def _parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options; parsed before the heavy imports below, so --help answers at once."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    return ap.parse_args(argv)
+
+
+if __name__ == "__main__":
+    _parse_args()
+
+import time  # noqa: E402
+
+import qsynth as qs  # noqa: E402
+from qsynth.campaign import CampaignSettings, _inputs, _rs, draw_samples, sample_deviation  # noqa: E402
+from qsynth.controller import TwoDOFController  # noqa: E402
+from qsynth.robot import BatchLoop  # noqa: E402
 
 
 def main() -> None:

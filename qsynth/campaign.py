@@ -41,7 +41,7 @@ import numpy as np
 
 from .deviation import PerturbedPlant, deviation
 from .engines import ProcessEngine, thread_env
-from .errors import DesignError, QsynthError
+from .errors import DesignError, QsynthError, SolverFailure
 from .experiments import HANGING, LIMIT_CYCLE_FRACTION, LIMIT_CYCLE_WINDOW, RobotSetup
 from .lti import hinf_norm
 from .controller import TwoDOFController
@@ -361,12 +361,17 @@ class CampaignRound:
         finite = [r for r in self.rows if math.isfinite(r.rs_norm)] or list(self.rows)
         return max(finite, key=lambda r: (r.rs_norm, -r.index))
 
+    def median(self, metric: str) -> float:
+        """Median of a :class:`Row` metric over the samples (inf for an unstable run counts)."""
+        return float(np.median([getattr(r, metric) for r in self.rows]))
+
     def summary(self) -> str:
         w = self.worst
         return (f"round {self.round}: models {', '.join(self.models)}; Q order {self.design.order} "
                 f"({self.design.status}, ‖R_k Q‖∞ ≤ {self.design.rs_norm:.4f} on the models); "
                 f"‖RQ‖∞ ≥ 1 on {self.violation_share:.1%} of {len(self.rows)} samples, unstable on the robot "
-                f"{self.unstable_share:.1%}; worst sample {w.index} ‖RQ‖∞ {w.rs_norm:.4f} "
+                f"{self.unstable_share:.1%}; median disturbance IAE {self.median('dist_iae'):.4g} rad·s, "
+                f"command IAE {self.median('cmd_iae'):.4g} rad·s; worst sample {w.index} ‖RQ‖∞ {w.rs_norm:.4f} "
                 f"(payload {w.payload:.2f} kg, q3 {w.q3:.3f} rad, friction ×{w.friction:.2f}, delay {w.delay * 1e6:.0f} µs)")
 
 
@@ -457,8 +462,8 @@ def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRang
     with engine:
         for k in range(1 + (int(max_rounds) if redesign else 0)):
             design = _design(setup, models, method, options)
-            if not design.accepted:
-                raise CampaignError(f"the {method} design against {', '.join(labels)} is not usable "
+            if not design.accepted:  # exit status 1 on the command line, as a design that is not usable
+                raise SolverFailure(f"the {method} design against {', '.join(labels)} is not usable "
                                     f"(status {design.status}): {design.message}")
             ctx = _Context(_q_matrices(design.Q), settings)
             rows, dt, e = _evaluate(engine, ctx, samples, progress, f"round {k}")

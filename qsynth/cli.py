@@ -302,9 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
                                          "nonlinear runs on the robot (step disturbance, step command). Writes "
                                          "DIR/campaign.csv (one row a sample), DIR/campaign.json and DIR/worst.png."),
                        epilog=EXIT_EPILOG)
-    c.add_argument("--n", type=_count("--n"), required=True, help="number of samples (at least 1)")
+    c.add_argument("--n", type=_count("--n"), required=True, help="number of samples, at least 1 (required, no default)")
     c.add_argument("--out", type=Path, required=True,
-                   help="output folder, created if missing; its parent must exist")
+                   help="output folder, created if missing; its parent must exist (required, no default)")
     c.add_argument("--seed", type=_count("--seed", low=0), default=0, help="seed of numpy's default_rng (default 0)")
     c.add_argument("--redesign", action="store_true",
                    help="add the worst sample's R to the design's models and design again, at most 3 rounds")

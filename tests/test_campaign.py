@@ -3,7 +3,6 @@
 import math
 import subprocess
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import control as ct
@@ -16,7 +15,6 @@ from qsynth.campaign import (CampaignError, CampaignRanges, CampaignSettings, Sa
                              write_csv)
 from qsynth.cli import main
 from qsynth.engines import DaskEngine, EngineError, ProcessEngine, SerialEngine
-from qsynth.experiments import RobotSetup
 from qsynth.robot import ClosedLoop, linearized_joint
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -81,10 +81,25 @@ class ProcessEngine:
                                          initializer=pin_threads)
         return self
 
-    def __exit__(self, *exc):
-        # an interrupt or error: drop what has not started, do not wait for it
-        self._pool.shutdown(wait=exc[0] is None, cancel_futures=True)
-        return False
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self._pool.shutdown(wait=True)
+            return False
+        # An interrupt or an error: end the workers now. A worker in the middle of a task would
+        # otherwise keep the interpreter's exit waiting on the pool's manager thread. The
+        # command line re-raises Ctrl-C every 50 ms until it is handled (qsynth.cli), so the
+        # cleanup is retried until it has run through once.
+        while True:
+            try:
+                procs = list((getattr(self._pool, "_processes", None) or {}).values())
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                for p in procs:
+                    p.terminate()
+                for p in procs:
+                    p.join(timeout=5)
+                return False
+            except KeyboardInterrupt:
+                continue
 
     def map(self, fn, tasks):
         futures = {self._pool.submit(fn, t): i for i, t in enumerate(tasks)}
@@ -127,11 +142,14 @@ class DaskEngine:
 
     def __exit__(self, *exc):
         for x in (self._client, self._cluster):
-            if x is not None:
+            while x is not None:
                 try:
                     x.close()
-                except Exception:  # closing after an interrupt: nothing left to save
-                    pass
+                    break
+                except KeyboardInterrupt:  # re-raised by the command line until handled: retry
+                    continue
+                except Exception:  # closing after an interrupt or an error: nothing left to save
+                    break
         self._client = self._cluster = None
         return False
 

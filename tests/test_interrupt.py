@@ -56,3 +56,44 @@ def test_ctrl_c_during_ipopt():
                                             after=2.0)
     assert code == 130, err
     assert err.strip().splitlines() == ["qsynth: interrupted"], err
+
+
+def _session_members(sid: int) -> list[int]:
+    """pids of the live processes in session ``sid`` (field 6 of /proc/<pid>/stat)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+def test_ctrl_c_during_a_campaign_ends_its_workers(tmp_path):
+    """Ctrl-C at the terminal reaches the whole process group: the pool's workers ignore it, the
+    command ends them, prints one line and exits 130, and no worker outlives it."""
+    import os
+
+    proc = subprocess.Popen([sys.executable, "-m", "qsynth.cli", "campaign", "--n", "400", "--out", str(tmp_path / "c")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            start_new_session=True)
+    try:
+        for line in proc.stdout:  # wait until the workers have finished a task
+            if line.startswith("round 0:"):
+                break
+        assert proc.poll() is None, "the campaign ended before it could be interrupted"
+        assert len(_session_members(proc.pid)) >= 3  # the command and its two workers
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["qsynth: interrupted"], err
+    deadline = time.monotonic() + 10
+    while _session_members(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _session_members(proc.pid) == []

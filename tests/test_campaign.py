@@ -133,13 +133,25 @@ def test_the_process_pool_gives_the_serial_rows(tmp_path, serial_text):
     assert len({r["rs_norm"] for r in rows}) == 4  # four different robots
 
 
-@pytest.mark.slow
 def test_a_dask_local_cluster_gives_the_serial_rows(tmp_path, serial_text):
     if not HAVE_DASK:
         pytest.skip("dask.distributed is an optional extra (uv sync --extra dask)")
     dask = run_campaign(4, 3, settings=ENGINE_SETTINGS, engine=DaskEngine(None, 2))
     assert _csv_text(tmp_path, "dask", dask) == serial_text
     assert dict(dask.worker_thread_env)["OPENBLAS_NUM_THREADS"] == "1"
+
+
+@pytest.mark.slow
+def test_a_running_dask_scheduler_gives_the_serial_rows(tmp_path, serial_text):
+    """--scheduler ADDRESS: a cluster started elsewhere (here a LocalCluster with one worker)."""
+    if not HAVE_DASK:
+        pytest.skip("dask.distributed is an optional extra (uv sync --extra dask)")
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        res = run_campaign(4, 3, settings=ENGINE_SETTINGS, engine=DaskEngine(cluster.scheduler_address))
+    assert res.workers == 1 and res.engine.startswith("dask scheduler tcp://")
+    assert _csv_text(tmp_path, "scheduler", res) == serial_text
 
 
 def test_the_tool_removed_breaks_the_certificate_of_the_nominal_design(setup):
@@ -212,23 +224,13 @@ def test_cli_writes_the_csv_and_the_figure(tmp_path, capsys):
     assert [float(r["payload"]) for r in rows] == [s.payload for s in ref]
 
 
-def _multi_model_available() -> bool:
-    setup = SETTINGS.setup()
-    R0 = sample_deviation(setup, NOMINAL)
-    try:
-        qs.DesignProblem(setup.sampled_factors(3), R=[R0, R0])
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
-@pytest.mark.slow
 def test_redesign_adds_the_worst_sample_and_does_not_get_worse():
-    if not _multi_model_available():
-        pytest.skip("multi-model DesignProblem(factors, R=[...]) is not in qsynth.synth yet")
     settings = CampaignSettings(chunk=4)
     res = run_campaign(8, 0, settings=settings, redesign=True, engine=SerialEngine())
-    first = res.rounds[0]
-    assert len(res.rounds) >= 2 and res.rounds[1].models == ("nominal", f"sample {first.worst.index}")
-    worst_after = res.rounds[1].rows[first.worst.index]
-    assert worst_after.rs_norm <= max(res.rounds[1].design.rs_norm, 0.95) + 1e-6
+    first, second = res.rounds[0], res.rounds[1]
+    assert first.worst.rs_norm > 1 and first.violation_share > 0  # a round 0 that needs a redesign
+    assert second.models == ("nominal", f"sample {first.worst.index}")
+    # the added sample is now certified by the design's bound, and fewer samples violate in the end
+    assert second.rows[first.worst.index].rs_norm <= second.design.bound + 1e-6
+    assert res.final.violation_share < first.violation_share
+    assert len(res.rounds) <= 4

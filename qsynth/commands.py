@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import textwrap
 from pathlib import Path
 
 import control as ct
@@ -332,6 +333,7 @@ def design_command(args) -> dict:
         "steps": d.steps.as_dict(),
         "message": d.message,
         "notes": notes,
+        "certificate": d.certificate.as_dict(),
         "controller": _controller_fields(args, gains, d.Q),
     }
     if args.bode:
@@ -375,6 +377,9 @@ def design_command(args) -> dict:
               f"(ratio {ng / ng0:.3g}){hf}")
         if loop_stable is not None:
             print(f"closed loop   with the true plant: {'stable' if loop_stable else 'UNSTABLE'} (poles computed)")
+        print()
+        print(textwrap.fill(d.certificate.paragraph(), width=110))
+        print()
         if d.message:
             print(f"note          {d.message}")
         for n in notes:

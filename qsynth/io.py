@@ -92,6 +92,9 @@ def write_frequency_data(path, fd: FrequencyData) -> Path:
     if fd.coherence is not None:
         cols.append(fd.coherence)
         head.append("coherence")
+    if fd.averages is not None:  # the Welch averages behind the coherence (its uncertainty radius needs them)
+        cols.append(np.full(fd.omega.size, float(fd.averages)))
+        head.append("averages")
     np.savetxt(p, np.column_stack(cols), delimiter=",", header=",".join(head), comments="", fmt="%.12g")
     return p
 
@@ -101,7 +104,13 @@ def read_frequency_data(path, label: str = "") -> FrequencyData:
     w = _column(path, header, rows, "omega_rad_s")
     v = _column(path, header, rows, "re") + 1j * _column(path, header, rows, "im")
     coh = _column(path, header, rows, "coherence") if "coherence" in header else None
-    return FrequencyData(w, v, coh, label or Path(path).name)
+    avg = None
+    if "averages" in header:
+        a = _column(path, header, rows, "averages")
+        if not (np.all(a == a[0]) and a[0] >= 1 and float(a[0]).is_integer()):
+            raise DataError(f"{path}: column 'averages' must hold one positive integer, got {a[0]!r}")
+        avg = int(a[0])
+    return FrequencyData(w, v, coh, label or Path(path).name, avg)
 
 
 def write_model(path, sys, **meta) -> Path:

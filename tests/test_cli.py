@@ -97,7 +97,19 @@ def test_identify_then_design(tmp_path, capsys):
     assert doc["accepted"]
     code, out, err = run(["design", "--r-data", str(tmp_path / "R.csv"), "--cutoff", "100", "--json"], capsys)
     assert code == 0, err
-    assert json.loads(out)["rs_norm_exact"] is False
+    doc = json.loads(out)
+    assert doc["rs_norm_exact"] is False
+    # the certificate as fields: the data's model with its fit, radius, band and out-of-band bound
+    cert = doc["certificate"]
+    assert cert["accepted"] == doc["accepted"] and cert["norm"] == pytest.approx(doc["rs_norm"])
+    (m,) = cert["models"]
+    assert m["kind"] == "data+fit" and m["order"] >= 1 and m["fit_error"] >= 0
+    assert m["radius"] > 0, "identify records the Welch averages, so the coherence gives a radius"
+    assert m["band"][0] > 0 and m["r_outside"] > 0 and m["data_norm"] <= m["norm"]
+    code, out, err = run(["design", "--r-data", str(tmp_path / "R.csv"), "--cutoff", "100"], capsys)
+    assert code == 0, err
+    text = " ".join(out.split())  # the paragraph is wrapped
+    assert "Certificate (ACCEPTED)" in text and "coherence radius" in text
 
 
 def test_no_traceback_from_the_console_script():

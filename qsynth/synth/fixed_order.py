@@ -89,7 +89,7 @@ from .basis import Section, gobf_basis
 from .design import Design, Status, make_design
 from .problem import DesignProblem
 from .records import NO_REFINEMENT, FixedOrderSteps, StartRecord
-from .refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, zero_q
+from .refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, verify, zero_q
 
 __all__ = ["synthesize_fixed_order", "FixedOrderNLP", "IPOPT_DEFAULTS", "MIN_DAMPING", "MAX_ORDER"]
 
@@ -119,6 +119,9 @@ CEILING_MARGIN = 1e-3
 #: A solve whose grid objective exceeds its start's by more than this (relative) is discarded and
 #: the start kept; below it the difference is IPOPT's barrier tolerance, not a worse point.
 KEEP_TOL = 1e-7
+#: A refined point may exceed the noise bound on |Q| by this much (relative: IPOPT's tolerance,
+#: well below the 1e-3 at which a Design notes it) and stay a candidate.
+HF_TOL = 1e-4
 #: Starts are scaled to ``bound·(1 − START_MARGIN)`` on the grid: strictly inside the constraint.
 START_MARGIN = 1e-3
 
@@ -372,11 +375,41 @@ class FixedOrderNLP:
         constraints (scaling is exact: |R g Q| = g |R Q|)."""
         x = np.array(x, float)
         v = self.constraint_peak(x, problem)
+        if self.dc_target is not None and self.dc_target != 0.0:
+            return self._dc_feasible_scaled(x, v, problem)
         if np.isfinite(v) and v > 1 - START_MARGIN:
             x[self.n_log:] *= (1 - START_MARGIN) / v
         elif not np.isfinite(v):
             x[self.n_log:] = 0.0
         return x
+
+    def _dc_feasible_scaled(self, x, v: float, problem: DesignProblem, steps: int = 30) -> np.ndarray:
+        """With Q(0) = q₀ ≠ 0 a plain scaling breaks the DC condition: shrink the numerator toward
+        its minimum-norm part with Q(0) = q₀ instead, x(g) = x_dc + g (x − x_dc). |R Q(g)| is the
+        modulus of an affine function of g, so the peak is convex in g: bisection finds the
+        largest g ≤ 1 strictly inside."""
+        if np.isfinite(v) and v <= 1 - START_MARGIN:
+            return x
+        base = x.copy()
+        base[self.n_log:] = 0.0
+        xd = self.dc_projected(base)
+
+        def point(g):
+            y = x.copy()
+            y[self.n_log:] = xd[self.n_log:] + g * (x[self.n_log:] - xd[self.n_log:])
+            return y
+
+        vd = self.constraint_peak(xd, problem)
+        if not vd <= 1 - START_MARGIN:  # no point of the line is strictly inside: keep the lower peak
+            return x if (np.isfinite(v) and v <= vd) else xd
+        lo, hi = 0.0, 1.0
+        for _ in range(steps):
+            mid = 0.5 * (lo + hi)
+            if self.constraint_peak(point(mid), problem) <= 1 - START_MARGIN:
+                lo = mid
+            else:
+                hi = mid
+        return point(lo)
 
     def head_of_poles(self, poles) -> np.ndarray:
         """Decision-vector head for ``poles`` (n of them, conjugate-closed), moved strictly
@@ -648,10 +681,13 @@ def synthesize_fixed_order(
             J0 = nlp.objective_grid(x0)
             x, info = nlp.solve(x0, prob.extra_omega)
             state["iterations"] += int(info.get("iterations", 0))
-            keep = not info["ok"]
+            # the start counts only when it is feasible (with a DC condition and the noise bound
+            # the scaling cannot always bring it inside; then IPOPT's point must do)
+            start_ok = nlp.constraint_peak(x0, prob) <= 1.0
+            keep = not info["ok"] and start_ok
             if info["ok"]:
                 xf = nlp.feasible_scaled(x, prob)
-                keep = nlp.objective_grid(xf) > J0 * (1 + KEEP_TOL)
+                keep = start_ok and nlp.objective_grid(xf) > J0 * (1 + KEEP_TOL)
                 x = xf
             if keep:  # never hand back a point worse than the feasible-scaled start
                 x = x0
@@ -665,6 +701,12 @@ def synthesize_fixed_order(
         if res.failed or res.Q is None:
             rec["failure"] = res.info.get("message", "") or "solver failure"
             continue
+        if not res.converged and not verify(gp, res.Q).value <= problem.bound:
+            rec["failure"] = "the refinement limit was reached and no scaling along the DC condition meets the bound"
+            continue
+        if not _hf_holds(res.problem, res.Q, tol=HF_TOL):
+            rec["failure"] = "breaks the noise bound on |Q| (its start could not be brought inside it)"
+            continue
         J = problem.objective_grid(res.Q)
         rec["objective_final"] = J
         candidates.append((J, idx, res.Q, res, res.info))
@@ -674,7 +716,8 @@ def synthesize_fixed_order(
                 pole_ceiling=nlp.band_top, min_damping=MIN_DAMPING)
     if not candidates:
         d = make_design(problem, zero_q(problem.Ts), method, Status.SOLVER_ERROR, started, FixedOrderSteps(**base),
-                        f"no start of order {n} produced a Q (IPOPT failed from all {len(named)} starts)")
+                        f"no start of order {n} produced a verified Q ({len(named)} starts: "
+                        + "; ".join(sorted({r.get('failure', 'IPOPT failed') for r in records.values()})) + ")")
         return _memo(problem, key, d, ladder)
     J, idx, Q, res, info = min(candidates, key=lambda c: (c[0], c[1]))
     label = named[idx][0]
@@ -706,13 +749,14 @@ def synthesize_fixed_order(
     return _memo(problem, key, d, ladder)
 
 
-def _hf_holds(problem: DesignProblem, Q) -> bool:
-    """The optional |Q| bound on the constraint grid (a start that breaks it is not a candidate)."""
+def _hf_holds(problem: DesignProblem, Q, tol: float = 0.0) -> bool:
+    """The optional |Q| bound on the constraint grid, within ``tol`` (relative); a start or a
+    refined point that breaks it is not a candidate."""
     if problem.q_hf_bound is None:
         return True
     wc = problem.constraint_omega
     m = problem.hf_mask(wc)
-    return not m.any() or float(np.max(np.abs(freqresp(Q, wc[m])))) <= problem.q_hf_bound
+    return not m.any() or float(np.max(np.abs(freqresp(Q, wc[m])))) <= problem.q_hf_bound * (1 + tol)
 
 
 def _dc_holds(problem: DesignProblem, Q) -> bool:

@@ -210,7 +210,15 @@ def refine(
 def _scale_to_bound(problem: DesignProblem, Q, rs_value: float, bound: float, tries: int = 5):
     """Scale Q by g = bound/‖RQ‖∞ and re-verify the scaled Q (both realizations): the exact
     norm of a stiff realization can move by more than the safety factor between Q and g·Q,
-    so the scaling is repeated until the verified value is inside the bound."""
+    so the scaling is repeated until the verified value is inside the bound.
+
+    With a non-zero DC condition (dc = "observer": Q(0) = Q_min(0)) g·Q would break it, so the
+    scaled Q is ``impose_dc(g·Q)`` = g·Q + (1 − g)·q₀·K with K fixed: affine in g, so its norm is
+    convex in g and the largest g that verifies is found by bisection.
+    """
+    t = problem.dc_target
+    if t is not None and t != 0.0:
+        return _dc_scale_to_bound(problem, Q, bound)
     g = bound * (1 - SCALE_SAFETY) / rs_value
     for _ in range(tries):
         Qs = scale_q(Q, g)
@@ -219,6 +227,24 @@ def _scale_to_bound(problem: DesignProblem, Q, rs_value: float, bound: float, tr
             return Qs, g
         g *= bound * (1 - SCALE_SAFETY) / v
     return scale_q(Q, g), g
+
+
+def _dc_scale_to_bound(problem: DesignProblem, Q, bound: float, steps: int = 40):
+    def at(g):
+        Qg = problem.impose_dc(scale_q(Q, g))
+        return Qg, verify(problem, Qg).value
+
+    Q0, v0 = at(0.0)
+    if not v0 <= bound:  # even the DC part alone breaks the bound: the smallest norm on the line
+        return Q0, 0.0
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if at(mid)[1] <= bound * (1 - SCALE_SAFETY):
+            lo = mid
+        else:
+            hi = mid
+    return at(lo)[0], lo
 
 
 #: Relative improvement of ‖WS‖₂ over Q = 0 below which a design counts as "Q ≈ 0".

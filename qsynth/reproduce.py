@@ -22,6 +22,8 @@ import numpy as np
 __all__ = ["run", "joint3_design", "Joint3Design", "PAPER_CUTOFF"]
 
 CONVEX_ORDERS = (2, 4, 8, 16)
+#: Orders of the designs on the disturbance path (objective "input-disturbance", dc "observer").
+DIST_CONVEX, DIST_FIXED = 16, 4
 FIXED_ORDERS = (2, 4)
 QUICK_CONVEX, QUICK_FIXED = (4,), (2,)
 #: Filter corner [rad/s] of the paper-algorithm design of joint 3 that the report runs against
@@ -106,6 +108,7 @@ def run(out: Path, quick: bool = False) -> dict:
     from qsynth.plots import design_colors, disturbance_plot, gain_panels, identification_plot, response_plot, violation_plot
     from qsynth.robot.experiments import (RobotSetup, identify, settled_disturbance, step_command,
                                           step_etfe_diagnosis, violation_case, violation_diagnosis)
+    from qsynth.synth import synthesize
     from qsynth.synth.compare import order_table
 
     say = _Progress()
@@ -172,6 +175,15 @@ def run(out: Path, quick: bool = False) -> dict:
     rows = order_table(problem, convex_orders=QUICK_CONVEX if quick else CONVEX_ORDERS,
                        fixed_orders=QUICK_FIXED if quick else FIXED_ORDERS, paper_cutoffs=(PAPER_CUTOFF, None))
     pointwise = problem.pointwise_bound()
+    # the disturbance path (Fig. 9 measures it): ‖W_d P S‖₂ with the DOB's integral action
+    # Q(1) = Q_min(1), as the paper's Q has it (issue 10)
+    dist_problem = qs.DesignProblem(f3, ident.fits[3].model, objective="input-disturbance", dc="observer")
+    say(f"3/5 designs for joint 3 on the disturbance path (‖W_d P S‖₂, dc = observer): convex "
+        f"{QUICK_CONVEX[-1] if quick else DIST_CONVEX}, fixed-order {QUICK_FIXED[-1] if quick else DIST_FIXED}")
+    for method, n in (("convex", QUICK_CONVEX[-1] if quick else DIST_CONVEX),
+                      ("fixed-order", QUICK_FIXED[-1] if quick else DIST_FIXED)):
+        d = synthesize(dist_problem, method, order=n)
+        rows.append({"method": f"{method} · disturbance", "order": n, "design": d, "pointwise": dist_problem.pointwise_bound()})
 
     # 4. simulations ------------------------------------------------------------------------------
     say("4/5 robot: step command (Fig. 8) and step disturbance (Fig. 9) for every design, each run until settled")
@@ -184,13 +196,23 @@ def run(out: Path, quick: bool = False) -> dict:
             designs[r["label"]] = (d.Q if d.order or abs(d.Q.D[0, 0]) > 0 else None, None)
     dist = settled_disturbance(setup, designs, torque=DIST_TORQUE, t_step=DIST_ONSET)
     base = dist["PID baseline"][1]
+    paper_label = f"paper (cutoff {PAPER_CUTOFF:g})"
+    commands = step_command(setup, designs)  # the 0.5 rad step of Fig. 8 for every design: tracking kept?
+    cmd_ref = commands[paper_label][1]
     table_rows = []
     for r in rows:
         d = r["design"]
         m = dist[r["label"]][1] if r["label"] in dist else None
+        c = commands[r["label"]][1] if r["label"] in commands else None
+        pw = r.get("pointwise", pointwise)
         table_rows.append({
-            "method": r["label"], "order": d.order, "weighted_h2": d.objective,
-            "ratio_to_pointwise": d.objective_grid / pointwise if pointwise > 0 else None,
+            "method": r["label"], "order": d.order, "objective_name": d.objective_name,
+            "weighted_h2": d.output_norm, "disturbance_h2": d.disturbance_norm,
+            # ÷ the pointwise bound of the output objective only: the disturbance path's is ~0 (Q_min meets it)
+            "ratio_to_pointwise": d.objective_grid / pw if pw > 0 and "pointwise" not in r else None,
+            "noise_ratio": d.noise_gain / d.noise_gain_nominal, "noise_gain": d.noise_gain,
+            "command_iae_ratio": None if c is None else c.iae / cmd_ref.iae,
+            "q_dc": d.q_dc, "certificate": d.certificate.as_dict(),
             "rs_norm": d.rs_norm, "rs_norm_data": data_problem.rs_verified(d.Q).value,
             "iae_ratio": None if m is None or not np.isfinite(m.iae) else m.iae / base.iae,
             "peak_ratio": None if m is None else m.peak / base.peak,
@@ -202,18 +224,17 @@ def run(out: Path, quick: bool = False) -> dict:
             "status": d.status, "solve_time": d.solve_time, "zpk": d.zpk, "steps": d.steps.as_dict()})
     results["baseline_gains"] = str(baseline_gains)
     results["designs_joint3"] = {"weight": "W = 10/(s + 10)", "grid": problem.band, "pointwise_bound": pointwise,
-                                 "bound": problem.bound,
+                                 "bound": problem.bound, "noise_gain_pid": float(rows[0]["design"].noise_gain_nominal),
+                                 "noise_frequency_rad_s": 0.5 * np.pi / f3.Ts,
                                  "pid_baseline_disturbance": _plain(vars(base)),
                                  "disturbance": {k: _plain(vars(m)) for k, (_, m) in dist.items()},
                                  "rows": table_rows}
-    paper_label = f"paper (cutoff {PAPER_CUTOFF:g})"
     plant3 = setup.plant(3)
     gains3 = setup.joint_gains(3)
     who = f"joint 3, nominal {plant3}"
     pid_name = f"PID baseline ({baseline_gains})"
-    cmd = step_command(setup, {pid_name: (None, baseline_gains),
-                               f"2-DOF, paper's algorithm, {PAPER_CUTOFF:g} rad/s, PID {gains3}":
-                               (designs[paper_label][0], None)})
+    cmd = {pid_name: commands["PID baseline"],
+           f"2-DOF, paper's algorithm, {PAPER_CUTOFF:g} rad/s, PID {gains3}": commands[paper_label]}
     (r_pid, m_pid), (r_2dof, m_2dof) = cmd.values()
     results["step_command"] = {"amplitude_rad": 0.5, "iae_pid": m_pid.iae, "iae_2dof": m_2dof.iae,
                                "max_abs_difference_rad": float(np.max(np.abs(r_pid.q[:, 2] - r_2dof.q[:, 2]))),
@@ -325,18 +346,24 @@ def run(out: Path, quick: bool = False) -> dict:
 
     # the table --------------------------------------------------------------------------------
     cols = [("method", "method", "s"), ("order", "Q order", "d"), ("weighted_h2", "‖WS‖₂", ".4f"),
+            ("disturbance_h2", "‖W_d PS‖₂", ".4f"),
             ("ratio_to_pointwise", "÷ pointwise", ".2f"), ("rs_norm", "‖RQ‖∞ exact", ".4f"),
-            ("rs_norm_data", "‖RQ‖ data", ".4f"), ("iae_ratio", "dist IAE ÷ PID", ".4f"),
+            ("rs_norm_data", "‖RQ‖ data cert.", ".4f"), ("noise_ratio", "|u/q|½Nyq ÷ PID", ".3g"),
+            ("iae_ratio", "dist IAE ÷ PID", ".4f"),
             ("iae_transient_ratio", "∫|e−final| ÷ PID", ".4f"),
             ("peak_ratio", "dist peak ÷ PID", ".4f"), ("settling_time", "settle s", ".2f"),
-            ("final_deviation", "final rad", ".2e"), ("status", "status", "s"), ("solve_time", "solve s", ".2f")]
+            ("final_deviation", "final rad", ".2e"), ("command_iae_ratio", "cmd IAE ÷ paper", ".4f"),
+            ("status", "status", "s"), ("solve_time", "solve s", ".2f")]
     table = _table(table_rows, cols)
     print("\nThe paper's two design cases (LTI):\n" + case_table)
     results["paper_cases_sampled_table"] = sampled_table
     print(f"\nThe paper's cases at Ts = {qs.lti.DEFAULT_TS * 1e6:g} µs: continuous designs run as their Tustin image "
           "against designs in z, all checked on the unit circle with R sampled exactly (true delay):\n" + sampled_table)
+    dj3 = results["designs_joint3"]
     print("\nJoint 3 of the simulated robot, R identified (fit order "
-          f"{ident.fits[3].order}); W = 10/(s+10); pointwise bound {pointwise:.4g}:\n" + table)
+          f"{ident.fits[3].order}); W = W_d = 10/(s+10); the '· disturbance' rows minimize ‖W_d P S‖₂ with "
+          f"Q(1) = Q_min(1); |u/q| at 0.5 Nyquist ({dj3['noise_frequency_rad_s']:.4g} rad/s) of the PID "
+          f"{dj3['noise_gain_pid']:.4g}; pointwise bound {pointwise:.4g}:\n" + table)
     print(_disturbance_sentence(results))
     vr = results["violation"]
     print(f"\nViolation case: ‖RQ‖∞ = {vr['rs_norm_before']:.3f} ({vr['robot_before']}); after 2c "

@@ -11,7 +11,8 @@ A model is one of:
   (or the whole unit circle).
 * **data with a fit** — frequency data R(jω_k) (measured: an H1 estimate with coherence) and a
   stable rational fit of it (made here when not given, the lowest order 2…12 whose rms relative
-  error is ≤ :data:`FIT_TARGET`). The magnitude the constraint and the check use is the larger
+  error is ≤ :data:`FIT_TARGET`, or within 10 % of the best, with at most one unknown per two
+  points). The magnitude the constraint and the check use is the larger
   of
 
   - the fit, at every frequency (exact on the fit: Hamiltonian);
@@ -276,25 +277,27 @@ class DeviationModel:
 
 
 def _auto_fit(data: FrequencyData, Ts, order: int | None):
+    """The stable rational fit of ``data``: the given order, or the lowest order 2 … n_max whose rms
+    relative error is within FIT_TARGET or within 10 % of the best of those orders. n_max keeps
+    the fit's 2n + 1 real unknowns at most half the points, so that it cannot interpolate noise
+    (with 20 points a 12-pole fit invents lightly damped poles between them)."""
     from ..identification import fit_rational  # identification imports nothing from synth; lazy for import time
 
-    orders = [int(order)] if order is not None else list(range(2, 13))
-    best = None
+    n_pts = int(np.sum(data.coherence > 0.9)) if data.coherence is not None else len(data)
+    n_max = int(np.clip((n_pts // 2 - 1) // 2, 1, 12))
+    orders = [int(order)] if order is not None else list(range(min(2, n_max), n_max + 1))
+    fits = []
     for n in orders:
         try:
-            fit = fit_rational(data, n, Ts=Ts)
+            fits.append(fit_rational(data, n, Ts=Ts))
         except (DataError, DesignError):
             if order is not None:
                 raise
-            continue
-        if best is None or fit.rms_rel_error < best.rms_rel_error:
-            best = fit
-        if fit.rms_rel_error <= FIT_TARGET:
-            best = fit
-            break
-    if best is None:
-        raise DataError(f"no stable rational fit of order 2…12 could be made of the frequency data {data.label!r}")
-    return best
+    if not fits:
+        raise DataError(f"no stable rational fit of order {orders[0]}…{orders[-1]} could be made of the frequency data "
+                        f"{data.label!r} ({n_pts} coherent points)")
+    best = min(f.rms_rel_error for f in fits)
+    return next(f for f in fits if f.rms_rel_error <= max(FIT_TARGET, 1.1 * best))
 
 
 def _unresolved(model: ct.StateSpace, data: FrequencyData, factor: float) -> tuple:

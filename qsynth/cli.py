@@ -242,9 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--pade", type=_pade_order, default=3,
                    help=f"with --continuous: Padé order of the delay for exact verification, 1–{PADE_MAX} "
                    "(default 3); the discrete design samples the delay exactly and needs none")
-    g.add_argument("--r-data", type=Path, help="CSV of R frequency data (omega_rad_s,re,im[,coherence]), e.g. from "
-                   "identify (default: none, R from --inertia/--damping/--delay)")
-    g.add_argument("--r-model", type=Path, help="JSON model of R written by 'qsynth identify' (default: none)")
+    g.add_argument("--r-data", type=Path, action="append",
+                   help="CSV of R frequency data (omega_rad_s,re,im[,coherence[,averages]]), e.g. from identify; give it "
+                        "several times (and with --r-model) for a model set: Q then meets the bound for every R "
+                        "(default: none, R from --inertia/--damping/--delay)")
+    g.add_argument("--r-model", type=Path, action="append",
+                   help="JSON model of R written by 'qsynth identify'; repeatable like --r-data (default: none)")
     g = d.add_argument_group("design")
     g.add_argument("--method", choices=["paper", "convex", "fixed-order"], default="paper", help="synthesizer")
     g.add_argument("--order", type=_order,
@@ -346,11 +349,11 @@ def _check_args(args) -> None:
         _output_dir("--c", args.c)
         _input_file("--design", args.design)
     elif args.command == "design":
-        _input_file("--r-data", args.r_data)
-        _input_file("--r-model", args.r_model)
+        for p in args.r_data or ():
+            _input_file("--r-data", p)
+        for p in args.r_model or ():
+            _input_file("--r-model", p)
         _output_file("--bode", args.bode)
-        if args.r_data and args.r_model:
-            raise CLIError("give R as --r-data or --r-model, not both")
         if args.B == 0 and not args.plant_tf:
             raise CLIError(
                 "--B 0 (a frictionless joint) is not supported: the PID factorization (paper eq. 15) needs B > 0 "

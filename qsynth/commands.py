@@ -204,6 +204,25 @@ def _controller_fields(args, gains: PIDGains, Q) -> dict:
             "Q": {"dt": float(Qs.dt or 0.0), **{k: np.asarray(getattr(Qs, k), float).tolist() for k in "ABCD"}}}
 
 
+def _read_r_model(path, discrete: bool, ts: float):
+    """R from a JSON model file, checked: the design's time base, and stable."""
+    R = read_model(path)
+    if discrete and R.nstates and not (R.dt not in (0, None) and R.dt is not True):
+        raise DataError(f"--r-model {str(path)!r} holds a continuous model of R; add --continuous, or fit R "
+                        f"in z ('qsynth identify --ts {ts:g}' writes a discrete model)")
+    if R.nstates and not is_stable(R):
+        eig = np.linalg.eigvals(np.asarray(R.A, float))
+        if R.dt not in (0, None) and R.dt is not True:
+            worst = complex(eig[np.argmax(np.abs(eig))])
+            where = f"z = {_complex(worst)}, on or outside the unit circle"
+        else:
+            worst = complex(eig[np.argmax(eig.real)])
+            where = f"{_complex(worst)}, not in the open left half-plane"
+        raise DataError(f"the model of R in {str(path)!r} has a pole at {where}; R must be stable "
+                        "(fit it again with 'qsynth identify')")
+    return R
+
+
 def design_command(args) -> dict:
     """Run ``qsynth design``; prints the result and returns it (``usable`` decides the exit status)."""
     gains = PIDGains(Kp=args.kp, Ki=args.ki, Kv=args.kv, tau_d=args.tau_d)
@@ -222,28 +241,17 @@ def design_command(args) -> dict:
         if args.plant_tf:
             raise DataError("--plant-tf designs in continuous time only; add --continuous")
         f = factorize(plant, gains, tau=args.tau, Ts=args.ts)
-    if args.r_data and args.r_model:
-        raise DataError("give R as --r-data or --r-model, not both")
     true_plant = None
-    if args.r_data:
-        R = read_frequency_data(args.r_data)
-        source = f"frequency data {args.r_data}"
-    elif args.r_model:
-        R = read_model(args.r_model)
-        if discrete and R.nstates and not (R.dt not in (0, None) and R.dt is not True):
-            raise DataError(f"--r-model {str(args.r_model)!r} holds a continuous model of R; add --continuous, or fit R "
-                            f"in z ('qsynth identify --ts {args.ts:g}' writes a discrete model)")
-        if R.nstates and not is_stable(R):
-            eig = np.linalg.eigvals(np.asarray(R.A, float))
-            if R.dt not in (0, None) and R.dt is not True:
-                worst = complex(eig[np.argmax(np.abs(eig))])
-                where = f"z = {_complex(worst)}, on or outside the unit circle"
-            else:
-                worst = complex(eig[np.argmax(eig.real)])
-                where = f"{_complex(worst)}, not in the open left half-plane"
-            raise DataError(f"the model of R in {str(args.r_model)!r} has a pole at {where}; R must be stable "
-                            "(fit it again with 'qsynth identify')")
-        source = f"model {args.r_model}"
+    if args.r_data or args.r_model:
+        models, sources = [], []
+        for path in args.r_data or ():
+            models.append(read_frequency_data(path))
+            sources.append(f"frequency data {path}")
+        for path in args.r_model or ():
+            models.append(_read_r_model(path, discrete, args.ts))
+            sources.append(f"model {path}")
+        R = models[0] if len(models) == 1 else models
+        source = sources[0] if len(sources) == 1 else f"model set of {len(sources)}: " + "; ".join(sources)
     else:
         if args.plant_tf:
             if args.inertia is not None or args.damping is not None:

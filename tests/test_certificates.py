@@ -175,3 +175,21 @@ def test_deviation_model_validates_its_options(cases):
         deviation_model(case.data, DEFAULT_TS, r_outside=-1.0)
     with pytest.raises(qs.DesignError, match="unresolved-peak factor"):
         deviation_model(case.data, DEFAULT_TS, unresolved_factor=0.5)
+
+
+def test_cli_designs_for_a_model_set(case1, tmp_path, capsys):
+    from qsynth.cli import main
+    from qsynth.io import write_model
+
+    plant, f = case1
+    paths = []
+    for k, pert in enumerate((dict(inertia=1.0, delay=2.0e-3), dict(inertia=0.45, damping=2.0))):
+        paths += ["--r-model", str(write_model(tmp_path / f"R{k}.json", qs.deviation(f, qs.perturbed_plant(plant, **pert))))]
+    code = main(["design", "--method", "convex", "--order", "8", "--json", *paths])
+    out = capsys.readouterr().out
+    assert code == 0
+    doc = json.loads(out)
+    cert = doc["certificate"]
+    assert len(cert["models"]) == 2 and all(m["holds"] for m in cert["models"])
+    assert doc["rs_norm"] == pytest.approx(max(m["norm"] for m in cert["models"]))
+    assert doc["R_source"].startswith("model set of 2")

@@ -50,6 +50,8 @@ __all__ = [
     "response_metrics",
     "violation_case",
     "ViolationResult",
+    "two_payload_case",
+    "TwoPayloadResult",
     "SettledMetrics",
     "settled_metrics",
     "settled_disturbance",
@@ -389,6 +391,55 @@ def violation_case(
     runs = step_disturbance(setup, {"before": (before.Q, None), "after": (after.Q, None)}, torque=torque,
                             n_samples=n_samples)
     return ViolationResult(setup, ident, before, after, runs)
+
+
+@dataclass(frozen=True, eq=False)
+class TwoPayloadResult:
+    """The violation case redone: one Q for the robot with its tool and without it (issue 12)."""
+
+    setups: dict  #: "with tool" / "without tool" -> RobotSetup (drives commissioned with the tool)
+    identifications: dict  #: the same keys -> IdentificationResult (Q = 0, each as it is)
+    single: Design  #: the paper's algorithm on the with-tool model only (the robot as commissioned)
+    designs: dict  #: label -> Design on the model set {with tool, without tool}
+    runs: dict  #: (label, setup key) -> (run, metrics) of the step disturbance
+
+
+def two_payload_case(
+    tool_mass: float = 3.0,
+    cutoff: float = 1000.0,
+    torque: float = 0.2,
+    n_samples: int = 12_500,
+    seed: int = 0,
+    realizations: int = 8,
+    methods=(("paper", {"cutoff": 1000.0}), ("convex", {"order": 16})),
+) -> TwoPayloadResult:
+    """One Q for payloads ``tool_mass`` and 0 kg together: the drives were commissioned with the
+    tool (as in :func:`violation_case`); R is identified on the robot with the tool on and with
+    it off, and every design keeps ‖R_k Q‖∞ ≤ bound for both (the paper's algorithm: step 2c
+    against the worse). Each design, and the paper's design for the with-tool model alone, then
+    runs the step disturbance on both robots."""
+    base = replace(paper_robot(), calibration_payload=float(tool_mass))
+    setups = {"with tool": RobotSetup(params=replace(base, payload_mass=float(tool_mass))),
+              "without tool": RobotSetup(params=replace(base, payload_mass=0.0))}
+    idents = {k: identify(s, seed=seed, realizations=realizations) for k, s in setups.items()}
+    f3 = setups["without tool"].factors(3)  # the nominal plant is the commissioned one: same factors for both
+    models = [idents["with tool"].data[3], idents["without tool"].data[3]]
+    single = synthesize(DesignProblem(f3, models[0]), "paper", cutoff=cutoff)
+    problem = DesignProblem(f3, models)
+    designs = {}
+    for method, kw in methods:
+        kw = dict(kw)
+        if method == "paper":
+            kw.setdefault("cutoff", cutoff)
+        label = f"{method} {kw.get('order', '')}".strip() + " (both payloads)"
+        designs[label] = synthesize(problem, method, **kw)
+    runs = {}
+    for key, setup in setups.items():
+        todo = {label: (d.Q, None) for label, d in designs.items() if d.accepted}
+        todo["paper, with-tool model only"] = (single.Q, None)
+        for label, rm in step_disturbance(setup, todo, torque=torque, n_samples=n_samples).items():
+            runs[(label, key)] = rm
+    return TwoPayloadResult(setups, idents, single, designs, runs)
 
 
 # --------------------------------------------------------------------- settled disturbance

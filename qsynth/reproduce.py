@@ -106,8 +106,8 @@ def run(out: Path, quick: bool = False) -> dict:
     from qsynth.paper_cases import paper_cases, sampled_paper_cases
     from qsynth.frequency_data import FrequencyData
     from qsynth.plots import design_colors, disturbance_plot, gain_panels, identification_plot, response_plot, violation_plot
-    from qsynth.experiments import (RobotSetup, identify, settled_disturbance, step_command,
-                                          step_etfe_diagnosis, violation_case, violation_diagnosis)
+    from qsynth.experiments import (RobotSetup, identify, settled_disturbance, step_command, step_etfe_diagnosis,
+                                    two_payload_case, violation_case, violation_diagnosis)
     from qsynth.synth import synthesize
     from qsynth.synth.compare import order_table
 
@@ -344,6 +344,24 @@ def run(out: Path, quick: bool = False) -> dict:
         "robot_after": v.runs["after"][1].verdict, "data_band_rad_s": [vw[0], vw[-1]],
         "window_s": float(v.runs["after"][0].t[-1]), "diagnosis": vdiag}
 
+    say("5/5 the violation case redone: one Q for the robot with its 3 kg tool and without it (model set of two R's)")
+    tp = two_payload_case(realizations=2 if quick else 8)
+    tp_rows = []
+    for label, d in [("paper, with-tool model only", tp.single), *tp.designs.items()]:
+        checks = tp.single.certificate.models if d is tp.single else d.certificate.models
+        row = {"design": label, "accepted": d.accepted, "certified_norms": [c.norm for c in checks]}
+        if d is tp.single:  # its norm against the model it did not see
+            other = qs.DesignProblem(tp.setups["without tool"].factors(3), tp.identifications["without tool"].data[3])
+            row["norm_without_tool_model"] = other.rs_verified(d.Q).value
+        for key in tp.setups:
+            if (label, key) in tp.runs:
+                _, m = tp.runs[(label, key)]
+                row[f"{key}: stable"] = m.stable
+                row[f"{key}: IAE"] = m.iae
+                row[f"{key}: peak"] = m.peak
+        tp_rows.append(row)
+    results["two_payload"] = {"tool_mass_kg": 3.0, "cutoff_rad_s": 1000.0, "rows": tp_rows}
+
     # the table --------------------------------------------------------------------------------
     cols = [("method", "method", "s"), ("order", "Q order", "d"), ("weighted_h2", "‖WS‖₂", ".4f"),
             ("disturbance_h2", "‖W_d PS‖₂", ".4f"),
@@ -369,6 +387,11 @@ def run(out: Path, quick: bool = False) -> dict:
     print(f"\nViolation case: ‖RQ‖∞ = {vr['rs_norm_before']:.3f} ({vr['robot_before']}); after 2c "
           f"(gain {vr['gain_2c']:.3f}) ‖RQ‖∞ = {vr['rs_norm_after']:.3f} ({vr['robot_after']})")
     print(_violation_sentence(results))
+    print("Violation case redone, one Q for both payloads (0.2 Nm step disturbance on each robot): " + "; ".join(
+        f"{r['design']}: ‖R_k Q‖∞ = " + "/".join(f"{v:.3f}" for v in r["certified_norms"])
+        + (f" (without-tool model {r['norm_without_tool_model']:.3f})" if "norm_without_tool_model" in r else "")
+        + ", " + ", ".join(f"{k} {'stable' if r.get(f'{k}: stable') else 'UNSTABLE'}" for k in ("with tool", "without tool"))
+        for r in results["two_payload"]["rows"]) + ".")
     print(_etfe_sentence(results))
     sc = results["step_command"]
     print(f"Step command 0.5 rad: IAE PID {sc['iae_pid']:.4f}, 2-DOF {sc['iae_2dof']:.4f} rad·s; "
@@ -538,7 +561,8 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            "### The stability condition violated, and restored by step 2c (Fig. 10–13)", "",
            f"Drives commissioned with a {vr['tool_mass_kg']:g} kg tool, run without it; R identified on the "
            f"robot as it is ({vr['data_band_rad_s'][0]:.3g}–{vr['data_band_rad_s'][1]:.3g} rad/s; the designs "
-           f"use this data, there is no model beyond it); Q_filter corner {vr['cutoff_rad_s']:g} rad/s.", "",
+           f"use these data with their stable fit and the certificate's bounds outside the band); Q_filter corner "
+           f"{vr['cutoff_rad_s']:g} rad/s.", "",
            f"![Fig. 10]({figs['fig10']})", "",
            f"*Fig. 10* ({figs['fig10']}): |R| data, |Q| and |RQ| for Q = Q_min·Q_filter at gain 1: "
            f"‖RQ‖ = {vr['rs_norm_before']:.3f} on the data ({vr['status_before']}).", "",
@@ -571,6 +595,19 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"{va['chatter_torque']['freq_hz']:.0f} Hz, deviation ±{1e6 * va['chatter_deviation']['half_ptp']:.1f} µrad "
            f"over the last second, against an encoder quantum of {1e6 * va['encoder_quantum_rad']:.1f} µrad; the "
            "±0.3 Nm bursts of the earlier 2 s figure are this chatter (they vanish with quantization off).", "",
+           "### The violation case redone: one Q for both payloads", "",
+           "R identified (Q = 0) on the robot with its tool and without it; each design below keeps "
+           "‖R_k Q‖∞ ≤ 0.95 for both models (the paper's algorithm: step 2c against the worse), and runs the "
+           "0.2 Nm step disturbance on both robots; the paper's design for the with-tool model alone is shown "
+           "against the model it did not see.", "",
+           "| design | ‖R_k Q‖∞ (with tool / without) | with tool | without tool |", "|---|---|---|---|",
+           *[f"| {r['design']} | " + " / ".join(f"{v:.3f}" for v in r["certified_norms"])
+             + (f" (without-tool model: {r['norm_without_tool_model']:.3f})" if "norm_without_tool_model" in r else "")
+             + " | " + " | ".join(
+                 (f"{'stable' if r.get(f'{k}: stable') else 'UNSTABLE'}, IAE {r[f'{k}: IAE']:.4g} rad·s, peak "
+                  f"{1e3 * r[f'{k}: peak']:.3g} mrad") if f"{k}: stable" in r else "—"
+                 for k in ("with tool", "without tool")) + " |"
+             for r in results["two_payload"]["rows"]], "",
            "## Figures", ""]
     order = ["ident_j2", "ident_j3"] + [f"fig{k:02d}" for k in range(7, 14)]
     md += [f"- {k}: {figs[k]}" for k in sorted(figs, key=lambda k: order.index(k) if k in order else len(order))]

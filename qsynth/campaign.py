@@ -50,7 +50,7 @@ from .robot.params import paper_robot
 from .synth import Design, DesignProblem, synthesize
 
 __all__ = ["CampaignRanges", "CampaignSettings", "Sample", "Row", "CampaignRound", "CampaignResult", "CampaignError",
-           "draw_samples", "sample_plant", "sample_deviation", "run_campaign", "write_csv", "read_csv",
+           "draw_samples", "corner_samples", "sample_plant", "sample_deviation", "run_campaign", "write_csv", "read_csv",
            "plot_worst", "result_dict", "campaign_command", "JOINT"]
 
 #: The joint whose Q the campaign tests (the paper's joint 3).
@@ -175,6 +175,16 @@ class Sample:
     @property
     def config(self) -> tuple[float, float, float]:
         return (0.0, self.q2, self.q3)
+
+
+def corner_samples(ranges: CampaignRanges = CampaignRanges()) -> tuple[Sample, ...]:
+    """The corners of the payload and q3 ranges at the largest plant delay (q2 at its middle,
+    friction ×1), indices −2 … −5: the model set of a multi-model design (``models="corners"``)."""
+    q2 = 0.5 * (ranges.q2[0] + ranges.q2[1])
+    out = []
+    for i, (m, q3) in enumerate((m, q3) for m in ranges.payload for q3 in ranges.q3):
+        out.append(Sample(-2 - i, q2, q3, float(m), 1.0, float(ranges.delay[1])))
+    return tuple(out)
 
 
 def draw_samples(n: int, seed: int = 0, ranges: CampaignRanges = CampaignRanges()) -> tuple[Sample, ...]:
@@ -434,7 +444,7 @@ def _evaluate(engine, ctx: _Context, samples, progress: Callable[[str], None] | 
 def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRanges(),
                  settings: CampaignSettings = CampaignSettings(), method: str = "paper",
                  options: dict | None = None, redesign: bool = False, max_rounds: int = 3,
-                 engine=None, progress: Callable[[str], None] | None = None) -> CampaignResult:
+                 engine=None, progress: Callable[[str], None] | None = None, models: str = "nominal") -> CampaignResult:
     """Draw ``n`` samples, design Q of joint 3, evaluate it on every sample (module docstring).
 
     Parameters
@@ -443,6 +453,8 @@ def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRang
     ranges, settings : :class:`CampaignRanges`, :class:`CampaignSettings`.
     method, options : the synthesizer and its options (:func:`qsynth.synthesize`); the first
         design's model set is the nominal robot's R (:data:`NOMINAL`).
+    models : "nominal" (the first design is for the nominal robot's R alone) or "corners" (also the
+        R of each corner of the payload and q3 ranges at the largest delay, :func:`corner_samples`).
     redesign : add the worst sample's R to the model set and design again, at most
         ``max_rounds`` times (stops early when no sample violates ‖RQ‖∞ < 1 and none is unstable).
     engine : :mod:`qsynth.engines` engine (default: a process pool of 2 workers).
@@ -456,7 +468,14 @@ def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRang
     options = dict(options or {})
     engine = ProcessEngine(2) if engine is None else engine
     setup = settings.setup()
+    if models not in ("nominal", "corners"):
+        raise CampaignError(f"models = {models!r} must be 'nominal' or 'corners'")
+    model_set = models
     models, labels = [sample_deviation(setup, settings.nominal())], ["nominal"]
+    if model_set == "corners":
+        for c in corner_samples(ranges):
+            models.append(sample_deviation(setup, c))
+            labels.append(f"corner {c.payload:g} kg, q3 {c.q3:+.2f} rad, delay {c.delay * 1e6:g} µs")
     rounds, envs = [], {}
     t0 = time.perf_counter()
     with engine:
@@ -587,7 +606,8 @@ def campaign_command(args, engine) -> CampaignResult:
     ranges, settings = CampaignRanges(), CampaignSettings()
     options = {k: v for k, v in (("order", args.order), ("cutoff", args.cutoff)) if v is not None}
     print(f"campaign      {args.n} samples, seed {args.seed}, engine {engine.name} ({engine.workers} workers), "
-          f"design {args.method}{' ' + str(options) if options else ''}{', --redesign' if args.redesign else ''}")
+          f"design {args.method}{' ' + str(options) if options else ''} for the {getattr(args, 'models', 'nominal')} "
+          f"model set{', --redesign' if args.redesign else ''}")
     print(f"ranges        {ranges.describe()}")
     print(f"runs          step disturbance {settings.torque:g} Nm and step command {settings.amplitude:g} rad on "
           f"joint 3 at {settings.t_step:g} s, metrics over the {settings.window:g} s after the step; "
@@ -595,7 +615,8 @@ def campaign_command(args, engine) -> CampaignResult:
     out = Path(args.out)
     out.mkdir(exist_ok=True)
     res = run_campaign(args.n, args.seed, ranges=ranges, settings=settings, method=args.method, options=options,
-                       redesign=args.redesign, engine=engine, progress=lambda line: print(line, flush=True))
+                       redesign=args.redesign, engine=engine, progress=lambda line: print(line, flush=True),
+                       models=getattr(args, "models", "nominal"))
     for rnd in res.rounds:
         if len(res.rounds) > 1:
             write_csv(out / f"campaign_round{rnd.round}.csv", rnd.rows)

@@ -311,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=_count("--seed", low=0), default=0, help="seed of numpy's default_rng (default 0)")
     c.add_argument("--redesign", action="store_true",
                    help="add the worst sample's R to the design's models and design again, at most 3 rounds")
+    c.add_argument("--models", choices=["nominal", "corners"], default="nominal",
+                   help="the first design's model set: the nominal robot's R, or also the R of the four corners of "
+                        "the payload and q3 ranges at the largest delay (default nominal)")
     c.add_argument("--method", choices=["paper", "convex", "fixed-order"], default="paper", help="synthesizer")
     c.add_argument("--order", type=_order, help="order of Q for convex / fixed-order (default: the method's)")
     c.add_argument("--cutoff", type=_positive("cutoff"),

@@ -234,3 +234,21 @@ def test_redesign_adds_the_worst_sample_and_does_not_get_worse():
     assert second.rows[first.worst.index].rs_norm <= second.design.bound + 1e-6
     assert res.final.violation_share < first.violation_share
     assert len(res.rounds) <= 4
+
+
+def test_corner_models_certify_every_corner_and_are_the_first_design_set():
+    ranges = CampaignRanges()
+    from qsynth.campaign import corner_samples
+
+    corners = corner_samples(ranges)
+    assert {(c.payload, c.q3) for c in corners} == {(m, q) for m in ranges.payload for q in ranges.q3}
+    assert all(c.delay == ranges.delay[1] for c in corners)
+    settings = CampaignSettings(chunk=4)
+    res = run_campaign(4, 0, settings=settings, models="corners", engine=SerialEngine())
+    rnd = res.final
+    assert len(rnd.models) == 5 and rnd.models[0] == "nominal"
+    setup = settings.setup()
+    for c in corners:  # each corner's R is held by the design, checked exactly and independently of the set
+        assert qs.hinf_norm(sample_deviation(setup, c) * rnd.design.Q).value <= rnd.design.bound * (1 + 1e-9)
+    with pytest.raises(CampaignError, match="models"):
+        run_campaign(2, 0, settings=settings, models="all", engine=SerialEngine())

@@ -83,3 +83,18 @@ def test_violation_case_goes_unstable_and_step_2c_restores_it():
     before, after = v.runs["before"][1], v.runs["after"][1]
     assert not before.stable and before.unstable_at is not None
     assert after.stable
+
+
+@pytest.mark.slow
+def test_one_q_for_both_payloads_is_stable_with_and_without_the_tool():
+    from qsynth.experiments import two_payload_case
+
+    r = two_payload_case(realizations=2, n_samples=5000)
+    for label, d in r.designs.items():
+        assert d.accepted and len(d.certificate.models) == 2
+        assert all(m.norm <= d.bound * (1 + 1e-9) for m in d.certificate.models)
+        for key in ("with tool", "without tool"):
+            assert r.runs[(label, key)][1].stable, (label, key)
+    # the design for the commissioned robot alone does not hold the robot without its tool
+    other = qs.DesignProblem(r.setups["without tool"].factors(3), r.identifications["without tool"].data[3])
+    assert other.rs_verified(r.single.Q).value > 1.0

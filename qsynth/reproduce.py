@@ -110,6 +110,7 @@ def run(out: Path, quick: bool = False) -> dict:
                                     two_payload_case, violation_case, violation_diagnosis)
     from qsynth.synth import synthesize
     from qsynth.synth.compare import order_table
+    from qsynth.synth.models import deviation_model
 
     say = _Progress()
     out = Path(out)
@@ -169,7 +170,8 @@ def run(out: Path, quick: bool = False) -> dict:
     # 3. designs for joint 3 ---------------------------------------------------------------------
     f3 = setup.sampled_factors(3)  # joint 3 at Ts = 400 µs: R fitted in z, Q designed in z
     problem = qs.DesignProblem(f3, ident.fits[3].model)
-    data_problem = qs.DesignProblem(f3, ident.data[3])
+    # every Q's certificate on the data: the H1 data with their coherence radius and the identified fit
+    data_problem = qs.DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model))
     say(f"3/5 designs for joint 3 on the fitted R: paper, convex {QUICK_CONVEX if quick else CONVEX_ORDERS}, "
         f"fixed-order {QUICK_FIXED if quick else FIXED_ORDERS}")
     rows = order_table(problem, convex_orders=QUICK_CONVEX if quick else CONVEX_ORDERS,
@@ -180,10 +182,16 @@ def run(out: Path, quick: bool = False) -> dict:
     dist_problem = qs.DesignProblem(f3, ident.fits[3].model, objective="input-disturbance", dc="observer")
     say(f"3/5 designs for joint 3 on the disturbance path (‖W_d P S‖₂, dc = observer): convex "
         f"{QUICK_CONVEX[-1] if quick else DIST_CONVEX}, fixed-order {QUICK_FIXED[-1] if quick else DIST_FIXED}")
-    for method, n in (("convex", QUICK_CONVEX[-1] if quick else DIST_CONVEX),
-                      ("fixed-order", QUICK_FIXED[-1] if quick else DIST_FIXED)):
-        d = synthesize(dist_problem, method, order=n)
-        rows.append({"method": f"{method} · disturbance", "order": n, "design": d, "pointwise": dist_problem.pointwise_bound()})
+    # the same, certified on the data (with the fit, the coherence radius and the assumed |R| above
+    # the data's band, which stops at 251 rad/s) instead of on the fit alone; like the paper's
+    # algorithm these designs carry no noise bound, so the bound on ‖RQ‖ is the only one
+    data_dist_problem = qs.DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model),
+                                         objective="input-disturbance", dc="observer", noise_factor=None)
+    for label, prob in (("disturbance", dist_problem), ("dist., data cert.", data_dist_problem)):
+        for method, n in (("convex", QUICK_CONVEX[-1] if quick else DIST_CONVEX),
+                          ("fixed-order", QUICK_FIXED[-1] if quick else DIST_FIXED)):
+            d = synthesize(prob, method, order=n)
+            rows.append({"method": f"{method} · {label}", "order": n, "design": d, "pointwise": prob.pointwise_bound()})
 
     # 4. simulations ------------------------------------------------------------------------------
     say("4/5 robot: step command (Fig. 8) and step disturbance (Fig. 9) for every design, each run until settled")
@@ -380,7 +388,8 @@ def run(out: Path, quick: bool = False) -> dict:
     dj3 = results["designs_joint3"]
     print("\nJoint 3 of the simulated robot, R identified (fit order "
           f"{ident.fits[3].order}); W = W_d = 10/(s+10); the '· disturbance' rows minimize ‖W_d P S‖₂ with "
-          f"Q(1) = Q_min(1); |u/q| at 0.5 Nyquist ({dj3['noise_frequency_rad_s']:.4g} rad/s) of the PID "
+          f"Q(1) = Q_min(1), the '· dist., data cert.' rows the same certified on the data (no noise bound, as the "
+          f"paper's algorithm); '‖RQ‖ data cert.' is each Q's certificate on the data; |u/q| at 0.5 Nyquist ({dj3['noise_frequency_rad_s']:.4g} rad/s) of the PID "
           f"{dj3['noise_gain_pid']:.4g}; pointwise bound {pointwise:.4g}:\n" + table)
     print(_disturbance_sentence(results))
     vr = results["violation"]

@@ -22,12 +22,13 @@ A model is one of:
     Data*, §9.2.4); |R| is taken as |R̂| (1 + :data:`RADIUS_SIGMAS` · ε). With coherence but no
     count of averages n_d = 1 is assumed (the widest radius);
   - outside the data's band, an assumed bound on |R| where nothing was measured, stated in
-    the certificate: above the band the largest enlarged |R̂| of the data, below it the largest
-    in the band's lowest decade (``r_outside`` sets both). Above the band the problem also moves
+    the certificate: above the band the largest enlarged |R̂| in the band's top decade, below it
+    the largest in its lowest decade (``r_outside`` sets both). Above the band the problem also moves
     the noise corner down to the band's top, so the roll-off bound on |Q| holds wherever R was
     not measured and the certificate says which |R| that tolerates;
   - at peaks the data do not resolve (a lightly damped pole pair of the fit whose half-power
-    bandwidth 2ζω_n is narrower than the spacing of the data there, or a data point more than
+    bandwidth 2ζω_n is narrower than the spacing of the data there and whose fit rises more
+    than :data:`BUMP_RATIO` above both neighbouring points, or a data point more than
     √2 above both neighbours), between the neighbouring points: ``unresolved_factor`` (default
     :data:`UNRESOLVED_FACTOR`) times the largest |R| the data or the fit show there, because
     the true peak between two points is not measured. These peaks are listed.
@@ -57,6 +58,9 @@ UNRESOLVED_FACTOR = 10.0
 FIT_TARGET = 0.02
 #: A data point this many times above both neighbours is a peak the data do not resolve.
 PEAK_RATIO = float(np.sqrt(2.0))
+#: A narrow fit pole pair between two points counts as a peak when the fit rises this much above
+#: both points there (a pair nearly cancelled by a zero does not).
+BUMP_RATIO = 1.2
 #: Points of the dense check per interval between data points (and on out-of-band ranges).
 DENSE = 10
 #: Coherence below this is treated as this in the radius (ε stays finite; such a point is noise).
@@ -313,7 +317,9 @@ def _unresolved(model: ct.StateSpace, data: FrequencyData, factor: float) -> tup
             continue
         k = int(np.searchsorted(w, wd))  # w[k-1] < wd <= w[k]
         spacing = w[k] - w[k - 1]
-        if 2 * zeta * wn < spacing:
+        bump = np.max(np.abs(freqresp(model, np.geomspace(w[k - 1], w[k], 4 * DENSE + 1))))
+        # a pole pair nearly cancelled by a zero shows no peak: only a bump above the points counts
+        if 2 * zeta * wn < spacing and bump > BUMP_RATIO * max(mag[k - 1], mag[k]):
             found.append((wd, w[k - 1], w[k], f"fit pole pair ζ = {zeta:.2g} at {wn:.4g} rad/s: half-power bandwidth "
                                                 f"{2 * zeta * wn:.3g} rad/s < data spacing {spacing:.3g} rad/s"))
     for k in range(1, w.size - 1):
@@ -370,7 +376,7 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
     radius = coherence_radius(data.coherence, n_avg)
     mag = np.abs(data.values) * (1.0 if radius is None else 1.0 + radius)
     if r_outside is None:
-        r_above = float(np.max(mag))
+        r_above = float(np.max(mag[data.omega >= data.omega[-1] / 10]))
         r_below = float(np.max(mag[data.omega <= 10 * data.omega[0]]))
     elif not (np.isfinite(r_outside) and r_outside >= 0):
         raise DesignError(f"r_outside = {r_outside!r} (assumed |R| outside the data's band) must be non-negative")

@@ -449,6 +449,9 @@ def two_payload_case(
 DIST_WINDOWS = (5.0, 80.0)
 #: Settling band: a fraction of the peak deviation about the final value.
 SETTLE_BAND = 0.02
+#: A settled run whose IAE grows by this fraction or more over the second half of its window is
+#: run again in the next window (its IAE would depend on the window).
+IAE_STEADY = 0.01
 
 
 @dataclass(frozen=True)
@@ -509,7 +512,10 @@ def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable
 def settled_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t_step: float = 0.1,
                         windows=DIST_WINDOWS, band: float = SETTLE_BAND) -> dict:
     """Fig. 9 with window-independent metrics: :func:`step_disturbance` for every design in
-    the first of ``windows`` [s]; each design that has not settled is run again in the next.
+    the first of ``windows`` [s]; each design that has not settled, or whose IAE still grows by
+    :data:`IAE_STEADY` or more over the window's second half (a slow tail), is run again in the next.
+    A run whose IAE still grows that much in the longest window gets IAE = inf (not given: it
+    would depend on the window); its transient and peak are still given.
     Returns label → (run, :class:`SettledMetrics`)."""
     out, todo = {}, dict(designs)
     for i, w in enumerate(windows):
@@ -519,11 +525,15 @@ def settled_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t
         for label, (run, m) in res.items():
             sm = settled_metrics(run.t, run.q[:, 2] - setup.config[2], t_step, band, m.stable, m.verdict)
             out[label] = (run, sm)
-            if not sm.settled and m.stable and i + 1 < len(windows):
+            moving = sm.returns_to_zero and abs(sm.iae_half_change) >= IAE_STEADY  # a slow tail still adds IAE
+            if (not sm.settled or moving) and m.stable and i + 1 < len(windows):
                 nxt[label] = todo[label]
         todo = nxt
         if not todo:
             break
+    for label, (run, sm) in out.items():  # still moving in the longest window: no IAE is given
+        if sm.returns_to_zero and abs(sm.iae_half_change) >= IAE_STEADY and math.isfinite(sm.iae):
+            out[label] = (run, replace(sm, iae=math.inf))
     return {k: out[k] for k in designs}
 
 

@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -419,7 +420,8 @@ def _disturbance_sentence(results: dict) -> str:
 
     dj = results["designs_joint3"]
     b = dj["pid_baseline_disturbance"]
-    finite = {k: m for k, m in dj["disturbance"].items() if m["returns_to_zero"]}
+    finite = {k: m for k, m in dj["disturbance"].items() if m["returns_to_zero"] and math.isfinite(m["iae"])}
+    slow = [k for k, m in dj["disturbance"].items() if m["returns_to_zero"] and not math.isfinite(m["iae"])]
     offset = {k: m for k, m in dj["disturbance"].items() if not m["returns_to_zero"]}
     worst = max(finite.items(), key=lambda kv: abs(kv[1]["iae_half_change"]))
     s = (f"Step disturbance {DIST_TORQUE:g} Nm at {DIST_ONSET:g} s: PID baseline peak {b['peak']:.4f} rad "
@@ -427,6 +429,9 @@ def _disturbance_sentence(results: dict) -> str:
          f"{b['settling_time']:.1f} s (window {b['window']:g} s), IAE {b['iae']:.4f} rad·s. Every run lasted until "
          f"it had settled (windows {', '.join(f'{w:g}' for w in DIST_WINDOWS)} s); largest IAE change between "
          f"half the window and the whole: {100 * abs(worst[1]['iae_half_change']):.2f} % ({worst[0]}).")
+    if slow:
+        s += (" Returning to zero too slowly for the longest window (the IAE still grows by 1 % or more over its "
+              "second half, so it is not given): " + ", ".join(slow) + ".")
     if offset:
         s += (" Not returning to zero (a steady offset, so their IAE grows with the window and is not given; "
               "the transient IAE ∫|e − final| dt is): "

@@ -1,6 +1,7 @@
 """Command line: results on good input, one-line errors with exit status 2 on bad input."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -160,7 +161,7 @@ def test_reproduce_quick(tmp_path, capsys):
     assert set(dist) >= {r["method"] for r in rows if r["status"] in ("optimal", "feasible")}
     for m in dist.values():
         assert m["settled"], m
-        if m["returns_to_zero"]:
+        if m["returns_to_zero"] and math.isfinite(m["iae"]):  # an IAE that is given does not move with the window
             assert abs(m["iae_half_change"]) < 0.01, m
     lc = doc["violation"]["diagnosis"]["limit_cycle"]["deviation"]
     assert lc["freq_rad_s"] > doc["violation"]["data_band_rad_s"][1] and lc["half_ptp"] > 0

@@ -28,9 +28,11 @@ number of controller instances run independently (reentrant).
 Accuracy against the Python controller (``tests/test_export.py``, 1e5 samples of a closed loop):
 double within ~1e-13; float within ~1e-5 of the command's range, but ξ and β only within ~1e-3
 of theirs. With Q(0) = Y(0)/N(0) the lumped controller has a pole at z = 1 (the observer's
-integral action) formed by the loop Y⁻¹ Q N, and ξ, β are small differences of larger terms
-around it: float32 arithmetic alone leaves ~7e-4 of β's range over 40 s, the rounded
-coefficients ~3e-4 (after :func:`_float_block`; plain rounding ~1e-2).
+integral action) that is no block's state: it is formed by the loop β → Q → ξ → Y⁻¹ → u → N → β
+of DC gain 1, so run open loop on recorded (r, q), the float code integrates every rounding made
+anywhere in that loop. ``benchmarks/float32_budget.py`` separates the sources: the rounded
+coefficients alone (after :func:`_float_block`, exact double arithmetic) leave ~3e-4 of β's range
+over 40 s, Y⁻¹'s one state stored in float32 alone (all else exact) ~1.7e-4.
 """
 
 from __future__ import annotations

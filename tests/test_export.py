@@ -47,9 +47,20 @@ F32_REL_TOL = 1e-4
 #: of the lumped controller at z = 1), so float32 leaves them further off the double controller
 #: than u. Measured on this design, max error / max |signal| over 1e5 samples: plain
 #: round-to-nearest of the coefficients gives u 1.25e-4 (over the spec), ξ 6.0e-3, β 1.3e-2; the
-#: export's DC-preserving rounding gives u 1.1e-5, ξ 3.8e-4, β 8.2e-4 (of which ~3e-4 is the
-#: coefficients' pole shifts and the rest float32 arithmetic). The guard sits between the two, so
-#: it fails if that rounding is lost or the code degrades.
+#: export's DC-preserving rounding gives u 1.1e-5, ξ 3.8e-4, β 8.2e-4. The guard sits between the
+#: two, so it fails if that rounding is lost or the code degrades.
+#: Where ξ's and β's error comes from (``uv run python benchmarks/float32_budget.py``, seed 0 is
+#: these vectors): the float32 coefficients alone, in exact double arithmetic, give ξ 1.4e-4,
+#: β 3.0e-4 (A's entries near 1 rounded at 6e-8 move the slow poles, 1.7e-3 from z = 1); stored as
+#: F = A − I they would give 1.6e-5, 3.6e-5. The rest is arithmetic, and it is not local: the
+#: pole at z = 1 is no state of any block but the loop β → Q → ξ → Y⁻¹ → u → N → β of DC gain 1,
+#: so in this open-loop replay every rounding inside that loop is integrated and never corrected.
+#: Storing only Y⁻¹'s single state in float32, everything else exact double, already gives
+#: β 1.7e-4 (N's two states: 1.1e-4); Y⁻¹ is first order, so no realization of the blocks changes
+#: that. With F stored, 1e-4 on all three vector seeds the script runs takes the state, the
+#: updates and β, ξ in double (β 4.7e-5 here), i.e. nearly all the arithmetic; a realization of
+#: the lumped controller with the pole at z = 1 as its own state meets it in float32 (β 5.8e-5
+#: here, 8.6e-5 at worst), but that is not the step the simulation runs.
 F32_INTERNAL_GUARD = 2e-3
 #: The DC-preserving rounding lands each block's DC gain within this fraction of |D| + |G(1)|.
 #: One float32 ulp of that scale is 2⁻²⁴ ≈ 6e-8 (plain rounding: ~1e-8 to 1e-5); the joint
@@ -160,8 +171,9 @@ def test_float32_internal_signals_guard(drivers, exported, tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 13 asks ≤ 1e-4 relative in float32 for ξ and β too; measured "
-                   "~3.8e-4 (ξ) and ~8.2e-4 (β): differences of larger terms through the observer's integrator; "
-                   "float32 arithmetic alone leaves ~7e-4 on β, so a coefficient rounding cannot close it")
+                   "3.8e-4 (ξ) and 8.2e-4 (β). The pole at z = 1 is formed by the loop β → Q → ξ → Y⁻¹ → u → N, "
+                   "so the open-loop replay integrates every float32 rounding in it: Y⁻¹'s one state stored in "
+                   "float32, all else exact double, gives β 1.7e-4 (benchmarks/float32_budget.py)")
 def test_float32_internal_signals_within_spec(drivers, exported, tmp_path):
     exe, _ = drivers[True]
     _, y = _c_outputs(exe, exported.vectors, tmp_path)

@@ -10,6 +10,8 @@ is the reference, run open loop on the recorded r, q).
 
 Rows:
 
+0. double precision, in absolute terms: the Python controller and the same step with F = A − I
+   stored (row 3) against an extended-precision (long double) evaluation of the step;
 1. the exported float32 C code, compiled and run (what the test measures);
 2. an emulation of that step in numpy, one rounding per operation in CasADi's order, which must
    reproduce row 1: it is then used to switch sources of error on and off one at a time;
@@ -290,6 +292,30 @@ def integrator_mode(ctrl, r, q) -> None:
           f"beta {abs(cv[2]) * zmax:.3g}\n")
 
 
+def double_rows(ctrl, delta64, plain64, r, q, ref) -> None:
+    """Double precision: how far the Python controller, and the same step with F = A − I stored, are
+    from an extended-precision (long double) evaluation, in absolute terms."""
+    from qsynth.controller import BLOCK_ORDER
+
+    L = np.longdouble
+    if np.finfo(L).eps >= np.finfo(float).eps:
+        print("double rows skipped: long double is no wider than double on this platform\n")
+        return
+    ext = {k: L for k in ("beta", "xi", "e", "u", *BLOCK_ORDER)}
+    c_ext = {b: tuple(np.asarray(m, L) for m in plain64[b]) for b in BLOCK_ORDER}
+    ref_ext = emulate(ctrl, c_ext, r, q, delta=False, arith=ext, inputs=L)
+    d64 = {k: np.float64 for k in ext}
+    y_delta = emulate(ctrl, delta64, r, q, delta=True, arith=d64, inputs=np.float64)
+    for label, y in (("0  Python controller (double), off long double", ref),
+                     ("0  F = A - I stored, double, off long double", y_delta),
+                     ("0  F = A - I stored, double, off the Python controller", None)):
+        y = y if y is not None else y_delta
+        base = ref_ext if "long double" in label else ref
+        e = np.max(np.abs(np.asarray(y, float) - np.asarray(base, float)), axis=0)
+        print(f"{label:<62} abs: u {e[0]:.2e}  xi {e[1]:.2e}  beta {e[2]:.2e}")
+    print()
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     cc = args.cc or shutil.which("cc")
@@ -352,6 +378,8 @@ def main(argv=None) -> int:
             exe = d / "drv32"
             subprocess.run(compile_command(res, exe, f32=True, cc=cc), check=True, capture_output=True)
             subprocess.run([str(exe), str(d / "v.csv"), "-o", str(d / "o.csv")], check=True, capture_output=True)
+            if seed == args.seeds[0]:
+                double_rows(ctrl, delta64, plain64, r, q, ref)
             line("1  exported float32 C (A stored, all float32)", np.loadtxt(d / "o.csv", delimiter=",", skiprows=1)[:, 1:])
             for label, fn in rows:
                 line(label, fn(r, q))

@@ -22,7 +22,8 @@ Rows:
 6. for comparison, a realization outside the exported block structure: the lumped controller
    (``TwoDOFController.as_statespace``, read off the same step) in real Schur form with its
    pole at z = 1 last, in delta form: exact double except that one state stored in float32 (the
-   rounding no realization avoids), then *all* in float32 — CasADi-generated C, compiled and run.
+   rounding no realization avoids), then *all* in float32, then float32 except the state, kept and
+   accumulated (z += dz) in double — CasADi-generated C (the step in float), compiled and run.
 """
 
 from __future__ import annotations
@@ -186,27 +187,34 @@ _LUMPED_MAIN = r"""
 #include <stdio.h>
 #include <stdlib.h>
 #include "lumped.h"
+/* STATE_T: the type the state is kept and accumulated in (z += dz); the step itself is float. */
 int main(int argc, char **argv)
 {
-    long n = atol(argv[1]), k;
+    long n, k;
     int i;
-    FILE *fi = fopen(argv[2], "rb"), *fp = fopen(argv[3], "rb"), *fo = fopen(argv[4], "wb");
-    double *in = malloc(2 * n * sizeof *in), pd[NP];
-    float p[NP], z[NZ], zn[NZ], r, q, y[3];
+    FILE *fi, *fp, *fo;
+    double *in, pd[NP];
+    float p[NP], z[NZ], dz[NZ], r, q, y[3];
+    STATE_T zs[NZ];
+    if (argc != 5) return 2;
+    n = atol(argv[1]);
+    fi = fopen(argv[2], "rb"); fp = fopen(argv[3], "rb"); fo = fopen(argv[4], "wb");
+    in = malloc(2 * n * sizeof *in);
     if (!fi || !fp || !fo || !in || fread(in, sizeof *in, 2 * n, fi) != (size_t)(2 * n)
         || fread(pd, sizeof *pd, NP, fp) != NP) return 2;
     for (i = 0; i < NP; ++i) p[i] = (float)pd[i];
-    for (i = 0; i < NZ; ++i) z[i] = 0;
+    for (i = 0; i < NZ; ++i) zs[i] = 0;
     for (k = 0; k < n; ++k) {
         const float *arg[4];
         float *res[4];
         double yd[3];
         r = (float)in[2 * k];
         q = (float)in[2 * k + 1];
+        for (i = 0; i < NZ; ++i) z[i] = (float)zs[i];
         arg[0] = z; arg[1] = &r; arg[2] = &q; arg[3] = p;
-        res[0] = zn; res[1] = &y[0]; res[2] = &y[1]; res[3] = &y[2];
+        res[0] = dz; res[1] = &y[0]; res[2] = &y[1]; res[3] = &y[2];
         lumped_step(arg, res, 0, 0, 0);
-        for (i = 0; i < NZ; ++i) z[i] = zn[i];
+        for (i = 0; i < NZ; ++i) zs[i] = zs[i] + (STATE_T)dz[i];
         for (i = 0; i < 3; ++i) yd[i] = y[i];
         fwrite(yd, sizeof *yd, 3, fo);
     }
@@ -239,7 +247,8 @@ def lumped_integrator_only(ctrl, r, q):
     return y
 
 
-def run_lumped_c(ctrl, r, q, cc, tmp: Path):
+def run_lumped_c(ctrl, r, q, cc, tmp: Path, state: str = "float"):
+    """The Schur realization as CasADi-generated float C; the state kept in ``state`` (float or double)."""
     import casadi as ca
 
     F, G, H, J = lumped_schur(ctrl)
@@ -252,14 +261,14 @@ def run_lumped_c(ctrl, r, q, cc, tmp: Path):
     Js = ca.reshape(p[o:o + 6], 3, 2)
     w = ca.vertcat(rs, qs_)
     y = Hs @ z + Js @ w
-    fun = ca.Function("lumped_step", [z, rs, qs_, p], [z + (Fs @ z + Gs @ w), y[0], y[1], y[2]])
+    fun = ca.Function("lumped_step", [z, rs, qs_, p], [Fs @ z + Gs @ w, y[0], y[1], y[2]])
     cg = ca.CodeGenerator("lumped.c", {"with_header": True, "casadi_real": "float", "casadi_int": "int",
                                        "main": False, "mex": False, "with_export": False, "include_math": True})
     cg.add(fun)
     cg.generate(str(tmp) + "/")
     pvec = np.concatenate([m.reshape(-1, order="F") for m in (F, G, H, J)]).astype(np.float32).astype(float)
-    (tmp / "main.c").write_text(f"#define NP {pvec.size}\n#define NZ {n}\n" + _LUMPED_MAIN)
-    exe = tmp / "lumped"
+    (tmp / "main.c").write_text(f"#define NP {pvec.size}\n#define NZ {n}\n#define STATE_T {state}\n" + _LUMPED_MAIN)
+    exe = tmp / f"lumped_{state}"
     subprocess.run([cc, "-std=c99", "-O2", "-I", str(tmp), str(tmp / "main.c"), str(tmp / "lumped.c"), "-o", str(exe)],
                    check=True, capture_output=True)
     np.column_stack([r, q]).astype(float).tofile(tmp / "in.bin")
@@ -386,6 +395,8 @@ def main(argv=None) -> int:
             line("6  lumped real Schur, only the z = 1 state in float32", lumped_integrator_only(ctrl, r, q))
             (d / "lumped").mkdir()
             line("6  lumped real Schur, F stored, all float32 (C)", run_lumped_c(ctrl, r, q, cc, d / "lumped"))
+            line("6  lumped real Schur, F stored, float32 but the state (C)",
+                 run_lumped_c(ctrl, r, q, cc, d / "lumped", state="double"))
             print()
     return 0
 

@@ -56,10 +56,10 @@ F32_REL_TOL = 1e-4
 #: pole at z = 1 is no state of any block but the loop β → Q → ξ → Y⁻¹ → u → N → β of DC gain 1,
 #: so in this open-loop replay every rounding inside that loop is integrated and never corrected.
 #: Storing only Y⁻¹'s single state in float32, everything else exact double, already gives
-#: β 1.7e-4 (N's two states: 1.1e-4); Y⁻¹ is first order, so no realization of the blocks changes
-#: that. With F stored, 1e-4 on all three vector seeds the script runs takes the state, the
-#: updates and β, ξ in double (β 4.7e-5 here), i.e. nearly all the arithmetic; a realization of
-#: the lumped controller with the pole at z = 1 as its own state meets it in float32 (β 5.8e-5
+#: β 1.7e-4 (N's two states: 1.1e-4); Y⁻¹ is first order, its state space realization unique up
+#: to a scale that float32's relative rounding does not see. With F stored, 1e-4 on all three
+#: vector seeds the script runs takes the state, the updates and β, ξ in double (β 4.7e-5 here),
+#: i.e. nearly all the arithmetic; a realization of the lumped controller with the pole at z = 1 as its own state meets it in float32 (β 5.8e-5
 #: here, 8.6e-5 at worst; 4.0e-5 at worst with only its state in double), but that is not the
 #: step the simulation runs.
 F32_INTERNAL_GUARD = 2e-3

@@ -59,9 +59,9 @@ F32_REL_TOL = 1e-4
 #: β 1.7e-4 (N's two states: 1.1e-4); Y⁻¹ is first order, its state space realization unique up
 #: to a scale that float32's relative rounding does not see. With F stored, 1e-4 on all three
 #: vector seeds the script runs takes the state, the updates and β, ξ in double (β 4.7e-5 here),
-#: i.e. nearly all the arithmetic; a realization of the lumped controller with the pole at z = 1 as its own state meets it in float32 (β 5.8e-5
-#: here, 8.6e-5 at worst; 4.0e-5 at worst with only its state in double), but that is not the
-#: step the simulation runs.
+#: i.e. nearly all the arithmetic; a realization of the lumped controller with the pole at z = 1
+#: as its own state meets it in float32 (β 5.8e-5 here, 8.6e-5 at worst; 4.0e-5 at worst with
+#: only its state in double), but that is not the step the simulation runs.
 F32_INTERNAL_GUARD = 2e-3
 #: The DC-preserving rounding lands each block's DC gain within this fraction of |D| + |G(1)|.
 #: One float32 ulp of that scale is 2⁻²⁴ ≈ 6e-8 (plain rounding: ~1e-8 to 1e-5); the joint

@@ -35,9 +35,21 @@ z⁻¹ and so has no feedthrough), D, X, Y⁻¹ and a discrete Q with the same T
 with no discretization step (``method = "exact"``), so :meth:`TwoDOFController.coefficients`
 gives the designed coefficients. On the nominal sampled plant β is then exactly zero.
 
+Realization of the per-sample step
+----------------------------------
+The blocks define the controller (:func:`_block_step_expr`), but the step runs their lumped
+realization from [r, q] to [u, ξ, β] (:func:`_lumped_delta`): real Schur coordinates with the poles
+at z = 1 last, in delta form ``z⁺ = z + (F z + G w)``, F = A − I. With Q(0) = Y(0)/N(0) the
+observer's integral action is a pole at z = 1 that is no block's state (the loop β → Q → ξ → Y⁻¹ →
+u → N → β has DC gain 1); spread over the blocks' states, every rounding in that loop is
+integrated, and rounding A's entries near 1 moves the slow poles. In this realization it is one
+state, and F's entries are small. It is the same input-output map: u, ξ, β are the signals
+defined above, the state coordinates differ (``tests/test_controller.py`` compares the step
+with the block formula over 1e5 samples).
+
 The per-sample update is written once (:func:`_step_expr`) with matrix products and sums only,
-so the same code runs on numpy arrays (:meth:`TwoDOFController.step`) and on CasADi symbols
-(:meth:`TwoDOFController.casadi_function`).
+so the same code runs on numpy arrays (:meth:`TwoDOFController.step`), on CasADi symbols
+(:meth:`TwoDOFController.casadi_function`) and, with symbolic coefficients, in the C export.
 """
 
 from __future__ import annotations
@@ -48,6 +60,7 @@ from types import MappingProxyType
 import casadi as ca
 import control as ct
 import numpy as np
+import scipy.linalg as sl
 
 from .errors import DesignError, ImproperError
 from .factorization import CoprimeFactors
@@ -146,12 +159,11 @@ def _as_q(Q) -> ct.StateSpace:
     return require_stable(Qs, "free parameter Q")
 
 
-def _step_expr(x, r, q, M):
-    """One sample of the controller, matrix products and sums only (numpy or CasADi).
+def _block_step_expr(x, r, q, M):
+    """The block structure of one sample (numpy), from which the lumped realization is read off.
 
-    ``x`` is a column of size nx, ``r`` and ``q`` are 1×1, ``M`` maps names to matrices of the
-    same kind (numpy arrays or ``casadi.DM``). Block i has state ``S_i x`` and writes back
-    through ``E_i = S_iᵀ``::
+    ``x`` is a column of size nx, ``r`` and ``q`` are 1×1, ``M`` from :func:`_matrices`. Block i
+    has state ``S_i x`` and writes back through ``E_i = S_iᵀ``::
 
         β_k  = C_D x_D + D_D q_k − C_N x_N             (eq. 7; D_N = 0, ZOH of strictly proper N)
         ξ_k  = r_k − (C_Q x_Q + D_Q β_k)               (ξ = r − Q β)
@@ -165,10 +177,129 @@ def _step_expr(x, r, q, M):
     e = xi - (M["C_X"] @ xs["X"] + M["D_X"] @ q)
     u = M["C_Yinv"] @ xs["Yinv"] + M["D_Yinv"] @ e
     inputs = {"N": u, "D": q, "Q": beta, "X": q, "Yinv": e}
-    x_next = 0
+    x_next = np.zeros((x.shape[0], 1))
     for b in BLOCK_ORDER:
         x_next = x_next + M["E_" + b] @ (M["A_" + b] @ xs[b] + M["B_" + b] @ inputs[b])
     return x_next, u, xi, beta
+
+
+#: Eigenvalues of the lumped controller within this distance of z = 1 are the observer's integral
+#: action (Q(0) = Y(0)/N(0)) and a PID integrator (Ki > 0): they go last in the real Schur form, each
+#: its own state. The slowest other poles (N's, 1.7e-3 from 1 at 400 µs) are far from it.
+INTEGRATOR_TOL = 1e-6
+
+
+def _solve_ld(M, b):
+    """``M⁻¹ b`` by Gaussian elimination with partial pivoting in ``M``'s precision (long double)."""
+    M = M.copy()
+    b = b.copy()
+    n = M.shape[0]
+    for k in range(n):
+        p = k + int(np.argmax(np.abs(M[k:, k])))
+        M[[k, p]], b[[k, p]] = M[[p, k]], b[[p, k]]
+        f = M[k + 1:, k] / M[k, k]
+        M[k + 1:, k:] -= np.outer(f, M[k, k:])
+        b[k + 1:] -= f * b[k]
+    x = np.zeros_like(b)
+    for k in range(n - 1, -1, -1):
+        x[k] = (b[k] - M[k, k + 1:] @ x[k + 1:]) / M[k, k]
+    return x
+
+
+#: Inverse iterations (long double) that refine the left eigenvector of the pole nearest z = 1, and
+#: the shift from that pole's double estimate (a pole at exactly 1 would make the shifted matrix singular).
+_REFINE_ITERATIONS = 10
+_REFINE_SHIFT = 1e-9
+
+
+def _lumped_blocks(blocks: dict, nx: int, dtype=float) -> tuple:
+    """Lumped ``A, B, C, D`` of [r, q] → [u, ξ, β], read off :func:`_block_step_expr` column by column."""
+    M = {k: np.asarray(v, dtype) for k, v in _matrices(blocks, nx).items()}
+    A, C = np.zeros((nx, nx), dtype), np.zeros((3, nx), dtype)
+    B, D = np.zeros((nx, 2), dtype), np.zeros((3, 2), dtype)
+    z1 = np.zeros((1, 1), dtype)
+    for i in range(nx):
+        e = np.zeros((nx, 1), dtype)
+        e[i] = 1
+        xn, u, xi, beta = _block_step_expr(e, z1, z1, M)
+        A[:, i] = np.ravel(xn)
+        C[:, i] = [u[0, 0], xi[0, 0], beta[0, 0]]
+    for j in range(2):
+        w = [z1, z1]
+        w[j] = np.ones((1, 1), dtype)
+        xn, u, xi, beta = _block_step_expr(np.zeros((nx, 1), dtype), w[0], w[1], M)
+        B[:, j] = np.ravel(xn)
+        D[:, j] = [u[0, 0], xi[0, 0], beta[0, 0]]
+    return A, B, C, D
+
+
+def _lumped_delta(blocks: dict, nx: int) -> dict:
+    """``F, G, H, J`` of the lumped controller [r, q] → [u, ξ, β] in real Schur coordinates, delta form.
+
+    The lumped ``A, B, C, D`` are read off :func:`_block_step_expr`; the orthogonal real Schur
+    transform ``A = Z T Zᵀ`` (upper quasi-triangular T, poles near z = 1 last) gives the
+    coordinates ``z = P x``, ``P = Zᵀ``, and ``F = P A P⁻¹ − I``, ``G = P B``, ``H = C P⁻¹``, ``J = D``,
+    so that :func:`_step_expr` runs ``z⁺ = z + (F z + G w)``, ``[u; ξ; β] = H z + J w``, ``w = [r; q]``.
+
+    The last state is the pole nearest z = 1 (the observer's integral action): an error δ in its
+    pole or in what it integrates is summed over every sample, so it must match the blocks' own
+    pole to far below a double's resolution of 1 (δ ~ 1e-14 from the Schur algorithm already moves β
+    by ~1e-9 over 1e5 samples, more on badly scaled discrete factors). That row is therefore made
+    exact: P's last row is the left eigenvector y of A (yᵀA = λ yᵀ), refined by inverse iteration in
+    long double on A built in long double, so that row of F is exactly ``[0 … 0, λ − 1]`` and
+    ``G_n = yᵀB``, both evaluated in long double. The other rows keep the double Schur values (their
+    errors stay on stable modes and are not summed).
+    """
+    if nx == 0:
+        A, B, C, D = _lumped_blocks(blocks, nx)
+        out = {"F": A, "G": B, "H": C, "J": D}
+    else:
+        A, B, C, D = _lumped_blocks(blocks, nx)
+        T, Z, _ = sl.schur(A, output="real", sort=lambda re, im: abs(complex(re, im) - 1.0) > INTEGRATOR_TOL)
+        P = Z.T.copy()
+        F_last = None
+        if abs(T[-1, -1] - 1.0) <= INTEGRATOR_TOL and (nx == 1 or T[-1, -2] == 0.0):
+            L = np.longdouble
+            AL, BL, _, _ = _lumped_blocks(blocks, nx, L)
+            y = np.asarray(P[-1], L)
+            shifted = AL.T - (L(T[-1, -1]) + L(_REFINE_SHIFT)) * np.eye(nx, dtype=L)
+            for _ in range(_REFINE_ITERATIONS):
+                y = _solve_ld(shifted, y)
+                y = y / np.sqrt(y @ y)
+            y = y if y @ np.asarray(P[-1], L) > 0 else -y
+            dlam = (y @ ((AL - np.eye(nx, dtype=L)) @ y)) / (y @ y)  # λ − 1, kept small in long double
+            P[-1] = np.asarray(y, float)
+            F_last = np.zeros(nx)
+            F_last[-1] = float(dlam)
+            G_last = np.asarray(y @ BL, float)
+        Pinv = np.linalg.inv(P)
+        F = P @ A @ Pinv - np.eye(nx)
+        G, H = P @ B, C @ Pinv
+        if F_last is not None:
+            F[-1], G[-1] = F_last, G_last
+        out = {"F": F, "G": G, "H": H, "J": D}
+    for v in out.values():
+        v.setflags(write=False)
+    return out
+
+
+def _step_expr(z, r, q, M):
+    """One sample of the controller, matrix products and sums only (numpy or CasADi).
+
+    ``z`` is a column of size nx (the lumped state, real Schur coordinates), ``r`` and ``q`` are
+    1×1, ``M`` maps ``F, G, H, J`` (:func:`_lumped_delta`) to matrices of the same kind (numpy
+    arrays, ``casadi.DM`` or symbols)::
+
+        [u_k; ξ_k; β_k] = H z + J [r_k; q_k]        (the same u, ξ = r − Q β, β = D q − N u)
+        dz              = F z + G [r_k; q_k]        (F = A − I: delta form)
+
+    Returns ``(dz, u, ξ, β)``; the caller advances the state as ``z⁺ = z + dz`` (one addition per
+    state, which the C export keeps in the state's type).
+    """
+    F, G, H, J = M["F"], M["G"], M["H"], M["J"]
+    dz = F @ z + G[:, 0:1] @ r + G[:, 1:2] @ q
+    y = H @ z + J[:, 0:1] @ r + J[:, 1:2] @ q
+    return dz, y[0:1, :], y[1:2, :], y[2:3, :]
 
 
 @dataclass(frozen=True)
@@ -187,7 +318,8 @@ class TwoDOFController:
     Ts : float
         Sampling period [s].
     nx : int
-        Size of the controller state (sum of the block orders).
+        Size of the controller state (sum of the block orders). The state is the lumped
+        realization's (module docstring), not the blocks' states.
     factors : CoprimeFactors
         The factors it was made from (continuous, or discrete and run as they are).
     Q : control.StateSpace
@@ -272,7 +404,7 @@ class TwoDOFController:
         if abs(blocks["N"].D[0, 0]) > 0:  # cannot happen for a strictly proper N; guard the loop
             raise ImproperError(f"N must be strictly proper so that β_k needs no u_k; its D = {blocks['N'].D[0, 0]:g}")
         nx = sum(b.n for b in blocks.values())
-        num = _matrices(blocks, nx)
+        num = _lumped_delta(blocks, nx)
         dm = {k: ca.DM(v) for k, v in num.items()}
         return cls(MappingProxyType(blocks), Ts, nx, factors, Qc, method, prewarp_frequency, num, dm)
 
@@ -297,7 +429,7 @@ class TwoDOFController:
         if abs(blocks["N"].D[0, 0]) > 0:
             raise ImproperError(f"N must be strictly proper so that β_k needs no u_k; its D = {blocks['N'].D[0, 0]:g}")
         nx = sum(b.n for b in blocks.values())
-        num = _matrices(blocks, nx)
+        num = _lumped_delta(blocks, nx)
         dm = {k: ca.DM(v) for k, v in num.items()}
         return cls(MappingProxyType(blocks), Tf, nx, factors, Qd, "exact", None, num, dm)
 
@@ -312,8 +444,8 @@ class TwoDOFController:
         ``x_next`` is an ndarray of shape (nx,), the rest are floats.
         """
         xc = np.asarray(x, dtype=float).reshape(self.nx, 1)
-        xn, u, xi, beta = _step_expr(xc, np.array([[float(r)]]), np.array([[float(q)]]), self._num)
-        xn = np.asarray(xn, dtype=float).reshape(self.nx)
+        dz, u, xi, beta = _step_expr(xc, np.array([[float(r)]]), np.array([[float(q)]]), self._num)
+        xn = (xc + dz).reshape(self.nx)
         return xn, float(u[0, 0]), float(xi[0, 0]), float(beta[0, 0])
 
     def casadi_function(self, symbol=ca.SX) -> ca.Function:
@@ -322,9 +454,8 @@ class TwoDOFController:
         x = symbol.sym("x", self.nx)
         r = symbol.sym("r")
         q = symbol.sym("q")
-        xn, u, xi, beta = _step_expr(x, r, q, self._dm)
-        if isinstance(xn, int):  # nx = 0: the sum over blocks stayed the integer 0
-            xn = symbol(0, 1)
+        dz, u, xi, beta = _step_expr(x, r, q, self._dm)
+        xn = x + dz
         return ca.Function("ctrl", [x, r, q], [xn, u, xi, beta], ["x", "r", "q"], ["x_next", "u", "xi", "beta"])
 
     # -- analysis and deployment ----------------------------------------------------------------
@@ -332,7 +463,8 @@ class TwoDOFController:
         """The lumped discrete controller from [r, q] to [u, ξ, β] (dt = Ts).
 
         The update is linear, so its matrices are read off :func:`_step_expr` column by column
-        (the same definition the step function runs).
+        (the same definition the step function runs): the state is the step's, real Schur
+        coordinates with the poles at z = 1 last (:func:`_lumped_delta`), ``A = I + F``.
         """
         n = self.nx
         A = np.zeros((n, n))
@@ -343,14 +475,14 @@ class TwoDOFController:
         for i in range(n):
             e = np.zeros((n, 1))
             e[i] = 1.0
-            xn, u, xi, beta = _step_expr(e, z1, z1, self._num)
-            A[:, i] = np.ravel(xn)
+            dz, u, xi, beta = _step_expr(e, z1, z1, self._num)
+            A[:, i] = np.ravel(e + dz)
             C[:, i] = [u[0, 0], xi[0, 0], beta[0, 0]]
         for j in range(2):
             w = [z1, z1]
             w[j] = np.ones((1, 1))
-            xn, u, xi, beta = _step_expr(np.zeros((n, 1)), w[0], w[1], self._num)
-            B[:, j] = np.ravel(xn) if n else B[:, j]
+            dz, u, xi, beta = _step_expr(np.zeros((n, 1)), w[0], w[1], self._num)
+            B[:, j] = np.ravel(dz) if n else B[:, j]
             D[:, j] = [u[0, 0], xi[0, 0], beta[0, 0]]
         return ct.ss(A, B, C, D, self.Ts, inputs=["r", "q"], outputs=["u", "xi", "beta"])
 
@@ -361,7 +493,8 @@ class TwoDOFController:
 
             y_k = Σ_i b[i] v_{k−i} − Σ_{i≥1} a[i] y_{k−i}
 
-        evaluated per sample in the order β (N, D), ξ (Q), u (X, Y⁻¹) of :func:`_step_expr`.
+        evaluated per sample in the order β (N, D), ξ (Q), u (X, Y⁻¹) of the block structure
+        (:func:`_block_step_expr`; :meth:`step` runs its lumped realization).
         """
         out = {}
         for name, blk in self.blocks.items():
@@ -386,7 +519,7 @@ class TwoDOFController:
 
 
 def _matrices(blocks: dict, nx: int) -> dict:
-    """Selection/embedding matrices and block matrices for :func:`_step_expr`."""
+    """Selection/embedding matrices and block matrices for :func:`_block_step_expr`."""
     M = {}
     offset = 0
     for name in BLOCK_ORDER:

@@ -10,7 +10,7 @@ from qsynth.controller import BLOCK_ORDER, TwoDOFController
 from qsynth.errors import DesignError, ImproperError, UnstableError
 from qsynth.factorization import factorize
 from qsynth.lti import freqresp, log_grid
-from qsynth.presets import TS, paper_case1, paper_case2
+from qsynth.presets import TS, paper_case1, paper_case2, paper_pid_baseline
 
 #: Largest |β| on the ZOH-driven nominal plant, relative to the peak of D q, for a 1 rad step
 #: in r with Q = 0 (measured 1.2e-3: β_max = 4.6e-3 against max |D q| = 3.73).
@@ -22,6 +22,11 @@ NOMINAL_BETA_TOL = 2e-3
 #: 785 rad/s) dominates the β entries.
 FREQ_TOL_WITH_HOLD = 0.02
 FREQ_TOL_WITHOUT_HOLD = 0.20
+#: The step runs the lumped real-Schur delta realization, not the block formula it is read off:
+#: the same input-output map, so on a record the two differ only by rounding, accumulated
+#: through the observer's integrator (measured ~5e-12 on 1e5 samples; a wrong realization is
+#: off by the signals' own size).
+REALIZATION_ABS_TOL = 1e-9
 #: The paper's case-1 Q (§5.3).
 PAPER_Q1 = ct.ss(ct.tf([0.25], [0.01, 1.0]))
 
@@ -241,3 +246,47 @@ def test_bad_method_and_discrete_q(case1):
         TwoDOFController.from_factors(f, None, method="magic")
     with pytest.raises(DesignError, match="dt"):
         TwoDOFController.from_factors(f, ct.ss([], [], [], [[0.1]], TS))
+
+
+def _block_formula(ctrl, r, q):
+    """The block structure run as written (paper eq. 7-8), every block its own state space:
+    the reference the lumped realization in :meth:`TwoDOFController.step` must reproduce."""
+    b = {k: ctrl.blocks[k] for k in BLOCK_ORDER}
+    A = {k: np.asarray(v.A, float) for k, v in b.items()}
+    B = {k: np.asarray(v.B, float)[:, 0] for k, v in b.items()}
+    C = {k: np.asarray(v.C, float)[0] for k, v in b.items()}
+    D = {k: float(v.D[0, 0]) for k, v in b.items()}
+    x = {k: np.zeros(v.n) for k, v in b.items()}
+    y = np.empty((len(r), 3))
+    for k in range(len(r)):
+        beta = C["D"] @ x["D"] + D["D"] * q[k] - C["N"] @ x["N"]
+        xi = r[k] - (C["Q"] @ x["Q"] + D["Q"] * beta)
+        e = xi - (C["X"] @ x["X"] + D["X"] * q[k])
+        u = C["Yinv"] @ x["Yinv"] + D["Yinv"] * e
+        v = {"N": u, "D": q[k], "Q": beta, "X": q[k], "Yinv": e}
+        x = {n: A[n] @ x[n] + B[n] * v[n] for n in BLOCK_ORDER}
+        y[k] = (u, xi, beta)
+    return y
+
+
+@pytest.mark.parametrize("which", ["paper Q1", "PID with Ki, Q = 0", "discrete factors"])
+def test_step_is_the_block_formula(case1, which):
+    """Over 1e5 samples of a closed-loop record the step and the block formula give the same u, ξ, β."""
+    from qsynth.export import make_test_vectors
+
+    plant, f = case1
+    if which == "paper Q1":
+        c = TwoDOFController.from_factors(f, PAPER_Q1)
+    elif which == "PID with Ki, Q = 0":  # Ki > 0: Y⁻¹ has its own pole at z = 1
+        _, g = paper_pid_baseline()
+        c = TwoDOFController.from_factors(factorize(plant, g, tau=2e-3), 0.0)
+    else:
+        fd = factorize(plant, paper_case1()[1], tau=2e-3, tau_d=1e-3, Ts=TS)
+        a = np.exp(-100.0 * TS)
+        c = TwoDOFController.from_factors(fd, ct.tf([0.25 * (1 - a)], [1.0, -a], TS))
+    vec = make_test_vectors(c, 100_000, seed=0)
+    y = np.column_stack([vec["u"], vec["xi"], vec["beta"]])
+    ref = _block_formula(c, vec["r"], vec["q"])
+    err = np.max(np.abs(y - ref), axis=0)
+    assert np.all(err <= REALIZATION_ABS_TOL), dict(zip(("u", "xi", "beta"), err))
+    assert np.all(np.max(np.abs(ref), axis=0) > 1e3 * REALIZATION_ABS_TOL)  # the signals are not trivially small

@@ -18,8 +18,6 @@ import qsynth as qs
 from qsynth.controller import BLOCK_ORDER
 from qsynth.export import (
     ExportError,
-    _dc_gain,
-    _float_block,
     coefficient_layout,
     coefficient_vector,
     compile_command,
@@ -42,34 +40,13 @@ F64_ABS_TOL = 1e-9
 #: float32 resolves 2⁻²⁴ ≈ 6e-8 of a value; 1e-4 allows the coefficient rounding to be amplified
 #: ~1600× by the slow modes (issue 13's spec).
 F32_REL_TOL = 1e-4
-#: Float, ξ and β, regression guard (not a spec): these are computed as small differences
-#: (β = D q − N u, ξ = r − Q β) through the observer's integrator (Q(0) = Y(0)/N(0) puts a pole
-#: of the lumped controller at z = 1), so float32 leaves them further off the double controller
-#: than u. Measured on this design, max error / max |signal| over 1e5 samples: plain
-#: round-to-nearest of the coefficients gives u 1.25e-4 (over the spec), ξ 6.0e-3, β 1.3e-2; the
-#: export's DC-preserving rounding gives u 1.1e-5, ξ 3.8e-4, β 8.2e-4. The guard sits between the
-#: two, so it fails if that rounding is lost or the code degrades.
-#: Where ξ's and β's error comes from (``uv run python benchmarks/float32_budget.py``, seed 0 is
-#: these vectors): the float32 coefficients alone, in exact double arithmetic, give ξ 1.4e-4,
-#: β 3.0e-4 (A's entries near 1 rounded at 6e-8 move the slow poles, 1.7e-3 from z = 1); stored as
-#: F = A − I they would give 1.6e-5, 3.6e-5. The rest is arithmetic, and it is not local: the
-#: pole at z = 1 is no state of any block but the loop β → Q → ξ → Y⁻¹ → u → N → β of DC gain 1,
-#: so in this open-loop replay every rounding inside that loop is integrated and never corrected.
-#: Storing only Y⁻¹'s single state in float32, everything else exact double, already gives
-#: β 1.7e-4 (N's two states: 1.1e-4); Y⁻¹ is first order, its state space realization unique up
-#: to a scale that float32's relative rounding does not see. With F stored, 1e-4 on all three
-#: vector seeds the script runs takes the state, the updates and β, ξ in double (β 4.7e-5 here),
-#: i.e. nearly all the arithmetic; a realization of the lumped controller with the pole at z = 1
-#: as its own state meets it in float32 (β 5.8e-5 here, 8.6e-5 at worst; 4.0e-5 at worst with
-#: only its state in double), but that is not the step the simulation runs.
-F32_INTERNAL_GUARD = 2e-3
-#: The DC-preserving rounding lands each block's DC gain within this fraction of |D| + |G(1)|.
-#: One float32 ulp of that scale is 2⁻²⁴ ≈ 6e-8 (plain rounding: ~1e-8 to 1e-5); the joint
-#: search over pairs of coefficients resolves G(1) ~100× finer (measured ≤ 2.2e-10), so a
-#: rounding without the search fails this.
-DC_REL_TOL = 1e-9
-
-
+#: Where ξ's and β's float32 error came from, and why the step is the lumped realization: with
+#: Q(0) = Y(0)/N(0) the observer's integral action is a pole at z = 1 formed by the loop
+#: β → Q → ξ → Y⁻¹ → u → N → β, so in the block-structured step every float32 rounding in that loop
+#: was summed (ξ 3.8e-4, β 8.2e-4 on these vectors; ``benchmarks/float32_budget.py``). The step
+#: now runs the lumped controller in real Schur coordinates, that pole its own state, F = A − I
+#: stored, and the float32 variant keeps the state and its accumulation in double
+#: (``benchmarks/float32_designs.py``; README).
 @pytest.fixture(scope="module")
 def cc():
     path = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
@@ -164,22 +141,11 @@ def test_float32_command_within_spec(drivers, exported, tmp_path):
     assert rel[0] <= F32_REL_TOL, f"u: {rel[0]:.3g}"
 
 
-def test_float32_internal_signals_guard(drivers, exported, tmp_path):
-    exe, _ = drivers[True]
-    _, y = _c_outputs(exe, exported.vectors, tmp_path)
-    _, rel = _errors(y, _reference(exported.vectors))
-    assert np.all(rel[1:] <= F32_INTERNAL_GUARD), f"xi {rel[1]:.3g}, beta {rel[2]:.3g}"
-
-
-@pytest.mark.xfail(strict=True, reason="issue 13 asks ≤ 1e-4 relative in float32 for ξ and β too; measured "
-                   "3.8e-4 (ξ) and 8.2e-4 (β). The pole at z = 1 is formed by the loop β → Q → ξ → Y⁻¹ → u → N, "
-                   "so the open-loop replay integrates every float32 rounding in it: Y⁻¹'s one state stored in "
-                   "float32, all else exact double, gives β 1.7e-4 (benchmarks/float32_budget.py)")
 def test_float32_internal_signals_within_spec(drivers, exported, tmp_path):
     exe, _ = drivers[True]
     _, y = _c_outputs(exe, exported.vectors, tmp_path)
     _, rel = _errors(y, _reference(exported.vectors))
-    assert np.all(rel[1:] <= F32_REL_TOL)
+    assert np.all(rel[1:] <= F32_REL_TOL), f"xi {rel[1]:.3g}, beta {rel[2]:.3g}"
 
 
 def test_figures(drivers, exported, tmp_path):
@@ -227,7 +193,7 @@ def test_incompatible_coefficients_refused(designs, case1):
     (a, _), _ = designs
     _, _, f = case1
     other = qs.TwoDOFController.from_factors(f, ct.tf([0.25], [0.01, 1]))  # Q of order 1
-    with pytest.raises(ExportError, match="block orders"):
+    with pytest.raises(ExportError, match="does not fit the exported layout"):
         coefficient_vector(other, like=a)
 
 
@@ -301,6 +267,7 @@ def test_parametric_step_is_the_controller(designs):
     for _ in range(50):
         r, q = rng.standard_normal(2)
         a = [np.asarray(v).ravel() for v in f(x, r, q, p)]
+        a[0] = x + a[0]  # the parametric step returns dx; the caller accumulates x + dx
         b = [np.asarray(v).ravel() for v in g(x, r, q)]
         xn, u, xi, beta = ctrl.step(x, r, q)
         for va, vb in zip(a, b):
@@ -309,31 +276,20 @@ def test_parametric_step_is_the_controller(designs):
         x = xn
 
 
-def test_float_rounding_keeps_dc_gain(designs):
+def test_float_coefficients_are_rounded_to_nearest(designs):
     (ctrl, _), _ = designs
-    for name in BLOCK_ORDER:
-        blk = ctrl.blocks[name]
-        A, B, C, D = _float_block(blk)
-        for m in (A, B, C, D):
-            assert np.all(m.astype(np.float32).astype(float) == m)  # representable in float32
-        g, g32 = _dc_gain(blk.A, blk.B, blk.C, blk.D), _dc_gain(A, B, C, D)
-        scale = abs(float(blk.D[0, 0])) + abs(g) + 1e-300
-        assert abs(g32 - g) <= DC_REL_TOL * scale, name
-
-
-def test_float_rounding_with_an_integrator(case1):
-    """Ki > 0 puts a pole at z = 1 in Y⁻¹ (no finite DC gain): its block is rounded plainly."""
-    plant, _, _ = case1
-    _, gains = qs.presets.paper_pid_baseline()  # Ki = 0.1
-    ctrl = qs.TwoDOFController.from_factors(qs.factorize(plant, gains, tau=qs.presets.TAU), ct.tf([0.1], [0.01, 1]))
-    p32 = coefficient_vector(ctrl, real="float")
-    assert np.all(p32.astype(np.float32).astype(float) == p32)
+    p64, p32 = coefficient_vector(ctrl), coefficient_vector(ctrl, real="float")
+    assert np.array_equal(p32, p64.astype(np.float32).astype(float))
     lay = coefficient_layout(ctrl)
-    p64 = coefficient_vector(ctrl)
-    for m in ("A", "B", "C", "D"):
-        off, rows, cols = lay[f"{m}_Yinv"]
-        sl = slice(off, off + rows * cols)
-        assert np.all(p32[sl] == p64[sl].astype(np.float32).astype(float))
+    off, rows, cols = lay["F"]
+    F = p64[off:off + rows * cols].reshape(rows, cols, order="F")
+    assert np.max(np.abs(F[-1, :-1])) == 0.0 and abs(F[-1, -1]) < 1e-12  # the pole at z = 1, its own state
+
+
+def test_float32_state_is_double(exported):
+    """Mixed precision: the float32 variant keeps its state in double (README, float32 export)."""
+    h32 = (exported.directory / f"{exported.name}_f32.h").read_text()
+    assert f"typedef double {exported.name}_f32_state_real;" in h32 and "MIXED" in h32
 
 
 # -- errors --------------------------------------------------------------------------------------------

@@ -12,9 +12,12 @@ Rows:
 
 0. double precision, in absolute terms: the Python controller and the same step with F = A − I
    stored (row 3) against an extended-precision (long double) evaluation of the step;
-1. the exported float32 C code, compiled and run (what the test measures);
-2. an emulation of that step in numpy, one rounding per operation in CasADi's order, which must
-   reproduce row 1: it is then used to switch sources of error on and off one at a time;
+1. the exported float32 C code, compiled and run (what the test measures): since the step became
+   the lumped realization of row 6 with its state in double, this is row 6's last line, exported;
+2. the block-structured step that was exported before (A stored, coefficients rounded keeping each
+   block's DC gain, :func:`_float_block`), emulated in numpy, one rounding per operation in
+   CasADi's order (it reproduced that export's C output to the printed digits: u 1.09e-05,
+   ξ 3.80e-04, β 8.24e-04 on seed 0); rows 3–5 switch its sources of error on and off one at a time;
 3. the float32 coefficients alone (exact double arithmetic), as exported (A stored) and in
    delta form (F = A − I stored, x⁺ = x + F x + B v), each with the block's DC gain kept;
 4. one block's state stored in float32, every other operation and coefficient exact double;
@@ -60,7 +63,100 @@ def design_a():
     return qs.TwoDOFController.from_factors(f, d.Q), d
 
 
-# -- float32 coefficients in delta form, DC gain kept (the same search as export._float_block) ----
+# -- the block-structured export's float32 coefficients (qsynth.export before the lumped step) ------
+def _as_float32(x) -> np.ndarray:
+    return np.asarray(x, dtype=float).astype(np.float32).astype(float)
+
+
+def _dc_gain(A, B, C, D) -> float:
+    """G(1) = D + C (I − A)⁻¹ B of a discrete block (its DC gain), in double precision."""
+    n = A.shape[0]
+    g = float(D[0, 0])
+    if n:
+        g += float((C @ np.linalg.solve(np.eye(n) - A, B))[0, 0])
+    return g
+
+
+def _ulp_step(x: float, k: int) -> float:
+    """``x`` (a float32 value, ≠ 0) moved by ``k`` float32 units in the last place, away from 0 for k > 0."""
+    bits = np.array([x], dtype=np.float32).view(np.int32)[0]
+    return float(np.array([bits + k], dtype=np.int32).view(np.float32)[0])
+
+
+#: Float32 coefficient search: each of two coefficients moves by at most this many units in the
+#: last place (≤ 64 · 2⁻²³ ≈ 8e-6 relative: far below any effect on the block's dynamics).
+_ULP_RANGE = 64
+
+
+def _float_block(blk) -> tuple:
+    """The block's A, B, C, D rounded to float32 so that its DC gain survives the rounding.
+
+    Rounding alone moves G(1) = D + C (I − A)⁻¹ B by up to (|D| + |C (I−A)⁻¹ B|)·2⁻²⁴ plus the
+    pole shift: ~1e-5 relative for N (pole 1.7e-3 from z = 1) and for Y⁻¹ = C_PID (its DC gain
+    Kp is the difference of two terms ~190× larger). That matters: with Q(0) = Y(0)/N(0) the loop
+    Y⁻¹ Q N has DC gain exactly 1, which is the disturbance observer's integral action
+    (design.md §6); a 1e-5 error turns that integrator into a slow leak or a slow growth, and
+    ξ, β drift off the double controller by ~1e-2 of their range over 1e5 samples.
+
+    So after rounding, the non-zero entry of D, B or C with the most authority over G(1) (not
+    N's D, which the step does not read) takes the whole correction (a change of the order of the
+    rounding's DC error, ~1e-5 relative); then pairs of those entries are moved jointly by up to
+    ``_ULP_RANGE`` float32 ulps to the values whose G(1), evaluated in double, is closest to
+    the double-precision G(1). A stays plainly rounded (its rounding sets the poles); structural
+    zeros stay zero. Blocks with a pole at z = 1 (Ki > 0 in C_PID: no finite DC gain) are rounded
+    plainly.
+    """
+    A, B, C, D = (np.asarray(getattr(blk, m), float) for m in "ABCD")
+    A2, B2, C2, D2 = (_as_float32(m) for m in (A, B, C, D))
+    n = A.shape[0]
+    if n and not np.linalg.cond(np.eye(n) - A) < 1e10:
+        return A2, B2, C2, D2
+    target = _dc_gain(A, B, C, D)
+    g_plain = _dc_gain(A2, B2, C2, D2)
+    out = {"B": B2.copy(), "C": C2.copy(), "D": D2.copy()}
+
+    def free_coefficients():
+        # G(1) is affine in each entry of D, B, C: (matrix, index, value, dG/dvalue) at the current point.
+        h = np.linalg.solve(np.eye(n) - A2, out["B"]) if n else np.zeros((0, 1))  # (I − A)⁻¹ B
+        v = out["C"] @ np.linalg.inv(np.eye(n) - A2) if n else np.zeros((1, 0))  # C (I − A)⁻¹
+        fr = [("D", (0, 0), out["D"][0, 0], 1.0)] if (blk.name != "N" and out["D"][0, 0] != 0.0) else []
+        for i in range(n):
+            if out["C"][0, i] != 0.0:
+                fr.append(("C", (0, i), out["C"][0, i], h[i, 0]))
+            if out["B"][i, 0] != 0.0:
+                fr.append(("B", (i, 0), out["B"][i, 0], v[0, i]))
+        return fr
+
+    free = free_coefficients()
+    if not free:
+        return A2, B2, C2, D2
+    # 1. coarse: the coefficient with the most authority over G(1) takes the whole correction.
+    m, pos, val, sens = max(free, key=lambda t: abs(t[2] * t[3]))
+    if sens != 0.0:
+        out[m][pos] = float(np.float32(val + (target - g_plain) / sens))
+    # 2. fine: pairs of coefficients moved by up to ±_ULP_RANGE ulps, searched jointly.
+    free = free_coefficients()
+    g0 = _dc_gain(A2, out["B"], out["C"], out["D"])
+    best = (abs(g0 - target), ())
+    k = np.arange(-_ULP_RANGE, _ULP_RANGE + 1)
+    steps = [np.array([_ulp_step(val, int(j)) for j in k]) - val for _, _, val, _ in free]
+    for a in range(len(free)):
+        for b in range(a, len(free)):
+            da = free[a][3] * steps[a][:, None]
+            db = free[b][3] * steps[b][None, :] if b != a else 0.0
+            err = np.abs(g0 + da + db - target)
+            ia, ib = np.unravel_index(np.argmin(err), err.shape)
+            if err[ia, ib] < best[0]:
+                best = (float(err[ia, ib]), ((a, k[ia]),) if b == a else ((a, k[ia]), (b, k[ib])))
+    for idx, kk in best[1]:
+        m, pos, val, _ = free[idx]
+        out[m][pos] = _ulp_step(val, int(kk))
+    if not abs(_dc_gain(A2, out["B"], out["C"], out["D"]) - target) <= abs(g_plain - target):
+        return A2, B2, C2, D2  # the affine prediction misled (cross terms): keep plain rounding
+    return A2, out["B"], out["C"], out["D"]
+
+
+# -- float32 coefficients in delta form, DC gain kept (the same search as _float_block) ----
 def _dc_delta(F, B, C, D):
     g = float(D[0, 0])
     if F.shape[0]:
@@ -70,8 +166,6 @@ def _dc_delta(F, B, C, D):
 
 def float_block_delta(name, F, B, C, D):
     """F = A − I, B, C, D rounded to float32 so that G(1) = D − C F⁻¹ B survives (pairs of ulps)."""
-    from qsynth.export import _ULP_RANGE, _as_float32, _ulp_step
-
     F2, B2, C2, D2 = (_as_float32(m) for m in (F, B, C, D))
     n = F.shape[0]
     if n and not np.linalg.cond(F) < 1e10:
@@ -118,7 +212,6 @@ def float_block_delta(name, F, B, C, D):
 
 def coefficient_sets(ctrl):
     from qsynth.controller import BLOCK_ORDER
-    from qsynth.export import _float_block
 
     plain64, plain32, delta64, delta32 = {}, {}, {}, {}
     for b in BLOCK_ORDER:
@@ -342,7 +435,8 @@ def main(argv=None) -> int:
     S64 = {b: f64 for b in BLOCK_ORDER}
     upd64 = {b: f64 for b in BLOCK_ORDER}
     rows = [
-        ("2  emulation of row 1 (A stored, all float32)", lambda r, q: emulate(ctrl, plain32, r, q, delta=False)),
+        ("2  block step as formerly exported (A stored, all float32)",
+         lambda r, q: emulate(ctrl, plain32, r, q, delta=False)),
         ("3  float32 coefficients, A stored, double arithmetic*",
          lambda r, q: emulate(ctrl, plain32, r, q, delta=False, arith=D64)),
         ("3  float32 coefficients, F = A - I stored, double arithmetic*",
@@ -389,7 +483,7 @@ def main(argv=None) -> int:
             subprocess.run([str(exe), str(d / "v.csv"), "-o", str(d / "o.csv")], check=True, capture_output=True)
             if seed == args.seeds[0]:
                 double_rows(ctrl, delta64, plain64, r, q, ref)
-            line("1  exported float32 C (A stored, all float32)", np.loadtxt(d / "o.csv", delimiter=",", skiprows=1)[:, 1:])
+            line("1  exported float32 C (lumped, state in double)", np.loadtxt(d / "o.csv", delimiter=",", skiprows=1)[:, 1:])
             for label, fn in rows:
                 line(label, fn(r, q))
             line("6  lumped real Schur, only the z = 1 state in float32", lumped_integrator_only(ctrl, r, q))

@@ -1,7 +1,7 @@
 """Objectives, integral action and noise gain of every synthesizer, in one table.
 
 Run: ``uv run python benchmarks/objectives.py`` (``--quick``: convex order 8 and fixed order 2
-only).
+only; ``--ts 400e-6``: the same in z with R sampled exactly, as ``qsynth design`` does by default).
 
 Cases: the paper's case 1 (Kp 0.632, Kv 0.144, Ki = 0), the paper's PID baseline (Kp 0.76,
 Kv 0.18, Ki 0.1) and an axis J/Kt 0.05, B/Kt 0.2 with Kp 2, Ki 1, Kv 0.3; R from J×1.6,
@@ -29,6 +29,8 @@ def cases():
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="convex order 8 and fixed order 2 only")
+    ap.add_argument("--ts", type=float, default=None,
+                    help="design in z at this sampling period [s] with R sampled exactly (default: continuous, Padé 3)")
     args = ap.parse_args()
     import qsynth as qs
 
@@ -38,8 +40,12 @@ def main() -> None:
     print(f"{'case':<22} {'objective':<18} {'method':<15} {'status':<9} {'J':>9} {'‖WS‖₂':>8} {'‖WdPS‖₂':>9} "
           f"{'‖RQ‖∞':>7} {'Q(0)':>10} {'|PS(0)|':>9} {'|u/q|':>8} {'PID':>7} {'s':>5}")
     for name, (plant, gains) in cases():
-        f = qs.factorize(plant, gains, tau=qs.presets.TAU)
-        R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3), pade_order=3)
+        if args.ts is None:
+            f = qs.factorize(plant, gains, tau=qs.presets.TAU)
+            R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3), pade_order=3)
+        else:
+            f = qs.factorize(plant, gains, tau=qs.presets.TAU, Ts=args.ts)
+            R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3))
         for obj in ("output", "input-disturbance", ("sum", 10.0)):
             p = qs.DesignProblem(f, R, objective=obj)
             for m, kw in methods:

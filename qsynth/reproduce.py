@@ -22,6 +22,8 @@ import numpy as np
 __all__ = ["run", "joint3_design", "Joint3Design", "PAPER_CUTOFF"]
 
 CONVEX_ORDERS = (2, 4, 8, 16)
+#: Orders of the designs on the disturbance path (objective "input-disturbance", dc "observer").
+DIST_CONVEX, DIST_FIXED = 16, 4
 FIXED_ORDERS = (2, 4)
 QUICK_CONVEX, QUICK_FIXED = (4,), (2,)
 #: Filter corner [rad/s] of the paper-algorithm design of joint 3 that the report runs against
@@ -50,7 +52,7 @@ def joint3_design(quick: bool = False, setup=None, ident=None) -> Joint3Design:
     joint 3 at 400 µs by the paper's algorithm at :data:`PAPER_CUTOFF`: the same steps and
     settings as :func:`run` (its "paper (cutoff 100)" row)."""
     import qsynth as qs
-    from qsynth.robot.experiments import RobotSetup, identify
+    from qsynth.experiments import RobotSetup, identify
     from qsynth.synth.paper import synthesize_paper
 
     n_real = QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS
@@ -104,8 +106,9 @@ def run(out: Path, quick: bool = False) -> dict:
     from qsynth.paper_cases import paper_cases, sampled_paper_cases
     from qsynth.frequency_data import FrequencyData
     from qsynth.plots import design_colors, disturbance_plot, gain_panels, identification_plot, response_plot, violation_plot
-    from qsynth.robot.experiments import (RobotSetup, identify, settled_disturbance, step_command,
-                                          step_etfe_diagnosis, violation_case, violation_diagnosis)
+    from qsynth.experiments import (RobotSetup, identify, settled_disturbance, step_command, step_etfe_diagnosis,
+                                    two_payload_case, violation_case, violation_diagnosis)
+    from qsynth.synth import synthesize
     from qsynth.synth.compare import order_table
 
     say = _Progress()
@@ -172,6 +175,15 @@ def run(out: Path, quick: bool = False) -> dict:
     rows = order_table(problem, convex_orders=QUICK_CONVEX if quick else CONVEX_ORDERS,
                        fixed_orders=QUICK_FIXED if quick else FIXED_ORDERS, paper_cutoffs=(PAPER_CUTOFF, None))
     pointwise = problem.pointwise_bound()
+    # the disturbance path (Fig. 9 measures it): ‖W_d P S‖₂ with the DOB's integral action
+    # Q(1) = Q_min(1), as the paper's Q has it (issue 10)
+    dist_problem = qs.DesignProblem(f3, ident.fits[3].model, objective="input-disturbance", dc="observer")
+    say(f"3/5 designs for joint 3 on the disturbance path (‖W_d P S‖₂, dc = observer): convex "
+        f"{QUICK_CONVEX[-1] if quick else DIST_CONVEX}, fixed-order {QUICK_FIXED[-1] if quick else DIST_FIXED}")
+    for method, n in (("convex", QUICK_CONVEX[-1] if quick else DIST_CONVEX),
+                      ("fixed-order", QUICK_FIXED[-1] if quick else DIST_FIXED)):
+        d = synthesize(dist_problem, method, order=n)
+        rows.append({"method": f"{method} · disturbance", "order": n, "design": d, "pointwise": dist_problem.pointwise_bound()})
 
     # 4. simulations ------------------------------------------------------------------------------
     say("4/5 robot: step command (Fig. 8) and step disturbance (Fig. 9) for every design, each run until settled")
@@ -184,13 +196,23 @@ def run(out: Path, quick: bool = False) -> dict:
             designs[r["label"]] = (d.Q if d.order or abs(d.Q.D[0, 0]) > 0 else None, None)
     dist = settled_disturbance(setup, designs, torque=DIST_TORQUE, t_step=DIST_ONSET)
     base = dist["PID baseline"][1]
+    paper_label = f"paper (cutoff {PAPER_CUTOFF:g})"
+    commands = step_command(setup, designs)  # the 0.5 rad step of Fig. 8 for every design: tracking kept?
+    cmd_ref = commands[paper_label][1]
     table_rows = []
     for r in rows:
         d = r["design"]
         m = dist[r["label"]][1] if r["label"] in dist else None
+        c = commands[r["label"]][1] if r["label"] in commands else None
+        pw = r.get("pointwise", pointwise)
         table_rows.append({
-            "method": r["label"], "order": d.order, "weighted_h2": d.objective,
-            "ratio_to_pointwise": d.objective_grid / pointwise if pointwise > 0 else None,
+            "method": r["label"], "order": d.order, "objective_name": d.objective_name,
+            "weighted_h2": d.output_norm, "disturbance_h2": d.disturbance_norm,
+            # ÷ the pointwise bound of the output objective only: the disturbance path's is ~0 (Q_min meets it)
+            "ratio_to_pointwise": d.objective_grid / pw if pw > 0 and "pointwise" not in r else None,
+            "noise_ratio": d.noise_gain / d.noise_gain_nominal, "noise_gain": d.noise_gain,
+            "command_iae_ratio": None if c is None else c.iae / cmd_ref.iae,
+            "q_dc": d.q_dc, "certificate": d.certificate.as_dict(),
             "rs_norm": d.rs_norm, "rs_norm_data": data_problem.rs_verified(d.Q).value,
             "iae_ratio": None if m is None or not np.isfinite(m.iae) else m.iae / base.iae,
             "peak_ratio": None if m is None else m.peak / base.peak,
@@ -202,18 +224,17 @@ def run(out: Path, quick: bool = False) -> dict:
             "status": d.status, "solve_time": d.solve_time, "zpk": d.zpk, "steps": d.steps.as_dict()})
     results["baseline_gains"] = str(baseline_gains)
     results["designs_joint3"] = {"weight": "W = 10/(s + 10)", "grid": problem.band, "pointwise_bound": pointwise,
-                                 "bound": problem.bound,
+                                 "bound": problem.bound, "noise_gain_pid": float(rows[0]["design"].noise_gain_nominal),
+                                 "noise_frequency_rad_s": 0.5 * np.pi / f3.Ts,
                                  "pid_baseline_disturbance": _plain(vars(base)),
                                  "disturbance": {k: _plain(vars(m)) for k, (_, m) in dist.items()},
                                  "rows": table_rows}
-    paper_label = f"paper (cutoff {PAPER_CUTOFF:g})"
     plant3 = setup.plant(3)
     gains3 = setup.joint_gains(3)
     who = f"joint 3, nominal {plant3}"
     pid_name = f"PID baseline ({baseline_gains})"
-    cmd = step_command(setup, {pid_name: (None, baseline_gains),
-                               f"2-DOF, paper's algorithm, {PAPER_CUTOFF:g} rad/s, PID {gains3}":
-                               (designs[paper_label][0], None)})
+    cmd = {pid_name: commands["PID baseline"],
+           f"2-DOF, paper's algorithm, {PAPER_CUTOFF:g} rad/s, PID {gains3}": commands[paper_label]}
     (r_pid, m_pid), (r_2dof, m_2dof) = cmd.values()
     results["step_command"] = {"amplitude_rad": 0.5, "iae_pid": m_pid.iae, "iae_2dof": m_2dof.iae,
                                "max_abs_difference_rad": float(np.max(np.abs(r_pid.q[:, 2] - r_2dof.q[:, 2]))),
@@ -323,25 +344,54 @@ def run(out: Path, quick: bool = False) -> dict:
         "robot_after": v.runs["after"][1].verdict, "data_band_rad_s": [vw[0], vw[-1]],
         "window_s": float(v.runs["after"][0].t[-1]), "diagnosis": vdiag}
 
+    say("5/5 the violation case redone: one Q for the robot with its 3 kg tool and without it (model set of two R's)")
+    tp = two_payload_case(realizations=2 if quick else 8)
+    tp_rows = []
+    for label, d in [("paper, with-tool model only", tp.single), *tp.designs.items()]:
+        checks = tp.single.certificate.models if d is tp.single else d.certificate.models
+        row = {"design": label, "accepted": d.accepted, "certified_norms": [c.norm for c in checks]}
+        if d is tp.single:  # its norm against the model it did not see
+            other = qs.DesignProblem(tp.setups["without tool"].factors(3), tp.identifications["without tool"].data[3])
+            row["norm_without_tool_model"] = other.rs_verified(d.Q).value
+        for key in tp.setups:
+            if (label, key) in tp.runs:
+                _, m = tp.runs[(label, key)]
+                row[f"{key}: stable"] = m.stable
+                row[f"{key}: IAE"] = m.iae
+                row[f"{key}: peak"] = m.peak
+        tp_rows.append(row)
+    results["two_payload"] = {"tool_mass_kg": 3.0, "cutoff_rad_s": 1000.0, "rows": tp_rows}
+
     # the table --------------------------------------------------------------------------------
     cols = [("method", "method", "s"), ("order", "Q order", "d"), ("weighted_h2", "‖WS‖₂", ".4f"),
+            ("disturbance_h2", "‖W_d PS‖₂", ".4f"),
             ("ratio_to_pointwise", "÷ pointwise", ".2f"), ("rs_norm", "‖RQ‖∞ exact", ".4f"),
-            ("rs_norm_data", "‖RQ‖ data", ".4f"), ("iae_ratio", "dist IAE ÷ PID", ".4f"),
+            ("rs_norm_data", "‖RQ‖ data cert.", ".4f"), ("noise_ratio", "|u/q|½Nyq ÷ PID", ".3g"),
+            ("iae_ratio", "dist IAE ÷ PID", ".4f"),
             ("iae_transient_ratio", "∫|e−final| ÷ PID", ".4f"),
             ("peak_ratio", "dist peak ÷ PID", ".4f"), ("settling_time", "settle s", ".2f"),
-            ("final_deviation", "final rad", ".2e"), ("status", "status", "s"), ("solve_time", "solve s", ".2f")]
+            ("final_deviation", "final rad", ".2e"), ("command_iae_ratio", "cmd IAE ÷ paper", ".4f"),
+            ("status", "status", "s"), ("solve_time", "solve s", ".2f")]
     table = _table(table_rows, cols)
     print("\nThe paper's two design cases (LTI):\n" + case_table)
     results["paper_cases_sampled_table"] = sampled_table
     print(f"\nThe paper's cases at Ts = {qs.lti.DEFAULT_TS * 1e6:g} µs: continuous designs run as their Tustin image "
           "against designs in z, all checked on the unit circle with R sampled exactly (true delay):\n" + sampled_table)
+    dj3 = results["designs_joint3"]
     print("\nJoint 3 of the simulated robot, R identified (fit order "
-          f"{ident.fits[3].order}); W = 10/(s+10); pointwise bound {pointwise:.4g}:\n" + table)
+          f"{ident.fits[3].order}); W = W_d = 10/(s+10); the '· disturbance' rows minimize ‖W_d P S‖₂ with "
+          f"Q(1) = Q_min(1); |u/q| at 0.5 Nyquist ({dj3['noise_frequency_rad_s']:.4g} rad/s) of the PID "
+          f"{dj3['noise_gain_pid']:.4g}; pointwise bound {pointwise:.4g}:\n" + table)
     print(_disturbance_sentence(results))
     vr = results["violation"]
     print(f"\nViolation case: ‖RQ‖∞ = {vr['rs_norm_before']:.3f} ({vr['robot_before']}); after 2c "
           f"(gain {vr['gain_2c']:.3f}) ‖RQ‖∞ = {vr['rs_norm_after']:.3f} ({vr['robot_after']})")
     print(_violation_sentence(results))
+    print("Violation case redone, one Q for both payloads (0.2 Nm step disturbance on each robot): " + "; ".join(
+        f"{r['design']}: ‖R_k Q‖∞ = " + "/".join(f"{v:.3f}" for v in r["certified_norms"])
+        + (f" (without-tool model {r['norm_without_tool_model']:.3f})" if "norm_without_tool_model" in r else "")
+        + ", " + ", ".join(f"{k} {'stable' if r.get(f'{k}: stable') else 'UNSTABLE'}" for k in ("with tool", "without tool"))
+        for r in results["two_payload"]["rows"]) + ".")
     print(_etfe_sentence(results))
     sc = results["step_command"]
     print(f"Step command 0.5 rad: IAE PID {sc['iae_pid']:.4f}, 2-DOF {sc['iae_2dof']:.4f} rad·s; "
@@ -356,7 +406,7 @@ def run(out: Path, quick: bool = False) -> dict:
 
 def _disturbance_sentence(results: dict) -> str:
     """Fig. 9 in one paragraph: the baseline's settled numbers and the window checks."""
-    from qsynth.robot.experiments import DIST_WINDOWS
+    from qsynth.experiments import DIST_WINDOWS
 
     dj = results["designs_joint3"]
     b = dj["pid_baseline_disturbance"]
@@ -405,7 +455,7 @@ def _etfe_sentence(results: dict) -> str:
 
 
 def _write_report(out: Path, case_table: str, table: str, results: dict, figs: dict, ident) -> None:
-    from qsynth.robot.experiments import DIST_WINDOWS
+    from qsynth.experiments import DIST_WINDOWS
 
     idr = results["identification"]
     sc, vr = results["step_command"], results["violation"]
@@ -511,7 +561,8 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            "### The stability condition violated, and restored by step 2c (Fig. 10–13)", "",
            f"Drives commissioned with a {vr['tool_mass_kg']:g} kg tool, run without it; R identified on the "
            f"robot as it is ({vr['data_band_rad_s'][0]:.3g}–{vr['data_band_rad_s'][1]:.3g} rad/s; the designs "
-           f"use this data, there is no model beyond it); Q_filter corner {vr['cutoff_rad_s']:g} rad/s.", "",
+           f"use these data with their stable fit and the certificate's bounds outside the band); Q_filter corner "
+           f"{vr['cutoff_rad_s']:g} rad/s.", "",
            f"![Fig. 10]({figs['fig10']})", "",
            f"*Fig. 10* ({figs['fig10']}): |R| data, |Q| and |RQ| for Q = Q_min·Q_filter at gain 1: "
            f"‖RQ‖ = {vr['rs_norm_before']:.3f} on the data ({vr['status_before']}).", "",
@@ -544,6 +595,19 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"{va['chatter_torque']['freq_hz']:.0f} Hz, deviation ±{1e6 * va['chatter_deviation']['half_ptp']:.1f} µrad "
            f"over the last second, against an encoder quantum of {1e6 * va['encoder_quantum_rad']:.1f} µrad; the "
            "±0.3 Nm bursts of the earlier 2 s figure are this chatter (they vanish with quantization off).", "",
+           "### The violation case redone: one Q for both payloads", "",
+           "R identified (Q = 0) on the robot with its tool and without it; each design below keeps "
+           "‖R_k Q‖∞ ≤ 0.95 for both models (the paper's algorithm: step 2c against the worse), and runs the "
+           "0.2 Nm step disturbance on both robots; the paper's design for the with-tool model alone is shown "
+           "against the model it did not see.", "",
+           "| design | ‖R_k Q‖∞ (with tool / without) | with tool | without tool |", "|---|---|---|---|",
+           *[f"| {r['design']} | " + " / ".join(f"{v:.3f}" for v in r["certified_norms"])
+             + (f" (without-tool model: {r['norm_without_tool_model']:.3f})" if "norm_without_tool_model" in r else "")
+             + " | " + " | ".join(
+                 (f"{'stable' if r.get(f'{k}: stable') else 'UNSTABLE'}, IAE {r[f'{k}: IAE']:.4g} rad·s, peak "
+                  f"{1e3 * r[f'{k}: peak']:.3g} mrad") if f"{k}: stable" in r else "—"
+                 for k in ("with tool", "without tool")) + " |"
+             for r in results["two_payload"]["rows"]], "",
            "## Figures", ""]
     order = ["ident_j2", "ident_j3"] + [f"fig{k:02d}" for k in range(7, 14)]
     md += [f"- {k}: {figs[k]}" for k in sorted(figs, key=lambda k: order.index(k) if k in order else len(order))]

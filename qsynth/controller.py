@@ -38,12 +38,13 @@ gives the designed coefficients. On the nominal sampled plant β is then exactly
 Realization of the per-sample step
 ----------------------------------
 The blocks define the controller (:func:`_block_step_expr`), but the step runs their lumped
-realization from [r, q] to [u, ξ, β] (:func:`_lumped_delta`): real Schur coordinates with the poles
-at z = 1 last, in delta form ``z⁺ = z + (F z + G w)``, F = A − I. With Q(0) = Y(0)/N(0) the
+realization from [r, q] to [u, ξ, β] (:func:`_lumped_delta`): the pole at z = 1 its own last state,
+the other states in Gramian-balanced coordinates, in delta form ``z⁺ = z + (F z + G w)``, F = A − I. With Q(0) = Y(0)/N(0) the
 observer's integral action is a pole at z = 1 that is no block's state (the loop β → Q → ξ → Y⁻¹ →
 u → N → β has DC gain 1); spread over the blocks' states, every rounding in that loop is
 integrated, and rounding A's entries near 1 moves the slow poles. In this realization it is one
-state, and F's entries are small. It is the same input-output map: u, ξ, β are the signals
+state, F's entries are small, and the balanced coordinates keep the float32 roundoff of the other
+states small on u, ξ and β alike. It is the same input-output map: u, ξ, β are the signals
 defined above, the state coordinates differ (``tests/test_controller.py`` compares the step
 with the block formula over 1e5 samples).
 
@@ -184,8 +185,8 @@ def _block_step_expr(x, r, q, M):
 
 
 #: Eigenvalues of the lumped controller within this distance of z = 1 are the observer's integral
-#: action (Q(0) = Y(0)/N(0)) and a PID integrator (Ki > 0): they go last in the real Schur form, each
-#: its own state. The slowest other poles (N's, 1.7e-3 from 1 at 400 µs) are far from it.
+#: action (Q(0) = Y(0)/N(0)) and a PID integrator (Ki > 0): they go last in the real Schur form, the
+#: nearest its own last state. The slowest other poles (N's, 1.7e-3 from 1 at 400 µs) are far from it.
 INTEGRATOR_TOL = 1e-6
 
 
@@ -233,50 +234,116 @@ def _lumped_blocks(blocks: dict, nx: int, dtype=float) -> tuple:
     return A, B, C, D
 
 
+#: Relative regularization of the Gramians in :func:`_lumped_delta`: a mode that (nearly) cancels
+#: between the blocks (uncontrollable or unobservable from [r, q] to [u, ξ, β]) leaves a (nearly)
+#: singular Gramian, so each gets this fraction of its mean diagonal added before its Cholesky factor.
+GRAMIAN_REG = 1e-10
+
+
+def _ordered_schur(A):
+    """Real Schur form ``A = Z T Zᵀ`` with the poles in decreasing distance from z = 1 (the pole
+    nearest 1 last)."""
+    n = A.shape[0]
+    T, Z = sl.schur(A, output="real")
+    j = 0
+    for d in sorted(set(np.round(np.abs(np.linalg.eigvals(A) - 1.0), 12)), reverse=True):
+        if j >= n:
+            break
+        T2, Z2, k = sl.schur(T[j:, j:], output="real",
+                             sort=lambda re, im, d=d: abs(complex(re, im) - 1.0) >= d * (1 - 1e-9))
+        if k == 0:
+            continue
+        T, Z = T.copy(), Z.copy()
+        T[:j, j:] = T[:j, j:] @ Z2
+        T[j:, j:] = T2
+        Z[:, j:] = Z[:, j:] @ Z2
+        j += k
+    return T, Z
+
+
 def _lumped_delta(blocks: dict, nx: int) -> dict:
-    """``F, G, H, J`` of the lumped controller [r, q] → [u, ξ, β] in real Schur coordinates, delta form.
+    """``F, G, H, J`` of the lumped controller [r, q] → [u, ξ, β] in balanced coordinates, delta form.
 
-    The lumped ``A, B, C, D`` are read off :func:`_block_step_expr`; the orthogonal real Schur
-    transform ``A = Z T Zᵀ`` (upper quasi-triangular T, poles near z = 1 last) gives the
-    coordinates ``z = P x``, ``P = Zᵀ``, and ``F = P A P⁻¹ − I``, ``G = P B``, ``H = C P⁻¹``, ``J = D``,
-    so that :func:`_step_expr` runs ``z⁺ = z + (F z + G w)``, ``[u; ξ; β] = H z + J w``, ``w = [r; q]``.
+    The lumped ``A, B, C, D`` are read off :func:`_block_step_expr`. Coordinates ``z = P x``:
 
-    The last state is the pole nearest z = 1 (the observer's integral action): an error δ in its
-    pole or in what it integrates is summed over every sample, so it must match the blocks' own
-    pole to far below a double's resolution of 1 (δ ~ 1e-14 from the Schur algorithm already moves β
-    by ~1e-9 over 1e5 samples, more on badly scaled discrete factors). That row is therefore made
-    exact: P's last row is the left eigenvector y of A (yᵀA = λ yᵀ), refined by inverse iteration in
-    long double on A built in long double, so that row of F is exactly ``[0 … 0, λ − 1]`` and
-    ``G_n = yᵀB``, both evaluated in long double. The other rows keep the double Schur values (their
-    errors stay on stable modes and are not summed).
+    * the pole nearest z = 1 (within :data:`INTEGRATOR_TOL`; the observer's integral action, a PID
+      integrator), if any, is decoupled from the others and made the last state: A is balanced by a
+      diagonal similarity (LAPACK's gebal; the blocks' states can differ in scale by orders of
+      magnitude, and unbalanced, the Schur form placed that pole 1e-5 off 1 on the reproduce
+      design), put in real Schur form with that pole last, and one Sylvester equation removes its
+      coupling to the other states;
+    * further poles within :data:`INTEGRATOR_TOL` of 1 (a PID integrator besides the observer's)
+      stay in Schur coordinates next to it, decoupled from the rest by the same Sylvester equation;
+    * the other, stable, states are put in Gramian-balanced coordinates (controllability and
+      observability Gramians from [r, q] to [u, ξ, β] equal and diagonal), the realization whose
+      roundoff noise is near the least (Mullis–Roberts): in float32, a modal form decouples the
+      slow poles but forms u as a small sum of modal terms ~500× larger on the convex design
+      (u 1.4e-4 of its range), an orthogonal Schur form couples the slow poles to the fast ones
+      (ξ, β ~1e-3); ``benchmarks/float32_designs.py``, ``benchmarks/modal_realization.py``. If
+      a pole of theirs is not inside the unit circle or a regularized Gramian is not positive
+      definite, they keep the Schur coordinates.
+
+    Then ``F = P A P⁻¹ − I``, ``G = P B``, ``H = C P⁻¹``, ``J = D``, evaluated in long double from A,
+    B, C built in long double, so that :func:`_step_expr` runs ``z⁺ = z + (F z + G w)``,
+    ``[u; ξ; β] = H z + J w``, ``w = [r; q]``.
+
+    The pole at z = 1: an error δ in its pole or in what it integrates is summed over every sample,
+    so it must match the blocks' own pole to far below a double's resolution of 1 (δ ~ 1e-14 from
+    the Schur algorithm already moves β by ~1e-9 over 1e5 samples, more on badly scaled discrete
+    factors). That row is therefore made exact: P's last row is (a power of 2 times) the left
+    eigenvector y of A (yᵀA = λ yᵀ), refined by inverse iteration in long double on A built in long
+    double, so that row of F is exactly ``[0 … 0, λ − 1]`` and ``G_n = yᵀB``, both evaluated in long
+    double; the power of 2 makes that state's rows of G and column of H equal in norm.
     """
+    A, B, C, D = _lumped_blocks(blocks, nx)
     if nx == 0:
-        A, B, C, D = _lumped_blocks(blocks, nx)
         out = {"F": A, "G": B, "H": C, "J": D}
     else:
-        A, B, C, D = _lumped_blocks(blocks, nx)
-        T, Z, _ = sl.schur(A, output="real", sort=lambda re, im: abs(complex(re, im) - 1.0) > INTEGRATOR_TOL)
-        P = Z.T.copy()
-        F_last = None
-        if abs(T[-1, -1] - 1.0) <= INTEGRATOR_TOL and (nx == 1 or T[-1, -2] == 0.0):
-            L = np.longdouble
-            AL, BL, _, _ = _lumped_blocks(blocks, nx, L)
-            y = np.asarray(P[-1], L)
+        L = np.longdouble
+        AL, BL, CL, _ = _lumped_blocks(blocks, nx, L)
+        Ab, (sbal, _) = sl.matrix_balance(A, permute=False, separate=True)
+        T, Z = _ordered_schur(Ab)
+        integrator = abs(T[-1, -1] - 1.0) <= INTEGRATOR_TOL and (nx == 1 or T[-1, -2] == 0.0)
+        m = int(np.sum(np.abs(np.diag(T) - 1.0) > INTEGRATOR_TOL))  # poles away from 1: the first m
+        V = np.eye(nx)
+        if m < nx and m:  # T V = V diag(T₁₁, T₂₂): P's last row stays Zᵀ's (over the balancing)
+            V[:m, m:] = sl.solve_sylvester(T[:m, :m], -T[m:, m:], -T[:m, m:])
+        P = np.linalg.solve(V, Z.T) / sbal[None, :]
+        if integrator:
+            y0 = np.asarray(P[-1], L)
+            y = y0 / np.sqrt(y0 @ y0)
             shifted = AL.T - (L(T[-1, -1]) + L(_REFINE_SHIFT)) * np.eye(nx, dtype=L)
             for _ in range(_REFINE_ITERATIONS):
                 y = _solve_ld(shifted, y)
                 y = y / np.sqrt(y @ y)
-            y = y if y @ np.asarray(P[-1], L) > 0 else -y
+            y = y if y @ y0 > 0 else -y
             dlam = (y @ ((AL - np.eye(nx, dtype=L)) @ y)) / (y @ y)  # λ − 1, kept small in long double
             P[-1] = np.asarray(y, float)
-            F_last = np.zeros(nx)
-            F_last[-1] = float(dlam)
-            G_last = np.asarray(y @ BL, float)
-        Pinv = np.linalg.inv(P)
-        F = P @ A @ Pinv - np.eye(nx)
-        G, H = P @ B, C @ Pinv
-        if F_last is not None:
-            F[-1], G[-1] = F_last, G_last
+        if m and np.all(np.abs(np.linalg.eigvals(T[:m, :m])) < 1.0):  # the stable states: square-root balancing
+            Pinv = np.linalg.inv(P)
+            A1, B1, C1 = P[:m] @ A @ Pinv[:, :m], P[:m] @ B, C @ Pinv[:, :m]
+            Wc = sl.solve_discrete_lyapunov(A1, B1 @ B1.T)
+            Wo = sl.solve_discrete_lyapunov(A1.T, C1.T @ C1)
+            try:
+                Lc = np.linalg.cholesky((Wc + Wc.T) / 2 + GRAMIAN_REG * np.trace(Wc) / m * np.eye(m))
+                Lo = np.linalg.cholesky((Wo + Wo.T) / 2 + GRAMIAN_REG * np.trace(Wo) / m * np.eye(m))
+                U, hsv, _ = np.linalg.svd(Lo.T @ Lc)
+                P[:m] = ((U.T @ Lo.T) / np.sqrt(hsv)[:, None]) @ P[:m]  # z = Σ^(-1/2) Uᵀ Loᵀ x
+            except np.linalg.LinAlgError:  # not positive definite even regularized: keep the Schur coordinates
+                pass
+        if integrator:
+            g, h = np.linalg.norm(P[-1] @ B), np.linalg.norm(C @ np.linalg.inv(P)[:, -1])
+            if g > 0 and h > 0:
+                P[-1] *= 2.0 ** np.round(np.log2(np.sqrt(h / g)))  # exact in binary
+        PL = np.asarray(P, L)
+        PinvL = np.asarray(np.linalg.inv(P), L)
+        PinvL = PinvL + PinvL @ (np.eye(nx, dtype=L) - PL @ PinvL)  # one Newton step: P⁻¹ in long double
+        F = np.asarray(PL @ AL @ PinvL - np.eye(nx, dtype=L), float)
+        G, H = np.asarray(PL @ BL, float), np.asarray(CL @ PinvL, float)
+        if integrator:
+            F[-1] = 0.0
+            F[-1, -1] = float(dlam)
+            G[-1] = np.asarray(PL[-1] @ BL, float)
         out = {"F": F, "G": G, "H": H, "J": D}
     for v in out.values():
         v.setflags(write=False)
@@ -286,7 +353,7 @@ def _lumped_delta(blocks: dict, nx: int) -> dict:
 def _step_expr(z, r, q, M):
     """One sample of the controller, matrix products and sums only (numpy or CasADi).
 
-    ``z`` is a column of size nx (the lumped state, real Schur coordinates), ``r`` and ``q`` are
+    ``z`` is a column of size nx (the lumped state, :func:`_lumped_delta`'s coordinates), ``r`` and ``q`` are
     1×1, ``M`` maps ``F, G, H, J`` (:func:`_lumped_delta`) to matrices of the same kind (numpy
     arrays, ``casadi.DM`` or symbols)::
 
@@ -463,8 +530,8 @@ class TwoDOFController:
         """The lumped discrete controller from [r, q] to [u, ξ, β] (dt = Ts).
 
         The update is linear, so its matrices are read off :func:`_step_expr` column by column
-        (the same definition the step function runs): the state is the step's, real Schur
-        coordinates with the poles at z = 1 last (:func:`_lumped_delta`), ``A = I + F``.
+        (the same definition the step function runs): the state is the step's, balanced
+        coordinates with the pole at z = 1 last (:func:`_lumped_delta`), ``A = I + F``.
         """
         n = self.nx
         A = np.zeros((n, n))

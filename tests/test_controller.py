@@ -22,7 +22,7 @@ NOMINAL_BETA_TOL = 2e-3
 #: 785 rad/s) dominates the β entries.
 FREQ_TOL_WITH_HOLD = 0.02
 FREQ_TOL_WITHOUT_HOLD = 0.20
-#: The step runs the lumped real-Schur delta realization, not the block formula it is read off:
+#: The step runs the lumped (balanced) delta realization, not the block formula it is read off:
 #: the same input-output map, so on a record the two differ only by rounding, accumulated
 #: through the observer's integrator (measured ~5e-12 on 1e5 samples; a wrong realization is
 #: off by the signals' own size).

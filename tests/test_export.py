@@ -44,9 +44,9 @@ F32_REL_TOL = 1e-4
 #: Q(0) = Y(0)/N(0) the observer's integral action is a pole at z = 1 formed by the loop
 #: β → Q → ξ → Y⁻¹ → u → N → β, so in the block-structured step every float32 rounding in that loop
 #: was summed (ξ 3.8e-4, β 8.2e-4 on these vectors; ``benchmarks/float32_budget.py``). The step
-#: now runs the lumped controller in real Schur coordinates, that pole its own state, F = A − I
-#: stored, and the float32 variant keeps the state and its accumulation in double
-#: (``benchmarks/float32_designs.py``; README).
+#: now runs the lumped controller with that pole its own state and the other states in
+#: Gramian-balanced coordinates, F = A − I stored, and the float32 variant keeps the state and its
+#: accumulation in double (``benchmarks/float32_designs.py``: four designs, three seeds; README).
 @pytest.fixture(scope="module")
 def cc():
     path = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
@@ -368,3 +368,17 @@ def test_cli_export_reproduce_design(cc, tmp_path, capsys):
                     str(out / "qsynth_ctrl_casadi.c"), "-lm"], check=True)
     rep = run_driver(exe, out / "qsynth_ctrl_vectors.csv")
     assert max(rep[k]["max_abs_err"] for k in ("u", "xi", "beta")) <= F64_ABS_TOL
+
+
+@pytest.mark.slow
+def test_float32_within_spec_on_reproduce_design(cc, tmp_path):
+    """Issue 13's float32 spec on the design ``qsynth export --c DIR`` exports by default."""
+    from qsynth.export import reproduce_design
+
+    ctrl, design, description = reproduce_design()
+    res = export_c(ctrl, tmp_path / "code", design=design, description=description, n_vectors=N_SAMPLES)
+    ref = _reference(res.vectors)
+    abs64, _ = _errors(_c_outputs(_build(cc, res, False)[0], res.vectors, tmp_path)[1], ref)
+    _, rel32 = _errors(_c_outputs(_build(cc, res, True)[0], res.vectors, tmp_path)[1], ref)
+    assert np.all(abs64 <= F64_ABS_TOL), dict(zip(("u", "xi", "beta"), abs64))
+    assert np.all(rel32 <= F32_REL_TOL), dict(zip(("u", "xi", "beta"), rel32))

@@ -11,12 +11,15 @@ runs both on the vectors and prints
 - the float32 variant's largest error relative to the signal's largest magnitude (issue 13: ≤ 1e-4),
   once with its state kept and accumulated in float (``state float``) and once in double
   (``state double``, the mixed precision :data:`qsynth.export.F32_STATE_REAL` selects);
-- the Python step (lumped real-Schur delta realization) against the block formula it is read off
+- the Python step (the lumped delta realization) against the block formula it is read off
   (β = D q − N u, ξ = r − Q β, u = Y⁻¹(ξ − X q), every block its own state space), in double, absolute.
 
 Designs (``--designs``): the paper's case 1, R from J×1.6, B×1.2, 0.6 ms, Q by the paper's algorithm
 (corner 100 rad/s: the test's design), by the convex and by the fixed-order synthesis (default
 options); and the joint-3 design of ``qsynth reproduce`` (identification on the simulated robot).
+
+``--realization modal`` exports the coefficients of the modal candidate in
+``benchmarks/modal_realization.py`` instead of the library's (same layout and input-output map).
 """
 
 from __future__ import annotations
@@ -41,6 +44,9 @@ def parse_args(argv=None):
     p.add_argument("--designs", nargs="+", choices=DESIGNS, default=list(DESIGNS),
                    help="designs to run (default all: " + ", ".join(DESIGNS) + ")")
     p.add_argument("--cc", default=None, help="C compiler (default: cc on PATH)")
+    p.add_argument("--realization", choices=("library", "modal"), default="library",
+                   help="coefficients exported: the library's step (default) or the modal candidate of "
+                        "benchmarks/modal_realization.py (same layout and input-output map)")
     a = p.parse_args(argv)
     if a.samples < 1:
         p.error(f"--samples must be at least 1, got {a.samples}")
@@ -67,6 +73,19 @@ def designs(which):
         ctrl, d, _ = reproduce_design()
         out.append(("reproduce joint 3 (paper's algorithm)", ctrl, d))
     return out
+
+
+def modal(ctrl, which="modal"):
+    """``ctrl`` with the step's coefficients replaced by the modal candidate's (benchmarks/modal_realization.py)."""
+    import dataclasses
+
+    import casadi as ca
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import modal_realization
+
+    num = getattr(modal_realization, which + "_delta")(ctrl.blocks, ctrl.nx)
+    return dataclasses.replace(ctrl, _num=num, _dm={k: ca.DM(v) for k, v in num.items()})
 
 
 def block_formula(ctrl, r, q):
@@ -99,11 +118,13 @@ def main(argv=None) -> int:
         return 2
     import qsynth.export as ex
 
-    print(f"{args.samples} samples per record; float32: max |y - y_python| / max |y_python|; double: max |y - y_python|")
+    print(f"realization: {args.realization}; {args.samples} samples per record; float32: max |y - y_python| / max |y_python|; double: max |y - y_python|")
     worst = {"float": np.zeros(3), "double": np.zeros(3), "f64": np.zeros(3), "blocks": np.zeros(3)}
     with tempfile.TemporaryDirectory(prefix="qsynth_f32d_") as tmp:
         tmp = Path(tmp)
         for di, (label, ctrl, design) in enumerate(designs(args.designs)):
+            if args.realization != "library":
+                ctrl = modal(ctrl, args.realization)
             print(f"\n{label}: NX = {ctrl.nx}")
             for seed in args.seeds:
                 vec = ex.make_test_vectors(ctrl, args.samples, seed)

@@ -531,8 +531,8 @@ def settled_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t
         todo = nxt
         if not todo:
             break
-    for label, (run, sm) in out.items():  # still moving in the longest window: no IAE is given
-        if sm.returns_to_zero and abs(sm.iae_half_change) >= IAE_STEADY and math.isfinite(sm.iae):
+    for label, (run, sm) in out.items():  # not settled, or still moving, in the longest window: no IAE
+        if (not sm.settled or abs(sm.iae_half_change) >= IAE_STEADY) and math.isfinite(sm.iae):
             out[label] = (run, replace(sm, iae=math.inf))
     return {k: out[k] for k in designs}
 

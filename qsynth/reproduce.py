@@ -420,8 +420,9 @@ def _disturbance_sentence(results: dict) -> str:
 
     dj = results["designs_joint3"]
     b = dj["pid_baseline_disturbance"]
-    finite = {k: m for k, m in dj["disturbance"].items() if m["returns_to_zero"] and math.isfinite(m["iae"])}
-    slow = [k for k, m in dj["disturbance"].items() if m["returns_to_zero"] and not math.isfinite(m["iae"])]
+    given = {k: m["iae"] is not None and math.isfinite(m["iae"]) for k, m in dj["disturbance"].items()}  # inf is null
+    finite = {k: m for k, m in dj["disturbance"].items() if m["returns_to_zero"] and given[k]}
+    slow = [k for k, m in dj["disturbance"].items() if m["returns_to_zero"] and not given[k]]
     offset = {k: m for k, m in dj["disturbance"].items() if not m["returns_to_zero"]}
     worst = max(finite.items(), key=lambda kv: abs(kv[1]["iae_half_change"]))
     s = (f"Step disturbance {DIST_TORQUE:g} Nm at {DIST_ONSET:g} s: PID baseline peak {b['peak']:.4f} rad "

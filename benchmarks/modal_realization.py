@@ -19,6 +19,15 @@ modal terms up to ~500× larger than u. The library's step uses Gramian-balanced
 
 from __future__ import annotations
 
+import sys
+
+if __name__ == "__main__":  # a module of float32_designs.py; as a script it only answers --help
+    import argparse
+
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
+    print("run: uv run python benchmarks/float32_designs.py --realization modal")
+    sys.exit(0)
+
 import numpy as np
 import scipy.linalg as sl
 

@@ -89,25 +89,15 @@ def modal(ctrl, which="modal"):
 
 
 def block_formula(ctrl, r, q):
-    """The block structure run as written, every block its own state space (numpy, double)."""
-    from qsynth.controller import BLOCK_ORDER
+    """The block structure run as written, every block its own state space (numpy, double): the
+    tests' reference, ``tests/test_controller.py::_block_formula``."""
+    import sys
+    from pathlib import Path
 
-    b = {k: ctrl.blocks[k] for k in BLOCK_ORDER}
-    A = {k: np.asarray(v.A, float) for k, v in b.items()}
-    B = {k: np.asarray(v.B, float)[:, 0] for k, v in b.items()}
-    C = {k: np.asarray(v.C, float)[0] for k, v in b.items()}
-    D = {k: float(v.D[0, 0]) for k, v in b.items()}
-    x = {k: np.zeros(v.n) for k, v in b.items()}
-    y = np.empty((len(r), 3))
-    for k in range(len(r)):
-        beta = C["D"] @ x["D"] + D["D"] * q[k] - C["N"] @ x["N"]
-        xi = r[k] - (C["Q"] @ x["Q"] + D["Q"] * beta)
-        e = xi - (C["X"] @ x["X"] + D["X"] * q[k])
-        u = C["Yinv"] @ x["Yinv"] + D["Yinv"] * e
-        v = {"N": u, "D": q[k], "Q": beta, "X": q[k], "Yinv": e}
-        x = {n: A[n] @ x[n] + B[n] * v[n] for n in BLOCK_ORDER}
-        y[k] = (u, xi, beta)
-    return y
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_controller import _block_formula
+
+    return _block_formula(ctrl, r, q)
 
 
 def main(argv=None) -> int:

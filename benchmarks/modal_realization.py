@@ -31,7 +31,7 @@ if __name__ == "__main__":  # a module of float32_designs.py; as a script it onl
 import numpy as np
 import scipy.linalg as sl
 
-from qsynth.controller import _REFINE_ITERATIONS, _REFINE_SHIFT, _lumped_blocks, _solve_ld
+from qsynth.controller import _lumped_blocks, _refine_integrator_row
 
 #: Wider than qsynth.controller.INTEGRATOR_TOL (1e-6).
 INTEGRATOR_TOL = 1e-4
@@ -178,14 +178,7 @@ def modal_delta(blocks: dict, nx: int) -> dict:
         P = np.linalg.solve(V, Z.T) / sbal[None, :]
         integrator = abs(T[-1, -1] - 1.0) <= INTEGRATOR_TOL and (nx == 1 or T[-1, -2] == 0.0)
         if integrator:
-            y0 = np.asarray(P[-1], L)
-            y = y0 / np.sqrt(y0 @ y0)
-            shifted = AL.T - (L(T[-1, -1]) + L(_REFINE_SHIFT)) * np.eye(nx, dtype=L)
-            for _ in range(_REFINE_ITERATIONS):
-                y = _solve_ld(shifted, y)
-                y = y / np.sqrt(y @ y)
-            y = y if y @ y0 > 0 else -y
-            dlam = (y @ ((AL - np.eye(nx, dtype=L)) @ y)) / (y @ y)  # λ − 1, kept small in long double
+            y, dlam = _refine_integrator_row(AL, P[-1], T[-1, -1])
             P[-1] = np.asarray(y, float)
         # Balance each mode: scale its rows of P so that its rows of G and columns of H match in norm.
         G, H = P @ B, C @ np.linalg.inv(P)

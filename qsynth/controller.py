@@ -261,6 +261,23 @@ def _ordered_schur(A):
     return T, Z
 
 
+def _refine_integrator_row(AL, row, lam):
+    """The left eigenvector of the pole at z ≈ 1 refined in long double (inverse iteration on
+    ``AL``ᵀ shifted next to ``lam``, sign kept as ``row``'s) and λ − 1 from its Rayleigh quotient,
+    kept small in long double: (the row in long double, λ − 1 in long double)."""
+    L = AL.dtype.type
+    nx = AL.shape[0]
+    y0 = np.asarray(row, L)
+    y = y0 / np.sqrt(y0 @ y0)
+    shifted = AL.T - (L(lam) + L(_REFINE_SHIFT)) * np.eye(nx, dtype=L)
+    for _ in range(_REFINE_ITERATIONS):
+        y = _solve_ld(shifted, y)
+        y = y / np.sqrt(y @ y)
+    y = y if y @ y0 > 0 else -y
+    dlam = (y @ ((AL - np.eye(nx, dtype=L)) @ y)) / (y @ y)
+    return y, dlam
+
+
 def _lumped_delta(blocks: dict, nx: int) -> dict:
     """``F, G, H, J`` of the lumped controller [r, q] → [u, ξ, β] in balanced coordinates, delta form.
 
@@ -310,14 +327,7 @@ def _lumped_delta(blocks: dict, nx: int) -> dict:
             V[:m, m:] = sl.solve_sylvester(T[:m, :m], -T[m:, m:], -T[:m, m:])
         P = np.linalg.solve(V, Z.T) / sbal[None, :]
         if integrator:
-            y0 = np.asarray(P[-1], L)
-            y = y0 / np.sqrt(y0 @ y0)
-            shifted = AL.T - (L(T[-1, -1]) + L(_REFINE_SHIFT)) * np.eye(nx, dtype=L)
-            for _ in range(_REFINE_ITERATIONS):
-                y = _solve_ld(shifted, y)
-                y = y / np.sqrt(y @ y)
-            y = y if y @ y0 > 0 else -y
-            dlam = (y @ ((AL - np.eye(nx, dtype=L)) @ y)) / (y @ y)  # λ − 1, kept small in long double
+            y, dlam = _refine_integrator_row(AL, P[-1], T[-1, -1])
             P[-1] = np.asarray(y, float)
         if m and np.all(np.abs(np.linalg.eigvals(T[:m, :m])) < 1.0):  # the stable states: square-root balancing
             Pinv = np.linalg.inv(P)

@@ -357,8 +357,7 @@ def run(out: Path, quick: bool = False) -> dict:
     tp = two_payload_case(realizations=2 if quick else 8)
     tp_rows = []
     for label, d in [("paper, with-tool model only", tp.single), *tp.designs.items()]:
-        checks = tp.single.certificate.models if d is tp.single else d.certificate.models
-        row = {"design": label, "accepted": d.accepted, "certified_norms": [c.norm for c in checks]}
+        row = {"design": label, "accepted": d.accepted, "certified_norms": [c.norm for c in d.certificate.models]}
         if d is tp.single:  # its norm against the model it did not see
             other = qs.DesignProblem(tp.setups["without tool"].factors(3), tp.identifications["without tool"].data[3])
             row["norm_without_tool_model"] = other.rs_verified(d.Q).value

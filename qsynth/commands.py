@@ -11,6 +11,7 @@ import control as ct
 import numpy as np
 
 from .deviation import PerturbedPlant, deviation
+from .design_file import file_origin, perturbed_origin, r_models_record
 from .errors import DataError
 from .factorization import factorize, factorize_general
 from .frequency_data import FrequencyData
@@ -243,13 +244,15 @@ def design_command(args) -> dict:
         f = factorize(plant, gains, tau=args.tau, Ts=args.ts)
     true_plant = None
     if args.r_data or args.r_model:
-        models, sources = [], []
+        models, sources, origins = [], [], []
         for path in args.r_data or ():
             models.append(read_frequency_data(path))
             sources.append(f"frequency data {path}")
+            origins.append(file_origin("frequency data", path))
         for path in args.r_model or ():
             models.append(_read_r_model(path, discrete, args.ts))
             sources.append(f"model {path}")
+            origins.append(file_origin("model file", path))
         R = models[0] if len(models) == 1 else models
         source = sources[0] if len(sources) == 1 else f"model set of {len(sources)}: " + "; ".join(sources)
     else:
@@ -267,10 +270,12 @@ def design_command(args) -> dict:
             true_plant = pert
             source = (f"perturbed plant (J×{inertia:g}, B×{damping:g}, delay {args.delay * 1e3:g} ms exact), "
                       f"sampled at Ts = {args.ts:g} s")
+            origins = [perturbed_origin(inertia, damping, args.delay, None, args.ts)]
         else:
             R = deviation(f, pert, pade_order=args.pade if args.delay > 0 else None)
             true_plant = pert.rational(args.pade if args.delay > 0 else None)
             source = f"perturbed plant (J×{inertia:g}, B×{damping:g}, delay {args.delay * 1e3:g} ms, Padé {args.pade})"
+            origins = [perturbed_origin(inertia, damping, args.delay, args.pade if args.delay > 0 else None, None)]
     problem = DesignProblem(f, R, margin=args.margin, objective=getattr(args, "objective", "output"),
                             dc=getattr(args, "dc", "auto"), noise_factor=getattr(args, "noise_factor", 2.0),
                             q_hf_frequency=getattr(args, "noise_corner", None))
@@ -343,6 +348,8 @@ def design_command(args) -> dict:
         "notes": notes,
         "certificate": d.certificate.as_dict(),
         "controller": _controller_fields(args, gains, d.Q),
+        "margin": args.margin,
+        "R_models": r_models_record(problem, origins),  # what 'qsynth export' re-verifies Q against
     }
     if args.bode:
         from .plots import gain_plot

@@ -16,6 +16,7 @@ __all__ = [
     "DataError",
     "DesignError",
     "SolverFailure",
+    "ExportError",
 ]
 
 
@@ -49,3 +50,8 @@ class DesignError(QsynthError, ValueError):
 
 class SolverFailure(QsynthError, RuntimeError):
     """A numerical backend (Clarabel, IPOPT) failed; the message carries its status."""
+
+
+class ExportError(QsynthError, ValueError):
+    """Code export impossible: bad name or directory, incompatible coefficients, or a design file
+    that is malformed or whose certificate does not hold for its Q."""

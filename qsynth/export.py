@@ -23,6 +23,13 @@ Files written by :func:`export_c` for ``name = "qsynth_ctrl"``::
     qsynth_ctrl_vectors.csv test vectors from the Python controller (k, r, q, u, xi, beta)
     test_driver.c           reads the CSV, runs the step, prints the errors (and a timing mode)
 
+The files are written in a temporary folder and moved into the output folder only when every
+one is written (:class:`_Staging`), so a failed export leaves that folder as it was. A design file
+is re-verified before it is exported (:func:`qsynth.design_file.verify_design`: its Q against the
+deviation models it records); the header comment is built from the values the exporter checked or
+computed, never from the file's text, and every line of it passes :func:`_comment_safe`; the
+prefix ``name`` is a checked C identifier and every number is written from a float.
+
 The generated sources include ``math.h`` only (the wrapper includes nothing else), allocate
 nothing and keep no mutable static data: the state is a struct owned by the caller, so any
 number of controller instances run independently (reentrant).
@@ -33,9 +40,11 @@ Accuracy against the Python controller over 1e5 samples of a closed loop: ``test
 
 from __future__ import annotations
 
-import json
+import os
 import re
+import shutil
 import subprocess
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -45,8 +54,11 @@ import control as ct
 import numpy as np
 
 from .controller import BLOCK_ORDER, TwoDOFController, _step_expr
-from .errors import QsynthError
-from .lti import as_ss, freqresp, zpk_string
+from .design_file import (MAX_Q_STATES, VerifiedDesign, json_number, load_design_file, origin_text, read_q,
+                          verify_design)
+from .errors import ExportError, QsynthError
+from .limits import TS_RANGE, sampling_period
+from .lti import as_ss, freqresp, is_discrete, zpk_string
 
 __all__ = [
     "ExportError",
@@ -79,15 +91,15 @@ _MATRICES = ("F", "G", "H", "J")
 #: margin), 1.94e-05, 1.77e-05, 1.64e-05 with it in double.
 F32_STATE_REAL = "double"
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: C99 and C11 keywords: not accepted as the prefix ``name`` (nor is any name with a leading underscore).
 _C_RESERVED = frozenset("auto break case char const continue default do double else enum extern float for goto if "
                         "inline int long register restrict return short signed sizeof static struct switch "
-                        "typedef union unsigned void volatile while".split())
+                        "typedef union unsigned void volatile while _Bool _Complex _Imaginary _Alignas _Alignof "
+                        "_Atomic _Generic _Noreturn _Static_assert _Thread_local".split())
+#: Longest C prefix accepted.
+MAX_NAME = 40
 #: Headers the controller sources may include (the test driver may include more).
 ALLOWED_INCLUDES = frozenset({"math.h"})
-
-
-class ExportError(QsynthError, ValueError):
-    """Code export impossible: bad name or directory, incompatible coefficients, bad design file."""
 
 
 @dataclass(frozen=True)
@@ -277,19 +289,70 @@ def _write_vectors(path: Path, vec: dict) -> None:
 
 
 # -- the header comment ---------------------------------------------------------------------------
-def _certificate(design) -> dict | None:
-    """Normalize a Design or the dict of ``qsynth design --json`` to the fields the header names."""
+def _comment_safe(text) -> str:
+    """``text`` as it may stand on one line of a C block comment.
+
+    Printable ASCII is kept; any other character (a control character, a line break, anything
+    outside ASCII) is written as ``<U+XXXX>``. The character pairs that end or (with
+    ``-Wcomment``) disturb a comment are broken by a space: ``*/`` → ``* /``, ``/*`` → ``/ *``,
+    and ``??`` → ``? ?`` (no trigraph, so no ``??/`` line splice); a final backslash (a line
+    splice) is written ``<U+005C>``. The result can neither close the comment nor open another.
+    """
+    out = "".join(c if " " <= c <= "~" else f"<U+{ord(c):04X}>" for c in str(text))
+    for pair, broken in (("*/", "* /"), ("/*", "/ *"), ("??", "? ?")):
+        while pair in out:
+            out = out.replace(pair, broken)
+    if out.endswith("\\"):
+        out = out[:-1] + "<U+005C>"
+    return out
+
+
+@dataclass(frozen=True)
+class _Claim:
+    """What the header states about the design, in values the exporter has checked or computed."""
+
+    method: str
+    status: str
+    order: int
+    zpk: str
+    rs_norm: float
+    exact: bool
+    bound: float
+    against: tuple  #: lines naming what the certificate is against
+    Q: object  #: the design's Q, compared with the controller's
+
+
+def _time_base_text(Ts) -> str:
+    return "continuous" if Ts is None else f"discrete, Ts = {Ts:g} s"
+
+
+def _claim(design, description) -> _Claim | None:
+    """The header's claim of a Design, a :class:`VerifiedDesign` or the dict of ``qsynth design --json``
+    (which is re-verified: :func:`qsynth.design_file.verify_design`)."""
     if design is None:
         return None
     if isinstance(design, dict):
-        d = design
-        return {"method": d.get("method"), "status": d.get("status"), "accepted": d.get("accepted"),
-                "order": d.get("order"), "zpk": d.get("Q_zpk"), "rs_norm": d.get("rs_norm"),
-                "exact": d.get("rs_norm_exact"), "bound": d.get("bound"), "against": d.get("R_source"),
-                "Q": None}
-    return {"method": design.method, "status": design.status, "accepted": design.accepted, "order": design.order,
-            "zpk": design.zpk, "rs_norm": design.rs_norm, "exact": design.rs_exact, "bound": design.bound,
-            "against": None, "Q": design.Q}
+        design = verify_design(design)
+    if isinstance(design, VerifiedDesign):
+        v = design
+        against = [f"recomputed on export for this Q against the design file's {len(v.checks)} model"
+                   f"{'s' if len(v.checks) > 1 else ''} of R ({_time_base_text(v.Ts)}):"]
+        for m, o in zip(v.checks, v.origins):
+            what = f"rational, order {m.order}" if m.kind == "rational" else \
+                f"frequency data with a stable rational fit of order {m.order}"
+            against.append(f"{m.label} = {origin_text(o)}; {what}; ||R Q||inf = {m.norm:.4f}")
+        return _Claim(v.method, v.status, v.order, zpk_string(v.Q), v.rs_norm, v.exact, v.bound, tuple(against), v.Q)
+    from .synth import Design
+
+    if not isinstance(design, Design):
+        raise ExportError(f"design must be a Design, a VerifiedDesign or the dict of 'qsynth design --json', got a "
+                          f"{type(design).__name__}")
+    if not design.accepted:
+        raise ExportError(f"the design has status {design.status!r} and is not accepted (its ‖RQ‖∞ certificate does "
+                          "not hold); refusing to export it")
+    against = "the design problem's R (see Context)" if description else "the design problem's R"
+    return _Claim(design.method, design.status, int(design.order), design.zpk, float(design.rs_norm),
+                  bool(design.rs_exact), float(design.bound), (f"against R = {against};",), design.Q)
 
 
 def _check_design_q(controller: TwoDOFController, Qd) -> None:
@@ -318,10 +381,21 @@ def _describe_factors(controller: TwoDOFController) -> list[str]:
 
 
 def _tf_string(sys) -> str:
+    """``(num) / (den)`` with the variable named: coefficients of descending powers of s or of z."""
     tf = ct.tf(sys)
     num = np.trim_zeros(np.asarray(tf.num[0][0], float), "f")
     den = np.trim_zeros(np.asarray(tf.den[0][0], float), "f")
-    return f"({', '.join(f'{v:.6g}' for v in num)}) / ({', '.join(f'{v:.6g}' for v in den)})  [s-polynomials]"
+    var = "z (discrete)" if is_discrete(tf) else "s"
+    return (f"({', '.join(f'{v:.6g}' for v in num)}) / ({', '.join(f'{v:.6g}' for v in den)})  "
+            f"[coefficients of descending powers of {var}]")
+
+
+def _q_text(Q, zpk: str, Ts: float) -> str:
+    """The Q line: zeros and poles, in the z-plane for a discrete Q, in the s-plane for a continuous one."""
+    if is_discrete(as_ss(Q)):
+        return f"Q          : {zpk}  [Q(z): zeros and poles in the z-plane, Ts = {Ts:g} s]"
+    return (f"Q          : {zpk}  [Q(s): zeros and poles in the s-plane, continuous design; the code runs its "
+            f"discretization at Ts]")
 
 
 def _precision_lines(real: str, state_real: str) -> list[str]:
@@ -339,7 +413,6 @@ def _header_comment(controller, cert, description, real: str, name: str, layout,
     from . import __version__
 
     orders = block_orders(controller)
-    q_zpk = cert["zpk"] if cert and cert.get("zpk") else zpk_string(controller.Q)
     lines = [
         f"{name}: discrete two-degrees-of-freedom controller (a PID loop extended by a disturbance",
         "observer; Shin, Fujiune, Suzuki, Okuma, Yamada, Fig. 2/4, eq. 7-8), one sample per call:",
@@ -359,19 +432,16 @@ def _header_comment(controller, cert, description, real: str, name: str, layout,
         *_describe_factors(controller),
     ]
     if cert is None:
-        lines += [f"Q          : {q_zpk} (continuous)" if (controller.Q.dt or 0) == 0 else f"Q          : {q_zpk}",
+        lines += [_q_text(controller.Q, zpk_string(controller.Q), controller.Ts),
                   "Design     : none given; this code certifies nothing about robust stability"]
     else:
-        lines += [f"Design     : method {cert['method']}, order {cert['order']}, status {cert['status']}",
-                  f"Q          : {q_zpk}"]
-        rs = cert.get("rs_norm")
-        how = "exact (Hamiltonian)" if cert.get("exact") else "on a dense grid of the data"
-        against = cert.get("against") or ("the design problem's R (see Context)" if description
-                                           else "the design problem's R")
-        if rs is not None:
-            lines.append(f"Certificate: ||R Q||inf = {rs:.4f} {how}, bound {cert['bound']:.3g} (1 - margin),")
-            lines.append(f"             against R = {against};")
-            lines.append("             for Q as designed (small gain, paper eq. 9); sufficient, not necessary")
+        how = "exact (Hamiltonian)" if cert.exact else \
+            "bounded on the data (the fit exact, the data with their coherence radius, outside the band assumed)"
+        lines += [f"Design     : method {cert.method}, order {cert.order}, status {cert.status}",
+                  _q_text(cert.Q, cert.zpk, controller.Ts),
+                  f"Certificate: ||R Q||inf = {cert.rs_norm:.4f} {how}, bound {cert.bound:.3g} (1 - margin),",
+                  *(f"             {line}" for line in cert.against),
+                  "             for Q as designed (small gain, paper eq. 9); sufficient, not necessary"]
     if description:
         lines += [f"Context    : {line}" if i == 0 else f"             {line}"
                   for i, line in enumerate(str(description).splitlines())]
@@ -392,7 +462,7 @@ def _header_comment(controller, cert, description, real: str, name: str, layout,
               f"     {name}_state s; {name}_init(&s);",
               f"     every Ts: {name}_step(&c, &s, r, q, &u, &xi, &beta);",
               f"Build: cc -std=c99 -O2 -c {name}.c {name}_casadi.c   (links with -lm only)"]
-    body = "\n".join((" * " + ln).rstrip() for ln in lines)
+    body = "\n".join((" * " + _comment_safe(ln.rstrip())).rstrip() for ln in lines)  # every line, whatever its source
     return "/*\n" + body + "\n */\n"
 
 
@@ -790,20 +860,106 @@ def _driver_source(name: str) -> str:
 
 
 def _check_name(name) -> str:
-    if not isinstance(name, str) or not _IDENT.match(name) or name in _C_RESERVED or len(name) > 40:
-        raise ExportError(f"name {name!r} must be a C identifier of at most 40 characters (letters, digits, _)")
+    """``name`` when it may prefix every C symbol and file of the export, else ExportError."""
+    if not isinstance(name, str) or not _IDENT.fullmatch(name) or len(name) > MAX_NAME:
+        shown = repr(name) if isinstance(name, str) else f"of type {type(name).__name__}"
+        raise ExportError(f"name {shown[:80]} must be a C identifier of at most {MAX_NAME} characters (letters, "
+                          "digits, _, not starting with a digit)")
+    if name in _C_RESERVED:
+        raise ExportError(f"name {name!r} is a C keyword; choose another prefix")
+    if name.startswith("_"):
+        raise ExportError(f"name {name!r} starts with an underscore: such identifiers are reserved to the C "
+                          "implementation; choose another prefix")
+    if name.lower().startswith("casadi"):
+        raise ExportError(f"name {name!r} starts with 'casadi', the prefix of the CasADi-generated code's own "
+                          "names; choose another prefix")
+    if name == "test_driver":
+        raise ExportError("name 'test_driver' would write test_driver.c twice (the controller and the driver); "
+                          "choose another prefix")
     return name
 
 
-def _check_directory(directory) -> Path:
+def _target_directory(directory) -> Path:
+    """The output folder, checked: a folder or nothing yet, in an existing parent folder."""
     d = Path(directory)
     if d.exists() and not d.is_dir():
         raise ExportError(f"output directory {str(d)!r} exists and is not a directory")
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ExportError(f"cannot create the output directory {str(d)!r}: {exc.strerror or exc}") from exc
+    parent = Path(os.path.abspath(d)).parent
+    if not d.exists() and not parent.is_dir():
+        raise ExportError(f"cannot create the output directory {str(d)!r}: its parent folder {str(parent)!r} does "
+                          "not exist")
     return d
+
+
+class _Staging:
+    """The export's files, written in a temporary folder and moved into place only at the end.
+
+    The temporary folder lies beside the target (in its parent) when the target does not exist
+    yet, and is renamed to it at :meth:`publish`; inside an existing target (so on its file
+    system) otherwise, each file then moved over its namesake (an overwritten file is kept
+    aside until every move succeeded, and put back if one fails). Leaving the ``with`` block
+    removes the temporary folder, so an export that fails at any point, before or during
+    :meth:`publish`, leaves the output directory as it was. Other files of an existing
+    target are not touched.
+    """
+
+    def __init__(self, target: Path):
+        self.target = Path(os.path.abspath(target))
+        self._tmp = None
+        self.dir = None
+
+    def __enter__(self) -> "_Staging":
+        where = self.target if self.target.is_dir() else self.target.parent
+        try:
+            self._tmp = Path(tempfile.mkdtemp(prefix=".qsynth-export-", dir=where))
+            self.dir = self._tmp / "out"
+            self.dir.mkdir()  # default permissions (mkdtemp's folder is private)
+        except OSError as exc:
+            self.__exit__(None, None, None)
+            raise ExportError(f"cannot write in {str(where)!r}: {exc.strerror or exc}") from exc
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+        return False
+
+    def publish(self) -> None:
+        """Move the staged files into the target (see the class docstring)."""
+        names = sorted(p.name for p in self.dir.iterdir())
+        if not self.target.exists():
+            try:
+                os.rename(self.dir, self.target)
+                return
+            except OSError as exc:
+                raise ExportError(f"cannot create the output directory {str(self.target)!r}: "
+                                  f"{exc.strerror or exc}") from exc
+        for n in names:
+            t = self.target / n
+            if os.path.lexists(t) and (t.is_dir() or not (t.is_file() or t.is_symlink())):
+                raise ExportError(f"cannot write {str(t)!r}: something other than a file has that name")
+        aside = self._tmp / "replaced"
+        aside.mkdir()
+        done = []  # (name, had a namesake)
+        try:
+            for n in names:
+                t = self.target / n
+                had = os.path.lexists(t)
+                if had:
+                    os.replace(t, aside / n)
+                done.append((n, had))
+                os.replace(self.dir / n, t)
+        except BaseException as exc:
+            for n, had in reversed(done):
+                t = self.target / n
+                if not os.path.lexists(self.dir / n) and os.path.lexists(t):
+                    os.unlink(t)  # ours: moved in before the failure
+                if had:
+                    os.replace(aside / n, t)
+            if isinstance(exc, OSError):
+                raise ExportError(f"cannot move the exported files into {str(self.target)!r}: "
+                                  f"{exc.strerror or exc}") from exc
+            raise
 
 
 def export_c(controller: TwoDOFController, directory, *, name: str = "qsynth_ctrl", design=None,
@@ -827,15 +983,20 @@ def export_c(controller: TwoDOFController, directory, *, name: str = "qsynth_ctr
     controller : TwoDOFController
         The discrete controller (e.g. ``TwoDOFController.from_factors(factors, design.Q)``).
     directory : path-like
-        Output folder, created if missing.
+        Output folder, created if missing (its parent folder must exist); files of an existing
+        folder that the export does not write are left alone.
     name : str
-        C prefix of every symbol and file (default ``"qsynth_ctrl"``).
-    design : Design or dict, optional
-        The design the controller's Q came from, or the dict ``qsynth design --json`` writes;
-        its method, order, Q and certificate ‖RQ‖∞ go into the header comment. It must be an
-        accepted design, and (for a Design) its Q must be the controller's.
+        C prefix of every symbol and file (default ``"qsynth_ctrl"``): a C identifier of at most
+        :data:`MAX_NAME` characters, not a keyword, not starting with ``_`` or ``casadi``.
+    design : Design, VerifiedDesign or dict, optional
+        The design the controller's Q came from: a Design, a design file re-verified by
+        :func:`qsynth.design_file.verify_design`, or the dict ``qsynth design --json`` writes
+        (re-verified here). It must be accepted and its Q must be the controller's; its
+        method, order, Q and certificate ‖RQ‖∞ go into the header comment (for a design file,
+        the values recomputed on export, not the file's text).
     description : str, optional
-        Free text for the header (e.g. what R the certificate is against, which joint).
+        Free text for the header (e.g. what R the certificate is against, which joint); every
+        header line is made safe for a C comment (``_comment_safe``).
     n_vectors : int
         Samples in the test-vector CSV (:func:`make_test_vectors`).
     seed : int
@@ -848,37 +1009,43 @@ def export_c(controller: TwoDOFController, directory, *, name: str = "qsynth_ctr
     Raises
     ------
     ExportError
-        Bad ``name``, ``directory`` is a file or cannot be made, a design that is not accepted or
-        whose Q is not the controller's, or a generated step that disagrees with the controller.
+        Bad ``name``, ``directory`` is a file or its parent folder does not exist, a design that
+        is not accepted, a design file whose certificate does not hold for its Q
+        (:func:`qsynth.design_file.verify_design`), a design whose Q is not the controller's, or
+        a generated step that disagrees with the controller. Nothing is written then: the files
+        are made in a temporary folder and moved into ``directory`` only when all are written.
     """
     if not isinstance(controller, TwoDOFController):
         raise ExportError(f"export_c needs a TwoDOFController, got {type(controller).__name__}")
     name = _check_name(name)
-    cert = _certificate(design)
+    cert = _claim(design, description)
     if cert is not None:
-        if not cert.get("accepted"):
-            raise ExportError(f"the design has status {cert.get('status')!r} and is not accepted (its ‖RQ‖∞ "
-                              "certificate does not hold); refusing to export it")
-        if cert.get("Q") is not None:
-            _check_design_q(controller, cert["Q"])
+        _check_design_q(controller, cert.Q)
     if controller.nx < 1:
         raise ExportError(f"the controller has {controller.nx} states; C needs at least one (N always has states)")
-    directory = _check_directory(directory)
+    target = _target_directory(directory)
     layout = coefficient_layout(controller)
     pvec = coefficient_vector(controller)
+    if not np.all(np.isfinite(pvec)):
+        k = int(np.flatnonzero(~np.isfinite(pvec))[0])
+        raise ExportError(f"coefficient {k} of the controller is {float(pvec[k])}; C code needs finite coefficients")
     f = parametric_step(controller)
     _check_consistency(controller, f, pvec)
-    files = []
-    for nm, real, state_real in ((name, "double", "double"), (name + "_f32", "float", F32_STATE_REAL)):
-        files += _generate(controller, directory, nm, real, f, coefficient_vector(controller, real=real), cert,
-                           description, layout, state_real)
-    vec = make_test_vectors(controller, n_vectors, seed)
-    vpath = directory / f"{name}_vectors.csv"
-    _write_vectors(vpath, vec)
-    dpath = directory / "test_driver.c"
-    dpath.write_text(_driver_source(name))
-    files += [vpath, dpath]
-    return ExportResult(directory, name, tuple(files), controller.nx, int(pvec.size), MappingProxyType(layout), vpath)
+    with _Staging(target) as stage:
+        files = []
+        for nm, real, state_real in ((name, "double", "double"), (name + "_f32", "float", F32_STATE_REAL)):
+            files += _generate(controller, stage.dir, nm, real, f, coefficient_vector(controller, real=real), cert,
+                               description, layout, state_real)
+        vec = make_test_vectors(controller, n_vectors, seed)
+        vpath = stage.dir / f"{name}_vectors.csv"
+        _write_vectors(vpath, vec)
+        dpath = stage.dir / "test_driver.c"
+        dpath.write_text(_driver_source(name))
+        files += [vpath, dpath]
+        stage.publish()
+    files = tuple(target / p.name for p in files)
+    return ExportResult(target, name, files, controller.nx, int(pvec.size), MappingProxyType(layout),
+                        target / vpath.name)
 
 
 def compile_command(result: ExportResult, output, *, f32: bool = False, cc: str = "cc", flags=()) -> list[str]:
@@ -914,18 +1081,63 @@ def run_driver(executable, vectors, *args, timeout: float = 120.0) -> dict:
 
 
 # -- design files and the command line --------------------------------------------------------------
-def _matrix(d: dict, key: str, where: str) -> np.ndarray:
+def _controller_from_doc(d: dict, where: str, Q=None) -> TwoDOFController:
+    """The discrete controller of a design file's ``controller`` field (every value a checked JSON number)."""
+    from .factorization import factorize, factorize_general
+    from .plant import JointPlant, PIDGains
+
+    c = d.get("controller")
+    if not isinstance(c, dict):
+        raise ExportError(f"{where} has no 'controller' field (plant, gains, Q): write it with 'qsynth design --json' "
+                          "of this version")
+    at = f"{where} controller"
     try:
-        m = np.array(d[key], dtype=float)
-    except KeyError:
-        raise ExportError(f"{where} has no {key!r}") from None
-    except (TypeError, ValueError):
-        raise ExportError(f"{where}[{key!r}] is not a numeric matrix") from None
-    if m.ndim == 1 and m.size == 0:
-        m = m.reshape(0, 0)
-    if m.ndim != 2 or not np.all(np.isfinite(m)):
-        raise ExportError(f"{where}[{key!r}] must be a finite 2-D matrix, got shape {m.shape}")
-    return m
+        g = c["gains"]
+        if not isinstance(g, dict):
+            raise ExportError(f"{at}['gains'] must be an object with Kp, Ki, Kv, tau_d")
+        gains = PIDGains(**{k: json_number(g[k], f"{at}['gains'][{k!r}]", low=0.0) for k in ("Kp", "Ki", "Kv", "tau_d")})
+        tau = json_number(c["tau"], f"{at}['tau']", low=0.0, low_open=True)
+        Ts = sampling_period(json_number(c["Ts"], f"{at}['Ts']"), ExportError)
+        if not TS_RANGE[0] <= Ts <= TS_RANGE[1]:
+            raise ExportError(f"{at}['Ts'] = {Ts:g} s is outside {TS_RANGE[0]:g}–{TS_RANGE[1]:g} s")
+        Q = read_q(c, at) if Q is None else Q
+        dt = float(Q.dt or 0.0)
+        if c.get("plant_tf") is not None:
+            if dt > 0:
+                raise ExportError(f"{at}: a discrete Q needs the joint plant (Kt, J, B), not plant_tf")
+            pt = c["plant_tf"]
+            if not (isinstance(pt, list) and len(pt) == 2):
+                raise ExportError(f"{at}['plant_tf'] must be [numerator, denominator]")
+            num, den = (list(_json_list(v, f"{at}['plant_tf'][{k}]")) for k, v in enumerate(pt))
+            factors = factorize_general(ct.tf(num, den), gains.tf, tau=tau)
+        else:
+            pl = c["plant"]
+            if not isinstance(pl, dict):
+                raise ExportError(f"{at}['plant'] must be an object with Kt, J, B")
+            Kt, J, B = (json_number(pl[k], f"{at}['plant'][{k!r}]") for k in ("Kt", "J", "B"))
+            # a Q designed in z runs on the discrete factors of that period, as designed
+            factors = factorize(JointPlant(Kt, J, B), gains, tau=tau, Ts=dt if dt > 0 else None)
+        if dt > 0 and abs(dt - Ts) > 1e-15 * Ts:
+            raise ExportError(f"{at}: Q has dt = {dt:g} s but the controller's Ts is {Ts:g} s")
+    except ExportError:
+        raise
+    except KeyError as exc:
+        raise ExportError(f"{at} has no {exc.args[0]!r}") from None
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, QsynthError):
+            raise ExportError(f"{at} is not a valid design: {exc}") from exc
+        raise ExportError(f"{at} is malformed: {exc}") from exc
+    Qc = float(Q.D[0, 0]) if Q.nstates == 0 else Q
+    try:
+        return TwoDOFController.from_factors(factors, Qc, Ts=Ts)
+    except QsynthError as exc:
+        raise ExportError(f"{at} gives no controller: {exc}") from exc
+
+
+def _json_list(value, where: str) -> list[float]:
+    if not isinstance(value, list) or not 1 <= len(value) <= MAX_Q_STATES + 1:
+        raise ExportError(f"{where} must be a list of 1 to {MAX_Q_STATES + 1} coefficients")
+    return [json_number(v, f"{where}[{k}]") for k, v in enumerate(value)]
 
 
 def controller_from_design_json(path) -> tuple[TwoDOFController, dict]:
@@ -933,64 +1145,17 @@ def controller_from_design_json(path) -> tuple[TwoDOFController, dict]:
 
     Rebuilt from the json's ``controller`` field: the plant (``Kt, J, B`` or ``plant_tf``), the PID
     gains, τ, ``Ts`` and Q as a state space (``dt = 0``: continuous, discretized by Tustin at
-    ``Ts`` as in :meth:`TwoDOFController.from_factors`).
+    ``Ts`` as in :meth:`TwoDOFController.from_factors`). Every value must be a JSON number; Q has
+    at most :data:`qsynth.design_file.MAX_Q_STATES` states. The certificate is not checked here:
+    :func:`qsynth.design_file.verify_design` (which :func:`export_command` runs first) does.
 
     Raises
     ------
     ExportError
-        Missing or unreadable file, not JSON, or a field missing or malformed.
+        Missing, unreadable or too large file, not JSON, or a field missing or malformed.
     """
-    from .factorization import factorize, factorize_general
-    from .plant import JointPlant, PIDGains
-
-    p = Path(path)
-    if not p.is_file():
-        raise ExportError(f"design file {str(p)!r} does not exist")
-    try:
-        d = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ExportError(f"cannot read the design file {str(p)!r}: {exc}") from exc
-    except json.JSONDecodeError as exc:
-        raise ExportError(f"design file {str(p)!r} is not JSON ({exc.msg} at line {exc.lineno})") from exc
-    if not isinstance(d, dict) or not isinstance(d.get("controller"), dict):
-        raise ExportError(f"design file {str(p)!r} has no 'controller' field (plant, gains, Q): write it "
-                          "with 'qsynth design --json' of this version")
-    c = d["controller"]
-    where = f"{str(p)!r} controller"
-    try:
-        g = c["gains"]
-        gains = PIDGains(Kp=g["Kp"], Ki=g["Ki"], Kv=g["Kv"], tau_d=g["tau_d"])
-        tau, Ts = float(c["tau"]), float(c["Ts"])
-        q = c["Q"]
-        dt = float(q.get("dt", 0.0))
-        if c.get("plant_tf") is not None:
-            if dt > 0:
-                raise ExportError(f"{where}: a discrete Q needs the joint plant (Kt, J, B), not plant_tf")
-            num, den = c["plant_tf"]
-            factors = factorize_general(ct.tf(num, den), gains.tf, tau=tau)
-        else:
-            pl = c["plant"]
-            # a Q designed in z runs on the discrete factors of that period, as designed
-            factors = factorize(JointPlant(pl["Kt"], pl["J"], pl["B"]), gains, tau=tau, Ts=dt if dt > 0 else None)
-        A, B, C, D = (_matrix(q, k, where + "['Q']") for k in ("A", "B", "C", "D"))
-        if D.shape != (1, 1):
-            raise ExportError(f"{where}['Q'] D has shape {D.shape}; Q must be SISO")
-        Q = float(D[0, 0]) if A.size == 0 else ct.ss(A, B, C, D, dt)
-        if dt > 0 and abs(dt - Ts) > 1e-15 * Ts:
-            raise ExportError(f"{where}: Q has dt = {dt:g} s but the controller's Ts is {Ts:g} s")
-    except ExportError:
-        raise
-    except KeyError as exc:
-        raise ExportError(f"{where} has no {exc.args[0]!r}") from None
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, QsynthError):
-            raise ExportError(f"{where} is not a valid design: {exc}") from exc
-        raise ExportError(f"{where} is malformed: {exc}") from exc
-    try:
-        ctrl = TwoDOFController.from_factors(factors, Q, Ts=Ts)
-    except QsynthError as exc:
-        raise ExportError(f"{where} gives no controller: {exc}") from exc
-    return ctrl, d
+    d, _ = load_design_file(path)
+    return _controller_from_doc(d, f"design file {str(path)!r}"), d
 
 
 def reproduce_design(quick: bool = False):
@@ -1008,19 +1173,26 @@ def reproduce_design(quick: bool = False):
 
 
 def export_command(args) -> ExportResult:
-    """``qsynth export --c DIR [--design design.json] [--name NAME] [--vectors N]``."""
+    """``qsynth export --c DIR [--design design.json] [--name NAME] [--vectors N]``.
+
+    A design file is re-verified (:func:`qsynth.design_file.verify_design`) before its
+    controller is built; the header names it by its path (made safe for a C comment) and the
+    SHA-256 of its bytes."""
     out = Path(args.c)
     n_vectors = DEFAULT_VECTORS if args.vectors is None else args.vectors
-    if out.exists() and not out.is_dir():
-        raise ExportError(f"output directory {str(out)!r} exists and is not a directory")
+    name = _check_name(args.name)
+    _target_directory(out)
     if args.design is not None:
-        ctrl, d = controller_from_design_json(args.design)
-        res = export_c(ctrl, out, name=args.name, design=d, n_vectors=n_vectors,
-                       description=f"design file {args.design}")
+        where = f"design file {str(args.design)!r}"
+        d, digest = load_design_file(args.design)
+        verified = verify_design(d, where)
+        ctrl = _controller_from_doc(d, where, verified.Q)
+        res = export_c(ctrl, out, name=name, design=verified, n_vectors=n_vectors,
+                       description=f"design file {args.design} (sha256 {digest})")
         what = f"design {args.design}"
     else:
         ctrl, design, description = reproduce_design(quick=getattr(args, "quick", False))
-        res = export_c(ctrl, out, name=args.name, design=design, description=description, n_vectors=n_vectors)
+        res = export_c(ctrl, out, name=name, design=design, description=description, n_vectors=n_vectors)
         what = "the joint-3 design of qsynth reproduce"
     print(f"exported      {what}: NX = {res.nx}, {res.n_coeffs} coefficients, Ts = {ctrl.Ts:g} s")
     for f in res.files:

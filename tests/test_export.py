@@ -253,6 +253,7 @@ def test_header_names_design(exported, designs):
     assert f"method {design.method}, order {design.order}" in h
     assert design.zpk in h
     assert f"||R Q||inf = {design.rs_norm:.4f}" in h and f"bound {design.bound:.3g}" in h
+    assert "Q(s): zeros and poles in the s-plane" in h  # the fixture's design is continuous
     h32 = (exported.directory / f"{exported.name}_f32.h").read_text()
     assert "typedef float" in h32 and "typedef double" in h
 
@@ -319,7 +320,8 @@ def test_cli_export_design_json(cc, tmp_path, capsys):
     assert main(["export", "--c", str(out), "--design", str(js), "--vectors", "2000"]) == 0
     capsys.readouterr()
     h = (out / "qsynth_ctrl.h").read_text()
-    assert f"||R Q||inf = {doc['rs_norm']:.4f}" in h and doc["R_source"] in h
+    assert f"||R Q||inf = {doc['rs_norm']:.4f}" in h and "recomputed on export" in h
+    assert "R = perturbed plant (J x 1.6, B x 1.2, delay 0.6 ms, exact), sampled at Ts = 0.0004 s" in h
     exe = tmp_path / "drv"
     p = subprocess.run([cc, "-std=c99", "-O2", "-o", str(exe), str(out / "test_driver.c"), str(out / "qsynth_ctrl.c"),
                         str(out / "qsynth_ctrl_casadi.c"), "-lm"], capture_output=True, text=True)

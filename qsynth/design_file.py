@@ -95,7 +95,10 @@ def json_number(value, where: str, *, low: float | None = None, low_open: bool =
     """``value`` as a float when it is a finite JSON number (not a string, not a boolean)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ExportError(f"{where} = {_show(value)} must be a JSON number")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
     if not math.isfinite(x):
         raise ExportError(f"{where} = {_show(value)} must be finite")
     if low is not None and (x <= low if low_open else x < low):
@@ -113,7 +116,8 @@ def json_matrix(value, shape: tuple[int, int], where: str) -> np.ndarray:
         raise ExportError(f"{where} must be an empty matrix ({rows}×{cols}), got {_show(value)}")
     if not (isinstance(value, list) and len(value) == rows
             and all(isinstance(r, list) and len(r) == cols for r in value)):
-        raise ExportError(f"{where} must be a {rows}×{cols} matrix of numbers (a list of {rows} rows), got {_show(value)}")
+        raise ExportError(f"{where} must be a {rows}×{cols} matrix of numbers (a list of {rows} rows), "
+                          f"got {_show(value)}")
     out = np.empty(shape)
     for i, r in enumerate(value):
         for j, v in enumerate(r):
@@ -183,8 +187,12 @@ def load_design_file(path) -> tuple[dict, str]:
         raise ExportError(f"cannot read the design file {str(p)!r}: {exc}") from exc
     try:
         d = json.loads(text, parse_constant=_refuse_constant)
+    except ExportError:
+        raise
     except json.JSONDecodeError as exc:
         raise ExportError(f"design file {str(p)!r} is not JSON ({exc.msg} at line {exc.lineno})") from exc
+    except ValueError as exc:  # e.g. an integer literal longer than Python converts
+        raise ExportError(f"design file {str(p)!r} is not a design file: {exc}") from exc
     except RecursionError as exc:
         raise ExportError(f"design file {str(p)!r} nests too deeply to be a design file") from exc
     if not isinstance(d, dict) or not isinstance(d.get("controller"), dict):
@@ -257,7 +265,8 @@ def origin_text(origin: dict) -> str:
         how = ""
         if delay > 0:
             how = f", Pade order {origin['pade']}" if origin["pade"] is not None else ", exact"
-        text = (f"perturbed plant (J x {origin['inertia']:g}, B x {origin['damping']:g}, delay {delay * 1e3:g} ms{how})")
+        text = (f"perturbed plant (J x {origin['inertia']:g}, B x {origin['damping']:g}, "
+                f"delay {delay * 1e3:g} ms{how})")
         if origin["sampled_ts"] is not None:
             text += f", sampled at Ts = {origin['sampled_ts']:g} s"
         return text
@@ -283,7 +292,8 @@ def file_origin(kind: str, path) -> dict:
 def perturbed_origin(inertia: float, damping: float, delay: float, pade: int | None, sampled_ts: float | None) -> dict:
     """The origin record of R computed from a perturbed plant (``pade`` None: the delay exact)."""
     return {"kind": "perturbed plant", "inertia": float(inertia), "damping": float(damping), "delay_s": float(delay),
-            "pade": None if pade is None else int(pade), "sampled_ts": None if sampled_ts is None else float(sampled_ts)}
+            "pade": None if pade is None else int(pade),
+            "sampled_ts": None if sampled_ts is None else float(sampled_ts)}
 
 
 def r_models_record(problem, origins) -> list[dict]:

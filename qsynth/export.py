@@ -1095,7 +1095,8 @@ def _controller_from_doc(d: dict, where: str, Q=None) -> TwoDOFController:
         g = c["gains"]
         if not isinstance(g, dict):
             raise ExportError(f"{at}['gains'] must be an object with Kp, Ki, Kv, tau_d")
-        gains = PIDGains(**{k: json_number(g[k], f"{at}['gains'][{k!r}]", low=0.0) for k in ("Kp", "Ki", "Kv", "tau_d")})
+        gains = PIDGains(**{k: json_number(g[k], f"{at}['gains'][{k!r}]", low=0.0)
+                            for k in ("Kp", "Ki", "Kv", "tau_d")})
         tau = json_number(c["tau"], f"{at}['tau']", low=0.0, low_open=True)
         Ts = sampling_period(json_number(c["Ts"], f"{at}['Ts']"), ExportError)
         if not TS_RANGE[0] <= Ts <= TS_RANGE[1]:

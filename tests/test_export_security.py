@@ -163,7 +163,8 @@ def test_comment_rendering_cannot_close_or_open_a_comment():
         out = _comment_safe(text)
         assert all(" " <= c <= "~" for c in out), repr(out)
         assert "*/" not in out and "/*" not in out and "??" not in out and not out.endswith("\\"), (text, out)
-    assert _comment_safe("R = model file /data/R.csv, ||R Q||inf = 0.37") == "R = model file /data/R.csv, ||R Q||inf = 0.37"
+    safe = "R = model file /data/R.csv, ||R Q||inf = 0.37"
+    assert _comment_safe(safe) == safe
     assert _comment_safe("a\\") == "a<U+005C>" and _comment_safe("x */ y") == "x * / y"
 
 
@@ -467,3 +468,36 @@ def test_a_successful_export_keeps_other_files(design_doc, tmp_path, capsys, exi
     assert "earlier export" not in (existing_out / "qsynth_ctrl.h").read_text()
     assert len(list(existing_out.iterdir())) == 11
     assert not [p for p in tmp_path.rglob(".qsynth-export-*")]
+
+
+@pytest.mark.slow
+def test_cli_design_on_data_and_a_model_exports_re_verified(tmp_path, capsys, cc):
+    """identify → design --r-data --r-model --json → export: both models recorded and re-verified;
+    the data file changed afterwards does not matter (the data are in the design file)."""
+    import control as ct
+
+    from qsynth.identification import multisine
+
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains)
+    R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2))
+    Ts, n = 400e-6, 12500
+    xi = multisine(n, Ts, (0.5, 300.0), amplitude=0.05, seed=1)
+    beta = ct.forced_response(ct.sample_system(R, Ts, method="tustin"), U=xi).outputs
+    rec = tmp_path / "rec.csv"
+    np.savetxt(rec, np.column_stack([xi, beta]), delimiter=",", header="xi,beta", comments="")
+    assert main(["identify", str(rec), "--out", str(tmp_path), "--fit-order", "4"]) == 0
+    capsys.readouterr()
+    assert main(["design", "--r-data", str(tmp_path / "R.csv"), "--r-model", str(tmp_path / "R_model.json"),
+                 "--cutoff", "100", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    kinds = [(m["kind"], m["origin"]["kind"]) for m in doc["R_models"]]
+    assert kinds == [("data+fit", "frequency data"), ("rational", "model file")]
+    assert doc["R_models"][0]["origin"]["sha256"] == hashlib.sha256((tmp_path / "R.csv").read_bytes()).hexdigest()
+    (tmp_path / "R.csv").write_text("not the data any more\n")
+    code, _, err, out = export(doc, tmp_path, capsys)
+    assert code == 0, err
+    h = (out / "qsynth_ctrl.h").read_text()
+    assert "2 models of R" in h and "R1 = frequency data" in h and "R2 = model file" in h
+    assert f"||R Q||inf = {doc['rs_norm']:.4f} bounded on the data" in h
+    check_clean_export(out, cc)

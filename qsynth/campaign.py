@@ -25,12 +25,18 @@ ordered by sample index, so the CSV does not depend on the engine or on the orde
 tasks finish. With ``redesign=True`` the worst sample's R joins the design's model set and Q
 is designed again (``DesignProblem(factors, R=[R1, R2, ...])``: every synthesizer keeps
 ‖R_k Q‖∞ ≤ bound for every k), at most ``max_rounds`` times.
+
+A run can keep its rows as they finish (``record``, :class:`CampaignRecord`; the command
+line always does): each finished task's rows are appended to the round's row file, and a
+resumed run evaluates only the samples that file lacks; the files and their contract are
+described in :mod:`qsynth.campaign_files`.
 """
 
 from __future__ import annotations
 
-import csv
+import hashlib
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
@@ -39,8 +45,9 @@ from typing import Callable
 import control as ct
 import numpy as np
 
+from . import campaign_files as files
 from .deviation import PerturbedPlant, deviation
-from .engines import ProcessEngine, thread_env
+from .engines import ProcessEngine, WorkerLoss, thread_env
 from .errors import DesignError, QsynthError, SolverFailure
 from .experiments import HANGING, LIMIT_CYCLE_FRACTION, LIMIT_CYCLE_WINDOW, RobotSetup
 from .lti import hinf_norm
@@ -51,7 +58,8 @@ from .synth import Design, DesignProblem, synthesize
 
 __all__ = ["CampaignRanges", "CampaignSettings", "Sample", "Row", "CampaignRound", "CampaignResult", "CampaignError",
            "draw_samples", "corner_samples", "sample_plant", "sample_deviation", "run_campaign", "write_csv", "read_csv",
-           "plot_worst", "result_dict", "campaign_command", "JOINT"]
+           "plot_worst", "result_dict", "campaign_command", "run_parameters", "CampaignRecord", "COLUMNS",
+           "JOINT"]
 
 #: The joint whose Q the campaign tests (the paper's joint 3).
 JOINT = 3
@@ -244,6 +252,28 @@ class Row:
     note: str
 
 
+#: The CSV's columns: :class:`Row`'s fields, in order.
+COLUMNS = tuple(f.name for f in fields(Row))
+_PARSE = {"int": int, "float": float, "bool": lambda c: {"1": True, "0": False}[c], "str": str}
+
+
+def _cell(v) -> str:
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, float):
+        return repr(v)  # round-trips exactly: rows of two engines compare as text
+    return str(v)
+
+
+def _cells(row: Row) -> list[str]:
+    return [_cell(getattr(row, n)) for n in COLUMNS]
+
+
+def _row_from_cells(cells) -> Row:
+    """A :class:`Row` from its CSV cells (the inverse of :func:`_cells`: floats are exact reprs)."""
+    return Row(*(_PARSE[f.type](c) for f, c in zip(fields(Row), cells)))
+
+
 @dataclass(frozen=True)
 class _Context:
     """What a worker needs, picklable: Q's matrices and the settings (the robot is rebuilt)."""
@@ -387,7 +417,12 @@ class CampaignRound:
 
 @dataclass(frozen=True)
 class CampaignResult:
-    """A whole campaign: the samples, every round (the last is the final design), the engine."""
+    """A whole campaign: the samples, every round (the last is the final design), the engine.
+
+    ``worker_losses``: ``(round, loss, sample indices)`` for each time the process pool lost a
+    worker and ran the unfinished tasks (those samples) again (:class:`qsynth.engines.WorkerLoss`);
+    ``recorded_rows``: rows a resumed run read from its files instead of evaluating them.
+    """
 
     samples: tuple[Sample, ...]
     ranges: CampaignRanges
@@ -399,6 +434,8 @@ class CampaignResult:
     workers: int
     worker_thread_env: tuple[tuple[str, str | None], ...]
     elapsed: float
+    worker_losses: tuple[tuple[int, WorkerLoss, tuple[int, ...]], ...] = ()
+    recorded_rows: int = 0
 
     @property
     def final(self) -> CampaignRound:
@@ -423,28 +460,51 @@ def _q_matrices(Q) -> tuple:
     return tuple(np.asarray(getattr(Q, k), float).tolist() for k in "ABCD") + (float(Q.dt),)
 
 
-def _evaluate(engine, ctx: _Context, samples, progress: Callable[[str], None] | None, label: str):
+def _evaluate(engine, ctx: _Context, samples, progress: Callable[[str], None] | None, label: str,
+              known: dict | None = None, on_rows: Callable | None = None, on_loss: Callable | None = None):
+    """Every sample's row: ``known`` ones (index → :class:`Row`) as they are, the others
+    evaluated in tasks of ``chunk`` samples; ``on_rows(rows)`` gets each finished task's rows,
+    ``on_loss(loss, sample_indices)`` each :class:`~qsynth.engines.WorkerLoss`."""
     chunk = ctx.settings.chunk
-    tasks = [(ctx, samples[i:i + chunk]) for i in range(0, len(samples), chunk)]
+    known = dict(known or {})
+    todo = [s for s in samples if s.index not in known]
+    tasks = [(ctx, tuple(todo[i:i + chunk])) for i in range(0, len(todo), chunk)]
     rows: list[Row | None] = [None] * len(samples)
+    for i, r in known.items():
+        rows[i] = r
     envs = {}
-    done, t0, last = 0, time.perf_counter(), -1.0
-    for i, (task_rows, env) in engine.map(evaluate_chunk, tasks):
+    state = {"done": 0, "last": -1.0}
+    t0 = time.perf_counter()
+    if known and progress:
+        progress(f"{label}: {len(known)}/{len(samples)} samples recorded by the stopped run, {len(todo)} to evaluate")
+
+    def on_result(i, result):
+        task_rows, env = result
         for r in task_rows:
             rows[r.index] = r
+        if on_rows is not None:
+            on_rows(task_rows)
         envs[tuple(sorted(env.items(), key=lambda kv: kv[0]))] = True
-        done += len(task_rows)
+        state["done"] += len(task_rows)
         now = time.perf_counter() - t0
-        if progress and (now - last >= 2.0 or done == len(samples)):
-            last = now
-            progress(f"{label}: {done}/{len(samples)} samples, {done / now:.1f} samples/s, {now:.1f} s")
+        if progress and (now - state["last"] >= 2.0 or state["done"] == len(todo)):
+            state["last"] = now
+            progress(f"{label}: {state['done'] + len(known)}/{len(samples)} samples, {state['done'] / now:.1f} "
+                     f"samples/s, {now:.1f} s")
+
+    def lost(loss: WorkerLoss):
+        if on_loss is not None:
+            on_loss(loss, tuple(s.index for t in loss.tasks for s in tasks[t][1]))
+
+    engine.run_tasks(evaluate_chunk, tasks, on_result, lost)
     return tuple(rows), time.perf_counter() - t0, envs
 
 
 def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRanges(),
                  settings: CampaignSettings = CampaignSettings(), method: str = "paper",
                  options: dict | None = None, redesign: bool = False, max_rounds: int = 3,
-                 engine=None, progress: Callable[[str], None] | None = None, models: str = "nominal") -> CampaignResult:
+                 engine=None, progress: Callable[[str], None] | None = None, models: str = "nominal",
+                 record: "CampaignRecord | None" = None, notify: Callable[[str], None] | None = None) -> CampaignResult:
     """Draw ``n`` samples, design Q of joint 3, evaluate it on every sample (module docstring).
 
     Parameters
@@ -459,6 +519,9 @@ def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRang
         ``max_rounds`` times (stops early when no sample violates ‖RQ‖∞ < 1 and none is unstable).
     engine : :mod:`qsynth.engines` engine (default: a process pool of 2 workers).
     progress : called with one line of progress at most every 2 s (e.g. ``print``).
+    record : keeps the rows as tasks finish and gives a resumed run the rows already known
+        (:class:`CampaignRecord`); default: nothing is kept.
+    notify : called with one line when the engine lost a worker and runs its tasks again.
     """
     samples = draw_samples(n, seed, ranges)
     if not isinstance(redesign, bool):
@@ -476,7 +539,7 @@ def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRang
         for c in corner_samples(ranges):
             models.append(sample_deviation(setup, c))
             labels.append(f"corner {c.payload:g} kg, q3 {c.q3:+.2f} rad, delay {c.delay * 1e6:g} µs")
-    rounds, envs = [], {}
+    rounds, envs, losses, recorded = [], {}, [], 0
     t0 = time.perf_counter()
     with engine:
         for k in range(1 + (int(max_rounds) if redesign else 0)):
@@ -485,7 +548,18 @@ def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRang
                 raise SolverFailure(f"the {method} design against {', '.join(labels)} is not usable "
                                     f"(status {design.status}): {design.message}")
             ctx = _Context(_q_matrices(design.Q), settings)
-            rows, dt, e = _evaluate(engine, ctx, samples, progress, f"round {k}")
+            known = record.start_round(k, labels, ctx.Q, samples) if record is not None else {}
+            recorded += len(known)
+
+            def lost(loss, indices, k=k):
+                losses.append((k, loss, indices))
+                if record is not None:
+                    record.loss(k, loss, indices)
+                if notify:
+                    notify(f"round {k}: {loss.describe()}")
+
+            rows, dt, e = _evaluate(engine, ctx, samples, progress, f"round {k}", known,
+                                    (lambda rows, k=k: record.add(k, rows)) if record is not None else None, lost)
             envs.update(e)
             rnd = CampaignRound(k, tuple(labels), design, rows, dt)
             rounds.append(rnd)
@@ -500,32 +574,20 @@ def run_campaign(n: int, seed: int = 0, *, ranges: CampaignRanges = CampaignRang
             labels.append(f"sample {w.index}")
     env = tuple(sorted({kv for key in envs for kv in key}, key=lambda kv: (kv[0], str(kv[1]))))
     return CampaignResult(samples, ranges, settings, int(seed), method, tuple(rounds), engine.name,
-                          int(getattr(engine, "workers", 1)), env, time.perf_counter() - t0)
+                          int(getattr(engine, "workers", 1)), env, time.perf_counter() - t0, tuple(losses), recorded)
 
 
 # ----------------------------------------------------------------------------- output
-def _cell(v) -> str:
-    if isinstance(v, bool):
-        return "1" if v else "0"
-    if isinstance(v, float):
-        return repr(v)  # round-trips exactly: rows of two engines compare as text
-    return str(v)
-
-
 def write_csv(path, rows) -> Path:
-    """``rows`` (:class:`Row`) as CSV, one row a sample, floats as their shortest exact repr."""
-    path = Path(path)
-    names = [f.name for f in fields(Row)]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        for r in rows:
-            w.writerow([_cell(getattr(r, n)) for n in names])
-    return path
+    """``rows`` (:class:`Row`) as CSV, one row a sample, floats as their shortest exact repr
+    (replaced whole, through a temporary file)."""
+    return files.write_rows(path, COLUMNS, [_cells(r) for r in rows])
 
 
 def read_csv(path) -> list[dict]:
     """The rows of a campaign CSV as dicts of strings."""
+    import csv
+
     with Path(path).open(newline="", encoding="utf-8") as fh:
         return list(csv.DictReader(fh))
 
@@ -584,8 +646,16 @@ def plot_worst(path, result: CampaignResult, k: int = 5, rnd: CampaignRound | No
     return path
 
 
-def result_dict(result: CampaignResult) -> dict:
-    """A JSON-ready summary of ``result`` (the rows are the CSV's)."""
+def _loss_entry(k: int, loss: WorkerLoss, indices) -> dict:
+    return {"round": int(k), "workers": [{"pid": pid, "exit_code": code} for pid, code in loss.workers],
+            "retry": loss.retry, "retries": loss.retries, "samples_run_again": list(indices)}
+
+
+def result_dict(result: CampaignResult, worker_losses: list | None = None) -> dict:
+    """A JSON-ready summary of ``result`` (the rows are the CSV's); ``worker_losses``: the
+    entries to report (default: this call's, from ``result``)."""
+    if worker_losses is None:
+        worker_losses = [_loss_entry(*w) for w in result.worker_losses]
     return {
         "n": len(result.samples), "seed": result.seed, "method": result.method, "engine": result.engine,
         "workers": result.workers, "elapsed_s": result.elapsed, "ranges": asdict(result.ranges),
@@ -595,37 +665,186 @@ def result_dict(result: CampaignResult) -> dict:
                     "violation_share": r.violation_share, "unstable_share": r.unstable_share,
                     "worst_index": r.worst.index, "worst_rs_norm": r.worst.rs_norm, "elapsed_s": r.elapsed}
                    for r in result.rounds],
+        "recorded_rows": result.recorded_rows, "worker_losses": list(worker_losses),
     }
 
 
+def run_parameters(n: int, seed: int, *, ranges: CampaignRanges, settings: CampaignSettings, method: str,
+                   options: dict, redesign: bool, models: str, max_rounds: int = 3) -> dict:
+    """What decides a run's rows, as recorded in its spec (a resumed run must give the same)."""
+    return {"n": int(n), "seed": int(seed), "method": method, "options": dict(sorted(options.items())),
+            "models": models, "redesign": bool(redesign), "max_rounds": int(max_rounds), "ranges": asdict(ranges),
+            "settings": asdict(settings), "columns": list(COLUMNS)}
+
+
+class CampaignRecord:
+    """A run's rows kept in its output folder as they finish (:mod:`qsynth.campaign_files`).
+
+    :meth:`start` begins a run (writes ``campaign_spec.json``), :meth:`resume` continues one
+    (its parameters must be the recorded ones). :func:`run_campaign` calls :meth:`start_round`
+    when a round's design is known (it records, or on resume checks, the fingerprint of Q and
+    returns the rows the round's file already holds), :meth:`add` for each finished task and
+    :meth:`loss` for a lost worker; :meth:`finish` writes the final files ordered by sample index.
+    """
+
+    def __init__(self, out, spec: dict):
+        self.out = Path(out)
+        self.spec = spec
+        self._file = None
+        self._cells: dict[int, dict[int, list[str]]] = {}
+
+    @classmethod
+    def start(cls, out, parameters: dict) -> "CampaignRecord":
+        spec = {"parameters": parameters, "rounds": [], "worker_losses": []}
+        files.write_spec(out, spec)
+        return cls(out, spec)
+
+    @classmethod
+    def resume(cls, out, parameters: dict) -> "CampaignRecord":
+        spec = files.read_spec(out)
+        diffs = files.spec_differences(spec["parameters"], parameters)
+        if diffs:
+            raise CampaignError(f"--resume: the run in {str(out)!r} was started with other parameters "
+                                f"({'; '.join(diffs)}); give its options again, or --force to start over")
+        spec.setdefault("rounds", [])
+        spec.setdefault("worker_losses", [])
+        return cls(out, spec)
+
+    @property
+    def redesign(self) -> bool:
+        return bool(self.spec["parameters"].get("redesign"))
+
+    def row_file(self, k: int) -> Path:
+        """Where round ``k``'s rows go while the run lasts."""
+        return self.out / (files.round_csv(k) if self.redesign else files.CSV)
+
+    def _known(self, path: Path, samples) -> dict[int, list[str]]:
+        cells = {}
+        for c in files.read_rows(path, COLUMNS):
+            try:
+                i = int(c[0])
+                s = samples[i] if 0 <= i < len(samples) else None
+                _row_from_cells(c)
+            except (ValueError, KeyError) as exc:
+                raise CampaignError(f"--resume: {str(path)!r} holds a row that is not a campaign row ({exc}); "
+                                    "--force starts over") from None
+            if s is None or c[1:6] != [_cell(v) for v in (s.q2, s.q3, s.payload, s.friction, s.delay)]:
+                raise CampaignError(f"--resume: the row of sample {c[0]} in {str(path)!r} is not that sample of "
+                                    "this draw; --force starts over")
+            if cells.get(i, c) != c:
+                raise CampaignError(f"--resume: {str(path)!r} holds two different rows of sample {i}; "
+                                    "--force starts over")
+            cells[i] = c
+        return cells
+
+    def start_round(self, k: int, labels, q, samples) -> dict[int, Row]:
+        """Begin round ``k`` (``labels``: its models, ``q``: its Q's matrices): the rows known."""
+        self.close()
+        entry = {"round": int(k), "models": list(labels), "q_sha256": hashlib.sha256(repr(q).encode()).hexdigest()}
+        rounds = self.spec["rounds"]
+        path = self.row_file(k)
+        cells = {}
+        if k < len(rounds):
+            if rounds[k] != entry:
+                raise CampaignError(f"--resume: round {k}'s design (models {', '.join(labels)}) is not the one its "
+                                    f"recorded rows were evaluated with (another Q than in {files.SPEC}); "
+                                    "--force starts over")
+            if path.is_file():
+                cells = self._known(path, samples)
+        else:
+            rounds.append(entry)
+            files.write_spec(self.out, self.spec)
+        self._file = files.RowFile(path, COLUMNS, [cells[i] for i in sorted(cells)])
+        self._cells[k] = cells
+        return {i: _row_from_cells(c) for i, c in cells.items()}
+
+    def add(self, k: int, rows) -> None:
+        """Append a finished task's rows to round ``k``'s file (one write, flushed, fsync'd)."""
+        cells = [_cells(r) for r in rows]
+        self._file.append(cells)
+        self._cells[k].update((r.index, c) for r, c in zip(rows, cells))
+
+    def loss(self, k: int, loss: WorkerLoss, indices) -> None:
+        self.spec["worker_losses"].append(_loss_entry(k, loss, indices))
+        files.write_spec(self.out, self.spec)
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def _ordered(self, rnd: CampaignRound) -> list[list[str]]:
+        known = self._cells.get(rnd.round, {})
+        return [known.get(r.index) or _cells(r) for r in rnd.rows]
+
+    def finish(self, result: CampaignResult) -> Path:
+        """The final files: each round's (a run of several rounds) and ``campaign.csv`` (the
+        final round), ordered by sample index; a one-round ``redesign`` run keeps no round file."""
+        self.close()
+        if self.redesign and len(result.rounds) > 1:
+            for rnd in result.rounds:
+                files.write_rows(self.out / files.round_csv(rnd.round), COLUMNS, self._ordered(rnd))
+        path = files.write_rows(self.out / files.CSV, COLUMNS, self._ordered(result.final))
+        if self.redesign and len(result.rounds) == 1:
+            (self.out / files.round_csv(0)).unlink(missing_ok=True)
+        return path
+
 
 def campaign_command(args, engine) -> CampaignResult:
-    """Run ``qsynth campaign`` (options parsed and checked by :mod:`qsynth.cli`) on ``engine``."""
+    """Run ``qsynth campaign`` (options parsed and checked by :mod:`qsynth.cli`) on ``engine``.
+
+    Without ``--resume`` the run starts afresh (``--force`` first removes an earlier campaign's
+    files from ``--out``); with it, the stopped run in ``--out`` continues.
+    """
     import json
 
     ranges, settings = CampaignRanges(), CampaignSettings()
     options = {k: v for k, v in (("order", args.order), ("cutoff", args.cutoff)) if v is not None}
+    models = getattr(args, "models", "nominal")
+    resume, force = bool(getattr(args, "resume", False)), bool(getattr(args, "force", False))
+    params = run_parameters(args.n, args.seed, ranges=ranges, settings=settings, method=args.method,
+                            options=options, redesign=args.redesign, models=models)
+    out = Path(args.out)
+    files.check_out(out, resume=resume, force=force)
     print(f"campaign      {args.n} samples, seed {args.seed}, engine {engine.name} ({engine.workers} workers), "
-          f"design {args.method}{' ' + str(options) if options else ''} for the {getattr(args, 'models', 'nominal')} "
-          f"model set{', --redesign' if args.redesign else ''}")
+          f"design {args.method}{' ' + str(options) if options else ''} for the {models} "
+          f"model set{', --redesign' if args.redesign else ''}{', resumed' if resume else ''}")
     print(f"ranges        {ranges.describe()}")
     print(f"runs          step disturbance {settings.torque:g} Nm and step command {settings.amplitude:g} rad on "
           f"joint 3 at {settings.t_step:g} s, metrics over the {settings.window:g} s after the step; "
           f"{settings.chunk} samples a task; drives commissioned with a {settings.commissioned_payload:g} kg tool")
-    out = Path(args.out)
     out.mkdir(exist_ok=True)
-    res = run_campaign(args.n, args.seed, ranges=ranges, settings=settings, method=args.method, options=options,
-                       redesign=args.redesign, engine=engine, progress=lambda line: print(line, flush=True),
-                       models=getattr(args, "models", "nominal"))
-    for rnd in res.rounds:
-        if len(res.rounds) > 1:
-            write_csv(out / f"campaign_round{rnd.round}.csv", rnd.rows)
-    csv_path = write_csv(out / "campaign.csv", res.final.rows)
-    fig = plot_worst(out / "worst.png", res)
-    (out / "campaign.json").write_text(json.dumps(result_dict(res), indent=1, default=str), encoding="utf-8")
+    if resume:
+        record = CampaignRecord.resume(out, params)
+    else:
+        removed = files.clear(out) if force else []
+        if removed:
+            print(f"cleared       {len(removed)} file(s) of the earlier campaign in {out}: "
+                  f"{', '.join(p.name for p in removed)}")
+        record = CampaignRecord.start(out, params)
+    print(f"rows          appended to {out / ('campaign_roundK.csv' if args.redesign else files.CSV)} "
+          "as tasks finish; ordered by sample index when the run ends (--resume continues a stopped run)",
+          flush=True)
+
+    def note(line):
+        print(f"qsynth: note: {line}", file=sys.stderr, flush=True)
+
+    try:
+        res = run_campaign(args.n, args.seed, ranges=ranges, settings=settings, method=args.method, options=options,
+                           redesign=args.redesign, engine=engine, progress=lambda line: print(line, flush=True),
+                           models=models, record=record, notify=note)
+    finally:
+        record.close()
+    csv_path = record.finish(res)
+    fig = plot_worst(out / files.FIGURE, res)
+    files.write_text(out / files.JSON, json.dumps(result_dict(res, record.spec["worker_losses"]), indent=1,
+                                                  default=str))
     n = len(res.samples)
-    print(f"time          {res.elapsed:.1f} s for {sum(len(r.rows) for r in res.rounds)} evaluations in "
-          f"{len(res.rounds)} round(s): {n * len(res.rounds) / res.elapsed:.2f} evaluations/s "
-          f"(worker threads: {dict(res.worker_thread_env).get('OPENBLAS_NUM_THREADS')} BLAS thread)")
-    print(f"wrote         {csv_path}, {fig}, {out / 'campaign.json'}")
+    evaluated = n * len(res.rounds) - res.recorded_rows
+    earlier = f" ({res.recorded_rows} rows recorded by the stopped run)" if res.recorded_rows else ""
+    threads = dict(res.worker_thread_env).get("OPENBLAS_NUM_THREADS")
+    print(f"time          {res.elapsed:.1f} s for {evaluated} evaluations{earlier} in "
+          f"{len(res.rounds)} round(s): {evaluated / res.elapsed:.2f} evaluations/s"
+          + (f" (worker threads: {threads} BLAS thread)" if res.worker_thread_env else ""))
+    print(f"wrote         {csv_path}, {fig}, {out / files.JSON}")
     return res

@@ -3,7 +3,8 @@
 Every failure a user can cause ends with one line ``qsynth: error: …``. Exit status: 0 when
 the job succeeded (for ``design``: the design is usable), 1 when a design was computed but is
 not usable (a status other than optimal/feasible, or the loop with the true plant is
-unstable) or a solver failed, 2 for bad input, 130 when interrupted (Ctrl-C).
+unstable) or a solver failed, 2 for bad input, 130 when interrupted (Ctrl-C), 143 when terminated
+(SIGTERM).
 
 This module imports only the standard library and :mod:`qsynth.errors` /
 :mod:`qsynth.limits`: ``--help`` and argument checks must not pay for python-control, SciPy,
@@ -25,17 +26,18 @@ from pathlib import Path
 from .errors import QsynthError, SolverFailure
 from .limits import DEFAULT_TS, FIT_ERROR_MAX, ORDER_RANGES, PADE_MAX, TS_RANGE, sampling_period
 
-__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_NOT_USABLE", "EXIT_USAGE", "EXIT_INTERRUPTED"]
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_NOT_USABLE", "EXIT_USAGE", "EXIT_INTERRUPTED", "EXIT_TERMINATED"]
 
 EXIT_OK = 0
 EXIT_NOT_USABLE = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 EXIT_EPILOG = textwrap.fill(  # the help keeps line breaks (RawDescriptionHelpFormatter)
     "exit status: 0 success (design: a usable design), 1 design not usable (a status other than "
     "optimal, feasible or trivial, the verified ‖RQ‖∞ above the bound, or unstable with the true "
-    "plant) or a solver failure, 2 bad input, 130 interrupted (Ctrl-C).", width=88)
+    "plant) or a solver failure, 2 bad input, 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).", width=88)
 
 
 class CLIError(QsynthError, ValueError):
@@ -303,7 +305,11 @@ def build_parser() -> argparse.ArgumentParser:
                                          "delay; the ranges are printed), design Q of joint 3 against the nominal robot's "
                                          "R, and evaluate it on each: the exact ‖RQ‖∞ of the sample's sampled R and two "
                                          "nonlinear runs on the robot (step disturbance, step command). Writes "
-                                         "DIR/campaign.csv (one row a sample), DIR/campaign.json and DIR/worst.png."),
+                                         "DIR/campaign.csv (one row a sample), DIR/campaign.json and DIR/worst.png.\n"
+                                         "Each finished task's rows are appended to DIR/campaign.csv at once "
+                                         "(DIR/campaign_roundK.csv with --redesign), and ordered by sample index when "
+                                         "the run ends; a stopped run (Ctrl-C, SIGTERM, a crash) continues with "
+                                         "--resume and ends with the same file."),
                        epilog=EXIT_EPILOG)
     c.add_argument("--n", type=_count("--n"), required=True, help="number of samples, at least 1 (required, no default)")
     c.add_argument("--out", type=Path, required=True,
@@ -326,6 +332,13 @@ def build_parser() -> argparse.ArgumentParser:
                      "(default: a local process pool)")
     eng.add_argument("--scheduler", metavar="ADDRESS", help="a running dask scheduler, e.g. tcp://host:8786 "
                      "(default: none)")
+    again = c.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="continue the stopped run in --out: its recorded rows are kept and only the missing "
+                            "samples are evaluated (the options must be the run's; the engine may differ)")
+    again.add_argument("--force", action="store_true",
+                       help="replace the campaign an --out already holds (its campaign files are removed first; "
+                            "without --force or --resume such an --out is refused)")
 
     # export (issue 13): the code lives in qsynth/export.py
     x = sub.add_parser("export", help="C99 code of the discrete 2-DOF controller, with test vectors",
@@ -376,6 +389,9 @@ def _check_args(args) -> None:
         _output_dir("--out", args.out)
     elif args.command == "campaign":
         _output_dir("--out", args.out)
+        from .campaign_files import check_out  # standard library only
+
+        check_out(args.out, resume=args.resume, force=args.force)
         if args.cluster is not None and args.scheduler is not None:  # argparse's group already refuses it
             raise CLIError("give --cluster or --scheduler, not both")
         if args.method == "paper" and args.order is not None:
@@ -428,7 +444,7 @@ def _one_line(exc: BaseException) -> str:
 
 
 class _Interrupts:
-    """Ctrl-C that ends the run even inside CasADi/IPOPT.
+    """Ctrl-C (and SIGTERM, handled the same way) that ends the run even inside CasADi/IPOPT.
 
     CasADi's IPOPT interface polls for signals between iterations and, on KeyboardInterrupt,
     stops IPOPT, prints a warning and *returns* (the exception does not reach Python), so the
@@ -437,10 +453,13 @@ class _Interrupts:
     print their own interruption notices, and (3) arms a 50 ms interval timer whose handler raises
     KeyboardInterrupt again, so the exception lands as soon as Python code runs again.
     cvxpy's solver (Clarabel) does not poll: the interrupt lands when the current solve returns.
+    SIGTERM takes the same path (``signum`` tells which signal came first), so the code that
+    cleans up on KeyboardInterrupt (a campaign's workers) runs for both.
     """
 
     def __init__(self):
         self.hit = False
+        self.signum = None
         self._saved_fd = None
         self._old = {}
         self._timer = hasattr(signal, "setitimer") and hasattr(signal, "SIGALRM")
@@ -448,6 +467,7 @@ class _Interrupts:
     def __enter__(self):
         try:
             self._old[signal.SIGINT] = signal.signal(signal.SIGINT, self._on_sigint)
+            self._old[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._on_sigint)
             if self._timer:
                 self._old[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._on_alarm)
         except ValueError:  # not the main thread: leave Python's default handling
@@ -457,6 +477,7 @@ class _Interrupts:
     def _on_sigint(self, signum, frame):
         if not self.hit:
             self.hit = True
+            self.signum = signum
             try:
                 sys.stderr.flush()
                 self._saved_fd = os.dup(2)
@@ -494,6 +515,12 @@ class _Interrupts:
     def __exit__(self, *exc):
         self.restore()
         return False
+
+    def outcome(self) -> tuple[int, str]:
+        """Exit status and line of the signal that stopped the run."""
+        if self.signum == signal.SIGTERM:
+            return EXIT_TERMINATED, "qsynth: terminated"
+        return EXIT_INTERRUPTED, "qsynth: interrupted"
 
 
 def _warning_sentence(caught) -> str | None:
@@ -558,17 +585,17 @@ def main(argv=None) -> int:
         with interrupts, warnings.catch_warnings(record=True) as caught:  # the filters in force decide
             code = _run(args)
     except KeyboardInterrupt:
-        code, message = EXIT_INTERRUPTED, "qsynth: interrupted"
+        code, message = interrupts.outcome()
     except SolverFailure as exc:
         code, message = EXIT_NOT_USABLE, f"qsynth: error: {_one_line(exc)}"
     except (QsynthError, ValueError, OSError) as exc:
         if interrupts.hit:  # a library turned the interrupt into its own error
-            code, message = EXIT_INTERRUPTED, "qsynth: interrupted"
+            code, message = interrupts.outcome()
         else:
             code, message = EXIT_USAGE, f"qsynth: error: {_one_line(exc)}"
     except Exception as exc:
         if interrupts.hit:
-            code, message = EXIT_INTERRUPTED, "qsynth: interrupted"
+            code, message = interrupts.outcome()
         elif os.environ.get("QSYNTH_TRACEBACK"):
             raise
         else:

@@ -1,8 +1,11 @@
 """The Monte-Carlo campaign (issue 12): samples, the sample's R, the engines, the command line."""
 
 import math
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import control as ct
@@ -10,9 +13,9 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.campaign import (CampaignError, CampaignRanges, CampaignSettings, Sample, _Context,
-                             _q_matrices, draw_samples, evaluate_chunk, read_csv, run_campaign, sample_deviation,
-                             write_csv)
+from qsynth.campaign import (CampaignError, CampaignRanges, CampaignRecord, CampaignSettings, Sample, _Context,
+                             _q_matrices, draw_samples, evaluate_chunk, read_csv, run_campaign, run_parameters,
+                             sample_deviation, write_csv)
 from qsynth.cli import main
 from qsynth.engines import DaskEngine, EngineError, ProcessEngine, SerialEngine
 from qsynth.robot import ClosedLoop, linearized_joint
@@ -152,6 +155,104 @@ def test_a_running_dask_scheduler_gives_the_serial_rows(tmp_path, serial_text):
         res = run_campaign(4, 3, settings=ENGINE_SETTINGS, engine=DaskEngine(cluster.scheduler_address))
     assert res.workers == 1 and res.engine.startswith("dask scheduler tcp://")
     assert _csv_text(tmp_path, "scheduler", res) == serial_text
+
+
+class _StopAfter:
+    """``engine``, interrupted (KeyboardInterrupt, as Ctrl-C) once ``n`` tasks have finished."""
+
+    def __init__(self, engine, n):
+        self.engine, self.left = engine, n
+        self.name, self.workers = engine.name, engine.workers
+
+    def __enter__(self):
+        self.engine.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.engine.__exit__(*exc)
+
+    def run_tasks(self, fn, tasks, on_result, on_loss=None):
+        def counted(i, result):
+            on_result(i, result)
+            self.left -= 1
+            if self.left == 0:
+                raise KeyboardInterrupt
+
+        self.engine.run_tasks(fn, tasks, counted, on_loss)
+
+
+def _recorded_run(out, engine, resume=False):
+    params = run_parameters(4, 3, ranges=CampaignRanges(), settings=ENGINE_SETTINGS, method="paper", options={},
+                            redesign=False, models="nominal")
+    record = (CampaignRecord.resume if resume else CampaignRecord.start)(out, params)
+    try:
+        res = run_campaign(4, 3, settings=ENGINE_SETTINGS, engine=engine, record=record)
+    finally:
+        record.close()
+    return record.finish(res)
+
+
+def test_a_dask_campaign_appends_its_rows_and_resumes_to_the_serial_rows(tmp_path, serial_text):
+    """The dask engine under the same record as the pool: a stopped run keeps the rows of its
+    finished task, a resumed one (here a new LocalCluster) evaluates the rest."""
+    if not HAVE_DASK:
+        pytest.skip("dask.distributed is an optional extra (uv sync --extra dask)")
+    with pytest.raises(KeyboardInterrupt):
+        _recorded_run(tmp_path, _StopAfter(DaskEngine(None, 2), 1))
+    assert len(read_csv(tmp_path / "campaign.csv")) == 2
+    assert _recorded_run(tmp_path, DaskEngine(None, 2), resume=True).read_text() == serial_text
+
+
+def _session(sid: int) -> list[int]:
+    """pids of the live processes of session ``sid`` (field 6 of /proc/<pid>/stat)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            f = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(f[3]) == sid and f[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig,code,line", [(signal.SIGINT, 130, "qsynth: interrupted"),
+                                           (signal.SIGTERM, 143, "qsynth: terminated")], ids=["sigint", "sigterm"])
+def test_a_signal_stops_the_dask_local_cluster(tmp_path, sig, code, line):
+    """Ctrl-C (to the process group) or SIGTERM (to the command) during a --cluster local run: one
+    line, the exit status of the signal, the LocalCluster's processes end, the rows are kept."""
+    if not HAVE_DASK:
+        pytest.skip("dask.distributed is an optional extra (uv sync --extra dask)")
+    if not Path("/proc/self/stat").exists():
+        pytest.skip("needs /proc to see the cluster's processes")
+    out = tmp_path / "c"
+    proc = subprocess.Popen([sys.executable, "-m", "qsynth.cli", "campaign", "--n", "32", "--cluster", "local",
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            start_new_session=True)
+    try:
+        for text in proc.stdout:
+            if text.startswith("round 0:"):
+                break
+        assert proc.poll() is None, "the campaign ended before it could be stopped"
+        assert len(_session(proc.pid)) >= 3  # the command and the cluster's worker processes
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == code, err
+    assert err.strip().splitlines() == [line]
+    deadline = time.monotonic() + 10
+    while _session(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _session(proc.pid) == []
+    rows = read_csv(out / "campaign.csv")
+    assert rows and len(rows) % 8 == 0 and len({r["index"] for r in rows}) == len(rows)
 
 
 def test_the_tool_removed_breaks_the_certificate_of_the_nominal_design(setup):

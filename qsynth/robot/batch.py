@@ -37,6 +37,7 @@ import numpy as np
 from .model import _check_joint, _check_locked, _lagrangian, drive_constants
 from .params import RobotParams
 from .simulate import Controller, SimulationError, StabilityBounds, _have_compiler
+from .cache import jit_options
 from .timing import sampling_period
 
 __all__ = ["BatchLoop", "BatchRuns", "PARAMETERS", "linearized_joint"]
@@ -193,7 +194,7 @@ class BatchLoop:
         many = run.map(self.batch)
         opts = {}
         if self.jit:
-            opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}}
+            opts = jit_options()  # source and library in qsynth's cache folder, not the working directory
         ins = [ca.MX.sym(f"in{i}", many.size_in(i)) for i in range(many.n_in())]
         graph = ca.Function("batch_loop", ins, many.call(ins), opts)
         return graph, time.perf_counter() - t0

@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .cache import jit_options
 from .timing import DEFAULT_TS, sampling_period
 from .model import robot_model
 from .model import quantize as quantize_np
@@ -345,8 +346,7 @@ class ClosedLoop:
         acc = sample.mapaccum("run", self.n_samples)
         opts = {}
         if self.jit:
-            opts = {"jit": True, "compiler": "shell",
-                    "jit_options": {"flags": ["-O2"], "verbose": False}}
+            opts = jit_options()  # source and library in qsynth's cache folder, not the working directory
         ins = [ca.MX.sym(n, acc.size_in(i)) for i, n in enumerate(acc.name_in())]
         graph = ca.Function("closed_loop", ins, acc.call(ins), acc.name_in(), acc.name_out(),
                             opts)

@@ -222,7 +222,10 @@ def run(out: Path, quick: bool = False) -> dict:
             "noise_ratio": d.noise_gain / d.noise_gain_nominal, "noise_gain": d.noise_gain,
             "command_iae_ratio": None if c is None else c.iae / cmd_ref.iae,
             "q_dc": d.q_dc, "certificate": d.certificate.as_dict(),
-            "rs_norm": d.rs_norm, "rs_norm_data": data_problem.rs_verified(d.Q).value,
+            # the design's own verified norm (on the fit, or on the data for the data-certified rows),
+            # the exact one on the fitted R (Hamiltonian) and the certificate on the data, for every row
+            "rs_norm": d.rs_norm, "rs_norm_fit_exact": problem.rs_verified(d.Q).value,
+            "rs_norm_data": data_problem.rs_verified(d.Q).value,
             "iae_ratio": None if m is None or not np.isfinite(m.iae) else m.iae / base.iae,
             "peak_ratio": None if m is None else m.peak / base.peak,
             "iae_transient_ratio": None if m is None else m.iae_transient / base.iae_transient,
@@ -282,7 +285,7 @@ def run(out: Path, quick: bool = False) -> dict:
         Qw = freqresp(d.Q, w)
         top["lines"][f"|Q| {label}"] = (w, Qw)
         top["styles"][f"|Q| {label}"] = {"color": c, "lw": 1.0}
-        key = f"{label}: ‖RQ‖∞ = {d.rs_norm:.3f}"
+        key = f"{label}: ‖RQ‖∞ = {problem.rs_verified(d.Q).value:.3f}"  # exact on the fit the lines show
         bottom["lines"][key] = (w, Rw * Qw)
         bottom["styles"][key] = {"color": c, "lw": 1.0}
         # one legend entry for the data points of all designs (matplotlib hides labels "_...")
@@ -373,7 +376,7 @@ def run(out: Path, quick: bool = False) -> dict:
     # the table --------------------------------------------------------------------------------
     cols = [("method", "method", "s"), ("order", "Q order", "d"), ("weighted_h2", "‖WS‖₂", ".4f"),
             ("disturbance_h2", "‖W_d PS‖₂", ".4f"),
-            ("ratio_to_pointwise", "÷ pointwise", ".2f"), ("rs_norm", "‖RQ‖∞ exact", ".4f"),
+            ("ratio_to_pointwise", "÷ pointwise", ".2f"), ("rs_norm_fit_exact", "‖RQ‖∞ exact (fit)", ".4f"),
             ("rs_norm_data", "‖RQ‖ data cert.", ".4f"), ("noise_ratio", "|u/q|½Nyq ÷ PID", ".3g"),
             ("iae_ratio", "dist IAE ÷ PID", ".4f"),
             ("iae_transient_ratio", "∫|e−final| ÷ PID", ".4f"),
@@ -389,7 +392,7 @@ def run(out: Path, quick: bool = False) -> dict:
     print("\nJoint 3 of the simulated robot, R identified (fit order "
           f"{ident.fits[3].order}); W = W_d = 10/(s+10); the '· disturbance' rows minimize ‖W_d P S‖₂ with "
           f"Q(1) = Q_min(1), the '· dist., data cert.' rows the same certified on the data (no noise bound, as the "
-          f"paper's algorithm); '‖RQ‖ data cert.' is each Q's certificate on the data; |u/q| at 0.5 Nyquist ({dj3['noise_frequency_rad_s']:.4g} rad/s) of the PID "
+          f"paper's algorithm); '‖RQ‖∞ exact (fit)' is each Q's exact norm on the fitted R, '‖RQ‖ data cert.' its certificate on the data; |u/q| at 0.5 Nyquist ({dj3['noise_frequency_rad_s']:.4g} rad/s) of the PID "
           f"{dj3['noise_gain_pid']:.4g}; pointwise bound {pointwise:.4g}:\n" + table)
     print(_disturbance_sentence(results))
     vr = results["violation"]
@@ -550,7 +553,7 @@ def _write_report(out: Path, case_table: str, table: str, results: dict, figs: d
            f"fit, which alone defines R in the grey band outside the data — with Q_min = Y N⁻¹ (the paper's "
            f"Q_minS: what step 2a computes; it makes S = 0 and is improper) and the |Q| of every design in the table. Bottom: |RQ| on "
            f"the fit (lines) and on the data (points) for the same designs, with the bound "
-           f"{dj['bound']:g}; each legend entry gives the design's exact ‖RQ‖∞. Where |RQ| is largest (grid): "
+           f"{dj['bound']:g}; each legend entry gives the design's exact ‖RQ‖∞ on the fit. Where |RQ| is largest (grid): "
            + "; ".join(f"{p['design']} {p['max_rq_grid']:.3f} at {p['at_rad_s']:.3g} rad/s "
                        f"({'in the data' if p['in_data_band'] else 'where R is the model only'})"
                        for p in results["fig07"]) + ". |Q / Q_min| at "

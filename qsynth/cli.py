@@ -23,7 +23,8 @@ import warnings
 from pathlib import Path
 
 from .errors import QsynthError, SolverFailure
-from .limits import DEFAULT_TS, FIT_ERROR_MAX, ORDER_RANGES, PADE_MAX, TS_RANGE, sampling_period
+from .limits import (DEFAULT_TS, DELAY_SAMPLES_MAX, FIT_ERROR_MAX, FIT_ORDER_MAX, MODELS_MAX, NPERSEG_MAX, ORDER_RANGES,
+                     PADE_MAX, PLANT_ORDER_MAX, RECORD_SAMPLES_MAX, TS_RANGE, VECTORS_MAX, check_delay_samples, sampling_period)
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_NOT_USABLE", "EXIT_USAGE", "EXIT_INTERRUPTED"]
 
@@ -90,14 +91,22 @@ def _fraction(name):
     return parse
 
 
-def _count(name, low=1):
+def _count(name, low=1, high=None, why=""):
     def parse(text):
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+            try:  # 1e6 or 1000.0: a whole number written as a float
+                f = float(text)
+            except ValueError:
+                f = math.nan
+            if not (math.isfinite(f) and f.is_integer()):
+                raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+            v = int(f)
         if v < low:
             raise argparse.ArgumentTypeError(f"{name} must be at least {low}, got {v}")
+        if high is not None and v > high:
+            raise argparse.ArgumentTypeError(f"{name} must be at most {high}{why}, got {v}")
         return v
 
     return parse
@@ -216,8 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("design", help="design Q for your own axis",
                        description=_wrap("Design Q for a joint P = Kt/((J s + B) s) (or any transfer function) and "
                                          "PID gains; R from a perturbation of the plant, a frequency-data CSV or a "
-                                         "fitted model.\nPrints Q as zeros/poles/gain and, discretized by Tustin at "
-                                         "--ts, as second-order sections and as a direct form."),
+                                         "fitted model. Q is designed in z at --ts against R sampled exactly and "
+                                         "certified on the unit circle (--continuous: designed in s, its coefficients "
+                                         "at --ts the Tustin image).\nPrints Q as zeros/poles/gain and its coefficients "
+                                         "at --ts as second-order sections and as a direct form."),
                        epilog=EXIT_EPILOG)
     g = d.add_argument_group("plant (units: Kt per unit command, J kg m², B N m s/rad)")
     g.add_argument("--kt", type=_positive("Kt"), default=1.0, help="torque constant (default 1: per-unit)")
@@ -225,7 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--B", dest="B", type=_nonnegative("B"), default=0.158,
                    help="viscous damping, > 0 (a frictionless joint: a small B such as 1e-3) (default 0.158)")
     g.add_argument("--plant-tf", metavar="NUM;DEN", help="instead of Kt, J, B: plant numerator and denominator "
-                   "coefficients, e.g. '1;0.0375,0.158,0' (default: none, use Kt, J, B)")
+                   f"coefficients, e.g. '1;0.0375,0.158,0', at most {PLANT_ORDER_MAX} poles; needs --continuous "
+                   "(default: none, use Kt, J, B)")
     g = d.add_argument_group("PID gains (the paper's case 1 by default)")
     g.add_argument("--kp", type=_positive("Kp"), default=0.632, help="proportional gain")
     g.add_argument("--ki", type=_nonnegative("Ki"), default=0.0, help="integral gain")
@@ -234,11 +246,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--tau", type=_positive("tau"), default=2e-3, help="factor time constant [s] (default 2e-3)")
     g = d.add_argument_group("plant deviation R")
     g.add_argument("--inertia", type=_positive("inertia factor"), default=None,
-                   help="true J / nominal J (default 1.6; 1 with --plant-tf)")
+                   help="true J / nominal J (default 1.6; not with --plant-tf)")
     g.add_argument("--damping", type=_positive("damping factor"), default=None,
-                   help="true B / nominal B (default 1.2; 1 with --plant-tf)")
+                   help="true B / nominal B (default 1.2; not with --plant-tf)")
     g.add_argument("--delay", type=_nonnegative("delay", " (the true plant's dead time in seconds)"), default=0.6e-3,
-                   help="true plant delay [s] (default 0.6e-3)")
+                   help=f"true plant delay [s]; a design in z samples it exactly, at most {DELAY_SAMPLES_MAX} whole "
+                   "samples of --ts (default 0.6e-3)")
     g.add_argument("--pade", type=_pade_order, default=3,
                    help=f"with --continuous: Padé order of the delay for exact verification, 1–{PADE_MAX} "
                    "(default 3); the discrete design samples the delay exactly and needs none")
@@ -247,7 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "several times (and with --r-model) for a model set: Q then meets the bound for every R "
                         "(default: none, R from --inertia/--damping/--delay)")
     g.add_argument("--r-model", type=Path, action="append",
-                   help="JSON model of R written by 'qsynth identify'; repeatable like --r-data (default: none)")
+                   help="JSON model of R written by 'qsynth identify'; repeatable like --r-data, at most "
+                   f"{MODELS_MAX} models in all (default: none)")
     g = d.add_argument_group("design")
     g.add_argument("--method", choices=["paper", "convex", "fixed-order"], default="paper", help="synthesizer")
     g.add_argument("--order", type=_order,
@@ -281,13 +295,18 @@ def build_parser() -> argparse.ArgumentParser:
                        description=_wrap("Estimate the plant deviation R = beta/xi (recorded with Q = 0) as "
                                          "frequency data with coherence (H1, Welch) and as a stable rational model."),
                        epilog=EXIT_EPILOG)
-    i.add_argument("record", type=Path, help="CSV with columns xi and beta, one sample a row")
-    i.add_argument("--ts", type=_sampling_period, default=DEFAULT_TS, help=f"sampling period [s] (default {DEFAULT_TS:g})")
+    i.add_argument("record", type=Path, help="CSV with columns xi and beta, one sample a row (at most "
+                   f"{RECORD_SAMPLES_MAX} rows)")
+    i.add_argument("--ts", type=_sampling_period, default=DEFAULT_TS,
+                   help=f"sampling period [s], {_fmt(TS_RANGE[0])}–{_fmt(TS_RANGE[1])} (default {DEFAULT_TS:g})")
     i.add_argument("--excitation", choices=["broadband", "step"], default="broadband",
-                   help="broadband: H1 with Welch averaging; step: ETFE of the increments")
-    i.add_argument("--nperseg", type=_count("nperseg", low=8),
-                   help="Welch segment length (default: n/4 rounded to a power of 2)")
-    i.add_argument("--fit-order", type=_count("fit order"), default=4, help="order of the rational fit (default 4)")
+                   help="broadband: H1 with Welch averaging; step: ETFE of the increments (a bin per two samples: "
+                   "records of at most 40000 samples)")
+    i.add_argument("--nperseg", type=_count("nperseg", low=8, high=NPERSEG_MAX, why=" (nperseg/2 + 1 frequency bins)"),
+                   help=f"Welch segment length, 8–{NPERSEG_MAX} (default: n/4 rounded down to a power of 2, at most "
+                   f"{NPERSEG_MAX})")
+    i.add_argument("--fit-order", type=_count("fit order", high=FIT_ORDER_MAX), default=4,
+                   help=f"order of the rational fit, 1–{FIT_ORDER_MAX} (default 4)")
     i.add_argument("--min-coherence", type=_fraction("min-coherence"), default=0.9,
                    help="fit only where coherence exceeds this (default 0.9)")
     i.add_argument("--continuous", action="store_true",
@@ -331,11 +350,14 @@ def build_parser() -> argparse.ArgumentParser:
     x = sub.add_parser("export", help="C99 code of the discrete 2-DOF controller, with test vectors",
                        description="Write C99 code (double and float) of the controller's per-sample step, "
                        "test vectors from the Python controller and a C test driver. Without --design: the "
-                       "joint-3 design of 'qsynth reproduce' (identification on the robot, the paper's algorithm).")
-    x.add_argument("--c", dest="c", type=Path, required=True, metavar="DIR", help="output folder for the C code")
+                       "joint-3 design of 'qsynth reproduce' (identification on the robot, the paper's algorithm).",
+                       epilog=EXIT_EPILOG)
+    x.add_argument("--c", dest="c", type=Path, required=True, metavar="DIR",
+                   help="output folder for the C code, created if missing; its parent must exist (required, no default)")
     x.add_argument("--design", type=Path, metavar="JSON", help="a design written by 'qsynth design --json'")
     x.add_argument("--name", default="qsynth_ctrl", help="C prefix of files and symbols (default qsynth_ctrl)")
-    x.add_argument("--vectors", type=_count("vectors"), default=None, help="samples of test vectors (default 10000)")
+    x.add_argument("--vectors", type=_count("vectors", high=VECTORS_MAX), default=None,
+                   help=f"samples of test vectors, 1–{VECTORS_MAX} (default 10000)")
     x.add_argument("--quick", action="store_true", help="without --design: a shorter identification (smoke tests)")
     return p
 
@@ -367,6 +389,18 @@ def _output_dir(option: str, path: Path) -> None:
         raise CLIError(f"{option} {str(path)!r}: its parent folder {str(path.parent)!r} does not exist")
 
 
+def _plant_tf_poles(text: str) -> int | None:
+    """Number of poles of ``--plant-tf 'num;den'`` (the denominator's degree after leading zeros),
+    None when the text does not parse (the design command then says why)."""
+    try:
+        den = [float(x) for x in text.split(";")[1].split(",")]
+    except (IndexError, ValueError):
+        return None
+    while den and den[0] == 0:
+        den.pop(0)
+    return max(len(den) - 1, 0)
+
+
 def _check_args(args) -> None:
     """Checks that need no numerics, before any heavy import."""
     if args.command == "reproduce":
@@ -395,6 +429,15 @@ def _check_args(args) -> None:
         for p in args.r_model or ():
             _input_file("--r-model", p)
         _output_file("--bode", args.bode)
+        n_models = len(args.r_data or ()) + len(args.r_model or ())
+        if n_models > MODELS_MAX:
+            raise CLIError(f"{n_models} models of R (--r-data/--r-model) are above the {MODELS_MAX} a design checks")
+        if args.plant_tf:
+            poles = _plant_tf_poles(args.plant_tf)
+            if poles is not None and poles > PLANT_ORDER_MAX:
+                raise CLIError(f"--plant-tf has {poles} poles, above the {PLANT_ORDER_MAX} qsynth designs for")
+        if not (args.r_data or args.r_model) and not getattr(args, "continuous", False):
+            check_delay_samples(args.delay, args.ts, CLIError, "--delay")
         if args.B == 0 and not args.plant_tf:
             raise CLIError(
                 "--B 0 (a frictionless joint) is not supported: the PID factorization (paper eq. 15) needs B > 0 "

@@ -15,8 +15,8 @@ from .errors import DataError
 from .factorization import factorize, factorize_general
 from .frequency_data import FrequencyData
 from .limits import FIT_ERROR_MAX
-from .io import read_frequency_data, read_model, read_record, write_frequency_data, write_model
-from .lti import freqresp, is_stable, log_grid, zpk_string
+from .io import read_frequency_data, read_model, read_record, write_files, write_frequency_data, write_model
+from .lti import freqresp, is_stable, log_grid, zpk_discrete, zpk_string
 from .loop import closed_loop
 from .plant import JointPlant, PIDGains
 from .synth import DesignProblem, synthesize
@@ -47,45 +47,64 @@ def _check_discrete(Qd) -> ct.StateSpace:
 
 
 def discrete_zpk(Qd) -> tuple[np.ndarray, np.ndarray, float]:
-    """Zeros, poles and gain k of a discrete SISO Q(z) = k Π(z − zᵢ) / Π(z − pᵢ).
-
-    The poles are the eigenvalues of A (a minimal realization is assumed), the zeros the
-    transmission zeros, and k the first non-zero Markov parameter: D when Q has as many zeros
-    as poles, else C A^(r−1) B for relative degree r.
-    """
-    Qd = _check_discrete(Qd)
-    A, B, C, D = (np.asarray(M, float) for M in (Qd.A, Qd.B, Qd.C, Qd.D))
-    n = A.shape[0]
-    p = np.linalg.eigvals(A) if n else np.array([], complex)
-    z = np.asarray(Qd.zeros(), complex) if n else np.array([], complex)
-    r = n - z.size
-    if r == 0:
-        k = float(D[0, 0])
-    else:
-        k = float((C @ np.linalg.matrix_power(A, r - 1) @ B)[0, 0])
-    if k == 0.0:
-        return np.array([], complex), np.array([], complex), 0.0
-    return z, p, k
+    """Zeros, poles and gain k of a discrete SISO Q(z) = k Π(z − zᵢ) / Π(z − pᵢ)
+    (:func:`qsynth.lti.zpk_discrete`, which the printed zeros/poles/gain use too)."""
+    return zpk_discrete(_check_discrete(Qd))
 
 
 def _peak_gain(b, a, n_grid: int = 4096) -> float:
-    """max over the unit circle of |b(z)/a(z)| for one section (grid plus the pole angles)."""
+    """max over the unit circle of |b(z)/a(z)| for one section (grid plus the pole angles);
+    inf for a section with a pole on the unit circle."""
     w = np.linspace(0.0, np.pi, n_grid)
     poles = np.roots(a) if np.any(a[1:]) else np.array([])
+    if poles.size and np.any(np.abs(np.abs(poles) - 1.0) <= 1e-12):
+        return math.inf
     w = np.concatenate([w, np.abs(np.angle(poles))]) if poles.size else w
     zi = np.exp(-1j * w)
-    h = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
     return float(np.max(np.abs(h)))
+
+
+def _numerator_peak(b, n_grid: int = 4096) -> float:
+    """max over the unit circle of |b0 + b1 z⁻¹ + b2 z⁻²|."""
+    zi = np.exp(-1j * np.linspace(0.0, np.pi, n_grid))
+    return float(np.max(np.abs(np.polyval(b[::-1], zi))))
+
+
+def _delay_sections(sos: np.ndarray, r: int) -> np.ndarray:
+    """Multiply the cascade by z⁻ʳ: shift the numerators of sections whose trailing coefficients
+    are exactly zero one place right (b0 + b1 z⁻¹ → b0 z⁻¹ + b1 z⁻²), r shifts in all.
+
+    :func:`scipy.signal.zpk2sos` pads the zeros with r zeros at the origin to make a strictly
+    proper Q(z) = k Π(z − zᵢ)/Π(z − pᵢ) (r more poles than zeros) biproper, so its sections hold
+    z^r Q(z); each padded zero leaves an exact 0 as a trailing numerator coefficient, which is
+    where the shifts go.
+    """
+    out = np.array(sos, dtype=float, copy=True)
+    left = r
+    for row in out:
+        while left and row[2] == 0.0 and np.any(row[:3]):
+            row[:3] = [0.0, row[0], row[1]]
+            left -= 1
+        if not left:
+            break
+    if left:  # cannot happen for the padding above; kept so that a wrong cascade is never returned
+        raise DataError(f"cannot place the {r} samples of delay of a strictly proper Q in its sections")
+    return out
 
 
 def second_order_sections(Qd) -> dict:
     """Q(z) as a cascade of second-order sections, the DSP convention.
 
     ``Qd`` is a discrete SISO ``control.StateSpace`` (dt > 0). Returns ``{"gain": g,
-    "sos": [[b0, b1, b2, 1, a1, a2], …]}`` with Q(z) = g Π_i (b0 + b1 z⁻¹ + b2 z⁻²)/(1 + a1 z⁻¹ +
-    a2 z⁻²). Sections come from :func:`scipy.signal.zpk2sos` (poles paired with their nearest
-    zeros) and each section's numerator is normalized so that its peak gain on the unit circle
-    is 1 (the overflow-safe scaling of a fixed-point cascade); the overall gain is ``g``.
+    "sos": [[b0, b1, b2, 1, a1, a2], …], "Ts": Ts}`` with Q(z) = g Π_i (b0 + b1 z⁻¹ + b2 z⁻²)/(1 +
+    a1 z⁻¹ + a2 z⁻²), exactly Q (a strictly proper Q of relative degree r has r leading zero
+    numerator coefficients among its sections: its z⁻ʳ). Sections come from
+    :func:`scipy.signal.zpk2sos` (poles paired with their nearest zeros) and each section's
+    numerator is normalized so that its peak gain on the unit circle is 1 (the overflow-safe
+    scaling of a fixed-point cascade; a section with a pole on the unit circle has no finite peak
+    and its numerator's own peak is normalized to 1 instead); the overall gain is ``g``.
     """
     from scipy.signal import zpk2sos
 
@@ -93,12 +112,17 @@ def second_order_sections(Qd) -> dict:
     z, p, k = discrete_zpk(Qd)
     if k == 0.0:
         return {"gain": 0.0, "sos": [[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]], "Ts": float(Qd.dt)}
-    sos = zpk2sos(z, p, k, pairing="nearest") if (z.size or p.size) else np.array([[k, 0, 0, 1, 0, 0]], float)
+    if not (z.size or p.size):
+        sos = np.array([[k, 0, 0, 1, 0, 0]], float)
+    else:
+        sos = _delay_sections(zpk2sos(z, p, k, pairing="nearest"), p.size - z.size)
     gain = 1.0
     rows = []
     for row in np.atleast_2d(sos):
         b, a = row[:3].astype(float), row[3:].astype(float)
         peak = _peak_gain(b, a)
+        if peak == math.inf:
+            peak = _numerator_peak(b)
         if not (math.isfinite(peak) and peak > 0):
             raise DataError(f"a second-order section of Q has peak gain {float(peak):g}; cannot normalize it")
         gain *= peak
@@ -127,10 +151,12 @@ def _ss_response(Qd, omega) -> np.ndarray:
 
 def discrete_coefficients(Q, Ts: float) -> dict:
     """Q(z) at ``Ts``: second-order sections (:func:`second_order_sections`) and the direct
-    form b(z⁻¹)/a(z⁻¹) with a₀ = 1, which loses accuracy beyond a few orders;
-    ``direct_form_rel_error`` says how much: max |direct − Q(z)| / max |Q(z)| on 200 frequencies
-    up to Nyquist, against the state-space Q(z). A discrete Q (designed at ``Ts``) is written as
-    designed (``method`` "designed"); a continuous one is its Tustin image ("tustin")."""
+    form b(z⁻¹)/a(z⁻¹) with a₀ = 1, which loses accuracy beyond a few orders.
+    ``direct_form_rel_error`` and ``sos_rel_error`` say how much each form is off: max |form −
+    Q(z)| / max |Q(z)| on 200 frequencies up to Nyquist, against the state-space Q(z) (sections
+    lose digits too when poles cluster within ~1e-5 of z = 1: their coefficients cannot hold
+    them closer in double precision). A discrete Q (designed at ``Ts``) is written as designed
+    (``method`` "designed"); a continuous one is its Tustin image ("tustin")."""
     Qs = ct.ss(Q)
     if Qs.dt not in (0, None) and Qs.dt is not True:
         if abs(float(Qs.dt) - Ts) > 1e-15 * Ts:
@@ -145,10 +171,17 @@ def discrete_coefficients(Q, Ts: float) -> dict:
     w = np.logspace(-2, math.log10(math.pi / Ts), 200)
     ref = _ss_response(Qd, w)
     zi = np.exp(-1j * w * Ts)
-    direct = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
-    err = float(np.max(np.abs(direct - ref)) / np.max(np.abs(ref))) if k != 0.0 else 0.0
+    sos = second_order_sections(Qd)
+    if k != 0.0:
+        scale = np.max(np.abs(ref))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            direct = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
+            err = float(np.max(np.abs(direct - ref)) / scale)
+            sos_err = float(np.max(np.abs(sos_response(sos, w) - ref)) / scale)
+    else:
+        err = sos_err = 0.0
     return {"Ts": Ts, "method": method, "b": b.tolist(), "a": a.tolist(),
-            "direct_form_rel_error": err, "sos": second_order_sections(Qd)}
+            "direct_form_rel_error": err, "sos": sos, "sos_rel_error": sos_err}
 
 
 def loop_bandwidth(factors, Q=0.0) -> float:
@@ -261,7 +294,8 @@ def design_command(args) -> dict:
         else:
             inertia = 1.6 if args.inertia is None else args.inertia
             damping = 1.2 if args.damping is None else args.damping
-            pert = PerturbedPlant(JointPlant(args.kt, args.J * inertia, args.B * damping).tf, args.delay)
+            pert = PerturbedPlant(JointPlant(args.kt, args.J * inertia, args.B * damping).tf, args.delay,
+                                  f"J×{inertia:g}, B×{damping:g}, delay {args.delay:g} s")
         if discrete:
             R = deviation(f, pert)  # exact ZOH sampling with the exact delay
             true_plant = pert
@@ -299,6 +333,13 @@ def design_command(args) -> dict:
             notes.append(f"Q has a pole at {fastest:.4g} rad/s, above half the Nyquist frequency "
                          f"{math.pi / args.ts:.4g} rad/s: Tustin at Ts = {args.ts:g} s warps it")
     lower = problem.pointwise_bound()
+    objective_q0 = problem.objective_exact(0.0)
+    improves = bool(d.objective < objective_q0)
+    if not improves and np.isfinite(d.objective) and d.status != "trivial":
+        name = d.objective_name.split(":", 1)[-1].strip()
+        notes.append(f"this Q is no better than Q = 0 (the PID loop alone) on its objective: {name} = "
+                     f"{d.objective:.5g} against {objective_q0:.5g} with Q = 0; it is a valid, certified Q, but "
+                     "leaving Q = 0 does at least as well on what it was designed for")
     coeffs = discrete_coefficients(d.Q, args.ts)
     w_noise = 0.5 * math.pi / args.ts
     ng, ng0 = (float(noise_gain(f, q, [w_noise])[0]) for q in (d.Q, 0.0))
@@ -317,7 +358,8 @@ def design_command(args) -> dict:
         "objective": problem.objective_label,
         "objective_name": d.objective_name,
         "objective_value": d.objective,
-        "objective_value_q0": problem.objective_exact(0.0),
+        "objective_value_q0": objective_q0,
+        "improves_on_q0": improves,
         "weighted_h2": d.output_norm,
         "weighted_h2_q0": problem.output_norm(0.0),
         "disturbance_h2": d.disturbance_norm,
@@ -363,11 +405,16 @@ def design_command(args) -> dict:
         print(f"Q             order {d.order}: {d.zpk}")
         sos = coeffs["sos"]
         how_z = "as designed" if coeffs["method"] == "designed" else "Tustin of the continuous design"
-        print(f"Q(z), Ts={args.ts:g} s ({how_z}), second-order sections [b0 b1 b2 1 a1 a2], gain {sos['gain']:.8g}:")
+        bad_sos = coeffs["sos_rel_error"] > 1e-6
+        warn_sos = (f", INACCURATE: relative error {coeffs['sos_rel_error']:.2g} (poles too near z = 1 for these "
+                    "coefficients; use the state space of --json)") if bad_sos else ""
+        print(f"Q(z), Ts={args.ts:g} s ({how_z}), second-order sections [b0 b1 b2 1 a1 a2], gain {sos['gain']:.8g}"
+              f"{warn_sos}:")
         for row in sos["sos"]:
             print(f"              {_fmt_row(row)}")
         bad = coeffs["direct_form_rel_error"] > 1e-6
-        warn = f", INACCURATE: relative error {coeffs['direct_form_rel_error']:.2g}, use the sections" if bad else ""
+        use = "" if bad_sos else ", use the sections"
+        warn = f", INACCURATE: relative error {coeffs['direct_form_rel_error']:.2g}{use}" if bad else ""
         print(f"Q(z) direct form b(z⁻¹)/a(z⁻¹){warn}:")
         print(f"              b = {_fmt_row(coeffs['b'])}")
         print(f"              a = {_fmt_row(coeffs['a'])}")
@@ -418,16 +465,19 @@ def identify_command(args) -> dict:
     if not 0 <= args.min_coherence < 1:
         raise DataError(f"--min-coherence = {float(args.min_coherence):g} must lie in [0, 1)")
     out_dir = Path(args.out)
-    csv_path = write_frequency_data(out_dir / "R.csv", fd)
     # the record is sampled at Ts: R is fitted in z (valid to Nyquist) unless --continuous
     fit_ts = None if getattr(args, "continuous", False) else args.ts
     fit = fit_rational(fd, args.fit_order, min_coherence=args.min_coherence, Ts=fit_ts)
     if fit.rel_error > FIT_ERROR_MAX and not getattr(args, "accept_fit", False):
         raise DataError(f"the rational fit of order {fit.order} has max relative error {fit.rel_error:.3g} against the "
-                        f"{fit.n_points} coherent points (rms {fit.rms_rel_error:.3g}), above {FIT_ERROR_MAX:g}; the "
-                        f"model was not written (R.csv was): try another --fit-order, or --accept-fit to write it")
-    model_path = write_model(out_dir / "R_model.json", fit.model, order=fit.order, rel_error=fit.rel_error,
-                             band_rad_s=list(fit.band), source=str(args.record))
+                        f"{fit.n_points} coherent points (rms {fit.rms_rel_error:.3g}), above {FIT_ERROR_MAX:g}; nothing "
+                        f"was written: try another --fit-order, or --accept-fit to write it")
+    # one consistent set: both files written to temporary files, then renamed over the old ones
+    csv_path, model_path = write_files({
+        out_dir / "R.csv": lambda p: write_frequency_data(p, fd),
+        out_dir / "R_model.json": lambda p: write_model(p, fit.model, order=fit.order, rel_error=fit.rel_error,
+                                                        band_rad_s=list(fit.band), source=str(args.record)),
+    })
     coh = "none (single record)" if fd.coherence is None else f"median {np.median(fd.coherence):.3f}"
     print(f"record        {args.record}: {xi.size} samples at Ts = {args.ts:g} s ({xi.size * args.ts:g} s)")
     print(f"estimate      {len(fd)} frequencies {fd.omega[0]:.4g}–{fd.omega[-1]:.4g} rad/s, coherence {coh}")

@@ -943,15 +943,15 @@ def controller_from_design_json(path) -> tuple[TwoDOFController, dict]:
     from .factorization import factorize, factorize_general
     from .plant import JointPlant, PIDGains
 
+    from .io import read_json  # bounded: file size and nesting (qsynth.limits)
+
     p = Path(path)
     if not p.is_file():
         raise ExportError(f"design file {str(p)!r} does not exist")
     try:
-        d = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ExportError(f"cannot read the design file {str(p)!r}: {exc}") from exc
-    except json.JSONDecodeError as exc:
-        raise ExportError(f"design file {str(p)!r} is not JSON ({exc.msg} at line {exc.lineno})") from exc
+        d = read_json(p, "design file")
+    except QsynthError as exc:
+        raise ExportError(str(exc)) from exc
     if not isinstance(d, dict) or not isinstance(d.get("controller"), dict):
         raise ExportError(f"design file {str(p)!r} has no 'controller' field (plant, gains, Q): write it "
                           "with 'qsynth design --json' of this version")

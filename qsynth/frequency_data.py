@@ -12,6 +12,22 @@ from .errors import DataError
 __all__ = ["FrequencyData"]
 
 
+def _array(values, dtype, what: str) -> np.ndarray:
+    """``values`` as a flat copy of ``dtype``, or :class:`DataError` naming the first entry that is
+    not a number (a string, None, an object)."""
+    try:
+        return np.array(values, dtype=dtype, copy=True).ravel()
+    except (TypeError, ValueError):
+        pass
+    flat = np.array(values, dtype=object).ravel() if np.ndim(values) else [values]
+    for k, x in enumerate(flat):
+        try:
+            dtype(x)
+        except (TypeError, ValueError):
+            raise DataError(f"frequency data has the {what} {x!r} at index {k}; it must be a number") from None
+    raise DataError(f"frequency data {what}s must be a flat list of numbers")
+
+
 @dataclass(frozen=True)
 class FrequencyData:
     """A SISO frequency response ``G(jω_k)`` on a strictly increasing grid.
@@ -39,8 +55,8 @@ class FrequencyData:
     averages: int | None = None
 
     def __post_init__(self):
-        w = np.array(self.omega, dtype=float, copy=True).ravel()
-        v = np.array(self.values, dtype=complex, copy=True).ravel()
+        w = _array(self.omega, float, "frequency")
+        v = _array(self.values, complex, "value")
         if w.size < 2:
             raise DataError(f"frequency data needs at least 2 points, got {w.size}")
         if v.shape != w.shape:
@@ -59,11 +75,14 @@ class FrequencyData:
             raise DataError(f"frequencies must increase strictly; ω[{k + 1}] = {w[k + 1]:.6g} follows {w[k]:.6g}")
         c = None
         if self.coherence is not None:
-            c = np.array(self.coherence, dtype=float, copy=True).ravel()
+            c = _array(self.coherence, float, "coherence")
             if c.shape != w.shape:
                 raise DataError(f"coherence has {c.size} entries for {w.size} frequencies")
-            if not np.all(np.isfinite(c)) or np.any((c < -1e-12) | (c > 1 + 1e-12)):
-                raise DataError("coherence must be finite and within [0, 1]")
+            bad = ~np.isfinite(c) | (c < -1e-12) | (c > 1 + 1e-12)
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                raise DataError(f"coherence {float(c[k])} at ω = {w[k]:.6g} rad/s (index {k}) must be finite and "
+                                "within [0, 1]")
             c = np.clip(c, 0.0, 1.0)
             c.setflags(write=False)
         w.setflags(write=False)

@@ -42,6 +42,7 @@ import scipy.signal as sps
 
 from .errors import DataError, DesignError
 from .frequency_data import FrequencyData
+from .limits import FIT_ORDER_MAX, FREQUENCY_POINTS_MAX, NPERSEG_MAX, RECORD_SAMPLES_MAX
 from .lti import freqresp, sampling_period
 
 __all__ = [
@@ -57,14 +58,29 @@ __all__ = [
 
 # ---------------------------------------------------------------------------------- checks
 def _record(name: str, x) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        flat = np.asarray(x, dtype=object).ravel() if np.ndim(x) else [x]
+        k, v = next(((k, v) for k, v in enumerate(flat) if not _is_real(v)), (0, x))
+        raise DataError(f"record {name} holds {v!r} at index {k}, not a number") from None
+    if a.size > RECORD_SAMPLES_MAX:
+        raise DataError(f"record {name} has {a.size} samples, above the {RECORD_SAMPLES_MAX} qsynth reads")
     if a.ndim != 1:
         raise DataError(f"record {name} must be 1-D, got shape {a.shape}")
     bad = ~np.isfinite(a)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise DataError(f"record {name} has a non-finite value {a[k]!r} at index {k}")
+        raise DataError(f"record {name} has a non-finite value {float(a[k])} at index {k}")
     return a
+
+
+def _is_real(v) -> bool:
+    try:
+        float(v)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def _sampling_period(Ts) -> float:
@@ -79,9 +95,14 @@ def _pair(xi, beta, Ts):
     return x, y, _sampling_period(Ts)
 
 
+_ZERO_BETA = ("record beta is identically zero (degenerate data: no response to estimate R from; β = D q − N u "
+              "is exactly zero only when nothing was recorded)")
+
+
 def _default_nperseg(n: int) -> int:
-    """Largest power of two ≤ n/4 (at least 7 Welch averages with 50 % overlap), ≥ 16."""
-    return int(max(16, 2 ** int(np.floor(np.log2(max(n / 4, 1))))))
+    """Largest power of two ≤ n/4 (at least 7 Welch averages with 50 % overlap), ≥ 16, and at
+    most :data:`~qsynth.limits.NPERSEG_MAX`."""
+    return int(min(NPERSEG_MAX, max(16, 2 ** int(np.floor(np.log2(max(n / 4, 1)))))))
 
 
 # ------------------------------------------------------------------------------ estimation
@@ -150,11 +171,17 @@ def estimate_deviation(
     seg = _default_nperseg(n) if nperseg is None else int(nperseg)
     if seg < 8:
         raise DataError(f"nperseg = {nperseg!r} is too small; use at least 8 samples per segment")
+    if seg > NPERSEG_MAX:
+        raise DataError(f"nperseg = {seg} is above {NPERSEG_MAX}: its {seg // 2 + 1} frequency bins would exceed the "
+                        f"{FREQUENCY_POINTS_MAX} points a model of R may have")
     if n < seg:
         raise DataError(f"records have {n} samples, fewer than nperseg = {seg}")
     if not np.any(x):
         what = "constant (its increments are zero)" if differentiate else "identically zero"
         raise DataError(f"excitation xi is {what}, so R is not identifiable")
+    if not np.any(y):
+        raise DataError(_ZERO_BETA.replace("identically zero", "constant (its increments are zero)")
+                        if differentiate else _ZERO_BETA)
     kw = dict(fs=1.0 / Ts, window=window, nperseg=seg, noverlap=seg // 2 if noverlap is None else int(noverlap), detrend=detrend)
     f, pxx = sps.welch(x, **kw)
     _, pxy = sps.csd(x, y, **kw)
@@ -198,10 +225,16 @@ def estimate_deviation_step(xi, beta, Ts: float, *, min_pulse: float = 1e-8, lab
     x, y, Ts = _pair(xi, beta, Ts)
     if x.size < 4:
         raise DataError(f"records have {x.size} samples; a step estimate needs at least 4")
+    if x.size // 2 > FREQUENCY_POINTS_MAX:
+        raise DataError(f"records have {x.size} samples: a step estimate has a frequency bin per two samples, "
+                        f"{x.size // 2} here, above the {FREQUENCY_POINTS_MAX} points a model of R may have; use at "
+                        f"most {2 * FREQUENCY_POINTS_MAX} samples, or a broadband (Welch) estimate")
     # The first increment is taken against the rest state 0, so a step at k = 0 is seen.
     dx, dy = np.diff(x, prepend=0.0), np.diff(y, prepend=0.0)
     if not np.any(dx):
         raise DataError("excitation xi is identically zero, so R is not identifiable")
+    if not np.any(dy):
+        raise DataError(_ZERO_BETA)
     X, Y = np.fft.rfft(dx), np.fft.rfft(dy)
     f = np.fft.rfftfreq(dx.size, Ts)
     keep = (np.arange(f.size) > 0) & (np.abs(X) > min_pulse * np.max(np.abs(X)))
@@ -467,9 +500,13 @@ def fit_rational(
         A bad ``order``, a fit that does not converge to finite values, or one whose error
         exceeds ``max_rel_error``.
     """
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
+        raise DesignError(f"fit order {order!r} must be an integer from 1 to {FIT_ORDER_MAX}")
     order = int(order)
-    if not 1 <= order <= 12:
-        raise DesignError(f"fit order {order!r} must lie in 1 … 12")
+    if not 1 <= order <= FIT_ORDER_MAX:
+        raise DesignError(f"fit order {order!r} must lie in 1 … {FIT_ORDER_MAX}")
+    if not isinstance(fd, FrequencyData):
+        raise DataError(f"fit_rational needs FrequencyData, got a {type(fd).__name__}")
     w, G = fd.omega, fd.values
     if Ts is not None:
         Ts = _sampling_period(Ts)
@@ -503,6 +540,9 @@ def fit_rational(
             f"for a fit with {n_unknowns} unknowns"
         )
     w, G, wt = w[keep], G[keep], wt[keep]
+    if not np.any(G):
+        raise DataError(f"the frequency data {fd.label!r} are zero at every fitted point (degenerate data: no "
+                        "response to fit; was β recorded, and with Q = 0?)")
     if relative:
         wt = wt / np.maximum(np.abs(G), 1e-12 * np.max(np.abs(G)))
     s = 1j * w if Ts is None else np.exp(1j * w * Ts)

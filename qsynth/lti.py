@@ -55,8 +55,10 @@ __all__ = [
     "ss_inverse",
     "minreal",
     "zpk_string",
+    "zpk_discrete",
     "zpk_tf",
     "STABILITY_TOL",
+    "require_finite",
 ]
 
 #: A pole with real part above ``-STABILITY_TOL`` (rad/s) counts as not stable; in discrete
@@ -106,13 +108,46 @@ def as_ss(sys, dt=None) -> ct.StateSpace:
                 f"transfer function has relative degree {rd} (improper) and has no state-space form"
             )
         out = ct.ss(sys)
-    elif np.isscalar(sys):
-        out = ct.ss([], [], [], [[float(sys)]]) if dt is None else ct.ss([], [], [], [[float(sys)]], dt)
+    elif np.isscalar(sys) and not isinstance(sys, (str, bytes)):
+        try:
+            gain = float(sys)
+        except (TypeError, ValueError):
+            raise DataError(f"a static gain must be a real number, got {sys!r}") from None
+        out = ct.ss([], [], [], [[gain]]) if dt is None else ct.ss([], [], [], [[gain]], dt)
+    elif isinstance(sys, (str, bytes)):
+        raise DataError(f"expected a control.StateSpace, TransferFunction or number, got the string {sys!r}")
     else:
         raise TypeError(f"expected a control.StateSpace, TransferFunction or scalar, got {type(sys).__name__}")
     if out.ninputs != 1 or out.noutputs != 1:
         raise DataError(f"qsynth handles SISO systems; got {out.noutputs} outputs and {out.ninputs} inputs")
     return out
+
+
+def require_finite(sys, name: str = "the system") -> ct.StateSpace:
+    """``sys`` as a SISO state space (:func:`as_ss`) when every entry of A, B, C, D is finite,
+    else :class:`DataError` naming the matrix and the entry (NaN or inf make the linear algebra
+    of every later step fail or, inside SLICOT, never return)."""
+    if isinstance(sys, ct.TransferFunction):
+        for part, coeffs in (("numerator", sys.num[0][0]), ("denominator", sys.den[0][0])):
+            c = np.asarray(coeffs, dtype=float)
+            if not np.all(np.isfinite(c)):
+                raise DataError(f"{name} has a {part} coefficient {float(c[~np.isfinite(c)][0])}; every "
+                                "coefficient must be finite")
+    elif np.isscalar(sys) and not isinstance(sys, (str, bytes)):
+        try:
+            gain = float(sys)
+        except (TypeError, ValueError):
+            raise DataError(f"{name} must be a real number, got {sys!r}") from None
+        if not np.isfinite(gain):
+            raise DataError(f"{name} is the static gain {gain}; it must be finite")
+    G = as_ss(sys)
+    for key in "ABCD":
+        M = np.asarray(getattr(G, key), dtype=float)
+        bad = ~np.isfinite(M)
+        if bad.any():
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            raise DataError(f"{name} has {key}[{i}, {j}] = {float(M[i, j])}; every coefficient must be finite")
+    return G
 
 
 def _evaluation_points(sys, w) -> np.ndarray:
@@ -126,6 +161,8 @@ def _evaluation_points(sys, w) -> np.ndarray:
 #: Largest eigenvector condition number for which a discrete system is evaluated by its modal
 #: sum (eps·1e4 ≈ 2e-12 relative); above it, a batched linear solve.
 _MODAL_COND_DISCRETE = 1e4
+#: Largest stacked system of the per-point solve in :func:`freqresp` [bytes].
+_SOLVE_CHUNK_BYTES = 64 * 2**20
 
 
 def freqresp(sys, omega) -> np.ndarray:
@@ -169,12 +206,24 @@ def freqresp(sys, omega) -> np.ndarray:
         wb = np.linalg.solve(V, B).ravel()
         resid = cv * wb
         return D[0, 0] + (resid[None, :] / (s[:, None] - lam[None, :])).sum(axis=1)
-    # Ill-conditioned eigenvectors (repeated or clustered poles): one batched LU solve of
-    # (s_k I − A) x_k = B for all points at once (numpy's stacked solve, no Python loop).
+    # Ill-conditioned eigenvectors (repeated or clustered poles, a delay chain): a batched LU
+    # solve of (s_k I − A) x_k = B (numpy's stacked solve, no Python loop over points), in
+    # chunks of points so that the stacked matrices stay within _SOLVE_CHUNK_BYTES (one chunk
+    # for 400 points of a 600-state R would be 2.2 GiB). The LU of the original matrices is
+    # kept over an orthogonal (Schur, Hessenberg) reduction: on a discrete R at Ts = 10 µs (a
+    # 0.1 ms delay, 17 states) the balanced Schur route was 8e-5 off at 0.01 rad/s against
+    # 1e-7 for the LU (both against iteratively refined solves).
     n = A.shape[0]
-    M = s[:, None, None] * np.eye(n)[None, :, :] - A[None, :, :]
-    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (s.size, n, 1)))
-    return D[0, 0] + (C[None, :, :] @ X)[:, 0, 0]
+    B = B.astype(complex)
+    chunk = max(1, int(_SOLVE_CHUNK_BYTES // (16 * n * n)))
+    out = np.empty(s.size, complex)
+    eye = np.eye(n)
+    for lo in range(0, s.size, chunk):
+        sk = s[lo:lo + chunk]
+        M = sk[:, None, None] * eye[None, :, :] - A[None, :, :]
+        X = np.linalg.solve(M, np.broadcast_to(B, (sk.size, n, 1)))
+        out[lo:lo + sk.size] = (C[None, :, :] @ X)[:, 0, 0]
+    return D[0, 0] + out
 
 
 def log_grid(w_min: float = 1e-2, w_max: float | None = None, n: int = 400, *, Ts: float | None = None) -> np.ndarray:
@@ -325,17 +374,29 @@ def h2_norm(sys) -> float:
     Continuous time: ``‖G‖₂² = (1/π) ∫₀^∞ |G(jω)|² dω``, ``inf`` when ``G`` has a direct
     feedthrough or is not stable. Discrete time (dt = Ts): in the same frequency units as
     the grid, ``‖G‖₂² = (1/π) ∫₀^{π/Ts} |G(e^{jωTs})|² dω = (1/Ts) Σ_k g_k²``, i.e. the
-    per-sample H2 norm of :func:`control.norm` divided by √Ts (a feedthrough is allowed);
-    ``inf`` when not stable.
+    per-sample H2 norm divided by √Ts (a feedthrough is allowed); ``inf`` when not stable
+    (:func:`is_stable`). The discrete value comes from the controllability Gramian P of
+    A P Aᵀ − P + B Bᵀ = 0 (SLICOT ``sb03md`` through :func:`control.dlyap`), ‖G‖₂² =
+    (C P Cᵀ + D²)/Ts: :func:`control.norm` returns inf for every pole with |z| within 1e-5 of
+    the unit circle (``numpy.isclose``), which at Ts = 2 µs is already the pole of the 10 rad/s
+    weight and in a design a Q with slow poles, although the norm is finite. ``nan`` when the
+    Gramian comes out indefinite (a failed solve).
     """
     G = as_ss(sys)
     Ts = timebase(G)
     if Ts is not None:
         if not is_stable(G):
             return np.inf
+        d2 = float(G.D[0, 0]) ** 2
         if G.nstates == 0:
-            return abs(float(G.D[0, 0])) / np.sqrt(Ts)
-        return float(ct.norm(G, p=2, print_warning=False)) / np.sqrt(Ts)
+            return np.sqrt(d2 / Ts)
+        A, B, C = (np.asarray(M, float) for M in (G.A, G.B, G.C))
+        P = ct.dlyap(A, B @ B.T)
+        value = float((C @ P @ C.T)[0, 0]) + d2
+        scale = float((np.abs(C) @ np.abs(P) @ np.abs(C).T)[0, 0]) + d2
+        if not (np.isfinite(value) and value >= -1e-12 * scale):
+            return np.nan
+        return float(np.sqrt(max(value, 0.0) / Ts))
     if G.nstates == 0:
         return 0.0 if G.D[0, 0] == 0 else np.inf
     if abs(G.D[0, 0]) > 0 or not is_stable(G):
@@ -404,14 +465,41 @@ def zpk_tf(sys) -> ct.TransferFunction:
     return ct.tf(num, np.real(np.poly(poles)), G.dt)
 
 
+def zpk_discrete(sys) -> tuple[np.ndarray, np.ndarray, float]:
+    """Zeros, poles and gain k of a discrete SISO state-space G(z) = k Π(z − zᵢ) / Π(z − pᵢ).
+
+    The poles are the eigenvalues of A (a minimal realization is assumed), the zeros the
+    transmission zeros (SLICOT ``ab08nd`` through :func:`control.zeros`), and k the first
+    non-zero Markov parameter: D when G has as many zeros as poles, else C A^(r−1) B for the
+    relative degree r = n − (number of zeros). Taken from the state space, not from
+    :func:`control.tf`, which leaves ~1e-16 leading numerator coefficients where a strictly
+    proper G has exact zeros (:func:`zpk_tf`). The zero system gives no zeros, no poles, k = 0.
+    """
+    G = as_ss(sys)
+    A, B, C, D = (np.asarray(M, float) for M in (G.A, G.B, G.C, G.D))
+    n = A.shape[0]
+    p = np.linalg.eigvals(A) if n else np.array([], complex)
+    z = np.asarray(ct.zeros(G), complex) if n else np.array([], complex)
+    r = n - z.size
+    k = float(D[0, 0]) if r == 0 else float((C @ np.linalg.matrix_power(A, r - 1) @ B)[0, 0])
+    if k == 0.0:
+        return np.array([], complex), np.array([], complex), 0.0
+    return z, p, k
+
+
 def zpk_string(sys, digits: int = 4) -> str:
-    """Zeros, poles and gain of ``sys`` as one readable line."""
-    tf = ct.tf(as_ss(sys)) if not isinstance(sys, ct.TransferFunction) else sys
-    z = np.sort_complex(tf.zeros())
-    p = np.sort_complex(tf.poles())
-    num = np.trim_zeros(np.asarray(tf.num[0][0], float), "f")
-    den = np.trim_zeros(np.asarray(tf.den[0][0], float), "f")
-    k = num[0] / den[0] if num.size else 0.0
+    """Zeros, poles and gain of ``sys`` as one readable line (a discrete state space through
+    :func:`zpk_discrete`: G(z) = gain · Π(z − zeros)/Π(z − poles))."""
+    if isinstance(sys, ct.StateSpace) and is_discrete(sys) and timebase(sys) is not None:
+        z, p, k = zpk_discrete(sys)
+        z, p = np.sort_complex(z), np.sort_complex(p)
+    else:
+        tf = ct.tf(as_ss(sys)) if not isinstance(sys, ct.TransferFunction) else sys
+        z = np.sort_complex(tf.zeros())
+        p = np.sort_complex(tf.poles())
+        num = np.trim_zeros(np.asarray(tf.num[0][0], float), "f")
+        den = np.trim_zeros(np.asarray(tf.den[0][0], float), "f")
+        k = num[0] / den[0] if num.size else 0.0
 
     def fmt(xs):
         return "[" + ", ".join(f"{x.real:.{digits}g}" if abs(x.imag) < 1e-12 else f"{x:.{digits}g}" for x in xs) + "]"

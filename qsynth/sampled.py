@@ -27,6 +27,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .errors import DataError
+from .limits import DELAY_SAMPLES_MAX, check_delay_samples
 from .lti import as_ss, is_discrete, sampling_period
 
 __all__ = ["sample_plant", "split_delay"]
@@ -99,7 +100,8 @@ def sample_plant(P, Ts: float, delay: float = 0.0, computation_delay: int = 1) -
     Raises
     ------
     DataError
-        Ts, delay or computation_delay invalid, or P already discrete.
+        Ts, delay or computation_delay invalid, P already discrete, or a delay of more than
+        :data:`~qsynth.limits.DELAY_SAMPLES_MAX` whole samples (each one a state).
     """
     Ts = sampling_period(Ts)
     if is_discrete(P):
@@ -108,6 +110,9 @@ def sample_plant(P, Ts: float, delay: float = 0.0, computation_delay: int = 1) -
     if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 0:
         raise DataError(f"computation_delay = {computation_delay!r} must be a non-negative whole number of samples")
     l, m = split_delay(delay, Ts)
+    check_delay_samples(delay, Ts)
+    if c > DELAY_SAMPLES_MAX:
+        raise DataError(f"computation_delay = {c} samples is above the {DELAY_SAMPLES_MAX} samples a sampled plant holds")
     G = as_ss(P)
     A, B, C, D = (np.asarray(x, dtype=float) for x in (G.A, G.B, G.C, G.D))
     n = A.shape[0]

@@ -49,6 +49,12 @@ def probe(argv):
         (["design", "--r-data", "/nonexistent/R.csv"], 2),
         (["design", "--B", "0"], 2),
         (["design", "--ts", "1"], 2),
+        (["design", "--ts", "1e-6"], 2),
+        (["design", "--delay", "10"], 2),
+        (["design", "--plant-tf", "1;" + ",".join(["1"] * 30), "--continuous"], 2),
+        (["export", "--c", "x", "--vectors", "1e8"], 2),
+        (["identify", "x.csv", "--fit-order", "50"], 2),
+        (["identify", "x.csv", "--nperseg", "100000"], 2),
         (["frobnicate"], 2),
     ],
 )

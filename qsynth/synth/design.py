@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ..errors import DesignError, ImproperError, UnstableError
-from ..lti import as_ss, freqresp, is_stable, minreal, relative_degree, zpk_string
+from ..errors import DataError, DesignError, ImproperError, UnstableError
+from ..lti import as_ss, freqresp, is_stable, minreal, relative_degree, require_finite, zpk_string
 from .problem import DesignProblem, RSNorm, dc_gain, disturbance_sensitivity, noise_gain
 from .certificate import certify
 from .models import ModelCheck
@@ -39,7 +39,7 @@ class Status:
     VIOLATED = "violated"  #: the returned Q breaks ‖RQ‖∞ ≤ bound (e.g. a user-fixed gain)
     INFEASIBLE = "infeasible"  #: the requested structure cannot meet the constraint
     INACCURATE = "inaccurate"  #: solver stopped "almost solved": not a design
-    SOLVER_ERROR = "solver_error"  #: numerical failure of the backend: not a design
+    SOLVER_ERROR = "solver_error"  #: numerical failure of the backend or of the objective: not a design
 
     ACCEPTED = frozenset({OPTIMAL, FEASIBLE, TRIVIAL})
 
@@ -50,7 +50,9 @@ def check_q(Q, name: str = "Q") -> ct.StateSpace:
         rd = relative_degree(Q)
         if rd < 0:
             raise ImproperError(f"{name} has relative degree {rd}; it must be proper (Q in RH∞)")
-    Qs = as_ss(Q)
+    if Q is None or isinstance(Q, (str, bytes)):
+        raise DataError(f"{name} must be a control.StateSpace, TransferFunction or number, got {Q!r}")
+    Qs = require_finite(Q, name)
     if Qs.nstates and not is_stable(Qs):
         p = np.linalg.eigvals(Qs.A)
         worst = p[np.argmax(p.real)]
@@ -195,6 +197,12 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
         message = (message + "; " if message else "") + (
             f"Q(0) = {q0:.6g} breaks the DC condition dc = {problem.dc_mode!r} (Q(0) = {target:.6g})")
         status = Status.VIOLATED
+    objective = problem.objective_exact(Qm)
+    if status in Status.ACCEPTED and not np.isfinite(objective):
+        message = (message + "; " if message else "") + (
+            f"the objective {problem.objective_name} of this Q evaluates to {objective} (a numerical failure of "
+            "its Gramian): not a design")
+        status = Status.SOLVER_ERROR
     wn = 0.5 * np.pi / NOISE_TS
     if problem.q_hf_bound is not None and status in Status.ACCEPTED:
         wc = problem.constraint_omega
@@ -217,7 +225,7 @@ def make_design(problem: DesignProblem, Q, method: str, status: str, started: fl
         method=method,
         Q=Qm,
         order=int(Qm.nstates),
-        objective=problem.objective_exact(Qm),
+        objective=objective,
         objective_grid=problem.objective_grid(Qm),
         rs_norm=rs.value,
         rs_norm_grid=rs.grid_value,

@@ -45,7 +45,8 @@ import numpy as np
 
 from ..errors import DataError, DesignError, UnstableError
 from ..frequency_data import FrequencyData
-from ..lti import as_ss, freqresp, hinf_norm, is_discrete, is_stable, timebase
+from ..limits import FREQUENCY_POINTS_MAX, R_ORDER_MAX
+from ..lti import as_ss, freqresp, hinf_norm, is_discrete, is_stable, require_finite, timebase
 
 __all__ = ["DeviationModel", "UnresolvedPeak", "ModelCheck", "deviation_model", "RADIUS_SIGMAS", "UNRESOLVED_FACTOR",
            "FIT_TARGET", "PEAK_RATIO", "coherence_radius"]
@@ -352,6 +353,13 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
     if not isinstance(R, FrequencyData):
         raise DataError(f"a deviation model must be a control.StateSpace or FrequencyData, got {type(R).__name__}")
     data = R
+    if not np.any(data.values):
+        raise DataError(f"the frequency data {data.label!r} are zero at every point (degenerate data: R = 0 has no "
+                        "rational fit to certify against; was β recorded?)")
+    if len(data) > FREQUENCY_POINTS_MAX:
+        raise DataError(f"frequency data {data.label!r} have {len(data)} points, above the {FREQUENCY_POINTS_MAX} a "
+                        "model of R may have (each is a constraint row of the design); thin them or average "
+                        "neighbouring bins")
     if top is not None:
         if data.omega[0] >= top:
             raise DataError(f"R's frequency data start at {data.omega[0]:.6g} rad/s, above the Nyquist frequency "
@@ -378,7 +386,8 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
     if r_outside is None:
         r_above = float(np.max(mag[data.omega >= data.omega[-1] / 10]))
         r_below = float(np.max(mag[data.omega <= 10 * data.omega[0]]))
-    elif not (np.isfinite(r_outside) and r_outside >= 0):
+    elif not (isinstance(r_outside, (int, float, np.floating)) and not isinstance(r_outside, bool)
+              and np.isfinite(r_outside) and r_outside >= 0):
         raise DesignError(f"r_outside = {r_outside!r} (assumed |R| outside the data's band) must be non-negative")
     else:
         r_above = r_below = float(r_outside)
@@ -387,7 +396,11 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
 
 
 def _rational(R, Ts, name: str) -> ct.StateSpace:
-    R = as_ss(R)
+    R = require_finite(R, name)
+    if R.nstates > R_ORDER_MAX:
+        raise DataError(f"{name} has {R.nstates} states, above the {R_ORDER_MAX} qsynth designs against (each check "
+                        "solves with every state at thousands of frequencies); reduce it (a balanced truncation, "
+                        "or a lower-order fit)")
     r_ts = timebase(R) if is_discrete(R) else None
     static = R.nstates == 0
     if Ts is not None and r_ts != Ts and not (static and r_ts is None):

@@ -71,7 +71,9 @@ import numpy as np
 from ..errors import DataError, DesignError
 from ..factorization import CoprimeFactors
 from ..frequency_data import FrequencyData
-from ..lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete, is_stable, log_grid, quadrature_weights, timebase
+from ..limits import FREQUENCY_POINTS_MAX, MODELS_MAX
+from ..lti import (as_ss, freqresp, h2_norm, hinf_norm, is_discrete, is_stable, log_grid, quadrature_weights,
+                   require_finite, timebase)
 from .models import UNRESOLVED_FACTOR, DeviationModel, ModelCheck, deviation_model
 
 __all__ = ["DesignProblem", "default_weight", "RSNorm", "DEFAULT_WEIGHT_CORNER", "Axis", "OBJECTIVES", "DC_MODES",
@@ -90,6 +92,26 @@ DEFAULT_NOISE_FACTOR = 2.0
 NOISE_CORNER_FRACTION = 0.3
 #: |Y(0)| below this fraction of max |Y| on 1e-2 … 1e4 rad/s counts as Y(0) = 0 (general factors).
 INTEGRATOR_TOL = 1e-9
+
+
+def _is_number(x) -> bool:
+    """A finite real number (not a bool, not a string)."""
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) and bool(np.isfinite(x))
+
+
+def _frequencies(values, what: str, allow_empty: bool = False) -> np.ndarray:
+    """``values`` as a float array (at least 1-D) of finite frequencies [rad/s], or :class:`DataError` naming
+    the entry."""
+    try:
+        w = np.atleast_1d(np.array(values, dtype=float))
+    except (TypeError, ValueError):
+        raise DataError(f"{what} must be numbers in rad/s, got {values!r:.80}") from None
+    if w.size == 0 and not allow_empty:
+        raise DataError(f"{what} is empty")
+    bad = ~np.isfinite(w)
+    if bad.any():
+        raise DataError(f"{what}: entry {int(np.flatnonzero(bad)[0])} is {float(w[bad][0])}; frequencies must be finite")
+    return w
 
 
 def dc_gain(sys) -> float:
@@ -307,6 +329,8 @@ class DesignProblem:
         items = list(given) if many else [given]
         if not items:
             raise DataError("the model set R is empty; give at least one deviation")
+        if len(items) > MODELS_MAX:
+            raise DataError(f"the model set R has {len(items)} models, above the {MODELS_MAX} a design checks")
         for k, item in enumerate(items):
             if not isinstance(item, (ct.StateSpace, ct.TransferFunction, FrequencyData, DeviationModel)):
                 where = f" (model {k + 1} of {len(items)})" if many else ""
@@ -324,7 +348,9 @@ class DesignProblem:
         his = [m.band[1] for m in models if m.band is not None]
         if Ts is None and his:
             top = max(top, max(his))
-        w = log_grid(1e-2, top, 400) if self.omega is None else np.asarray(self.omega, float)
+        w = log_grid(1e-2, top, 400) if self.omega is None else _frequencies(self.omega, "the design grid")
+        if w.size > FREQUENCY_POINTS_MAX:
+            raise DataError(f"the design grid has {w.size} points, above the {FREQUENCY_POINTS_MAX} a design takes")
         if w.ndim != 1 or w.size < 2 or np.any(~np.isfinite(w)) or np.any(np.diff(w) <= 0) or w[0] <= 0:
             raise DataError("the design grid must be 1-D, positive and strictly increasing")
         if Ts is not None and w[-1] > top * (1 + 1e-12):
@@ -341,12 +367,18 @@ class DesignProblem:
             W = Axis(Ts).realize(W)  # a continuous weight on a discrete problem: its Tustin image
         elif timebase(W) != Ts:
             raise DesignError(f"the weight W has dt = {W.dt} but the factors have Ts = {Ts:g} s")
-        object.__setattr__(self, "weight", W)
-        if self.q_hf_bound is not None and not (np.isfinite(self.q_hf_bound) and self.q_hf_bound > 0):
+        object.__setattr__(self, "weight", require_finite(W, "the weight W"))
+        if self.q_hf_bound is not None and not (_is_number(self.q_hf_bound) and self.q_hf_bound > 0):
             raise DesignError(f"high-frequency bound on |Q| = {self.q_hf_bound!r} must be positive")
-        if self.q_hf_frequency is not None and not (np.isfinite(self.q_hf_frequency) and self.q_hf_frequency > 0):
+        if self.q_hf_frequency is not None and not (_is_number(self.q_hf_frequency) and self.q_hf_frequency > 0):
             raise DesignError(f"high-frequency bound corner = {self.q_hf_frequency!r} rad/s must be positive")
-        object.__setattr__(self, "extra_omega", tuple(sorted(float(x) for x in self.extra_omega)))
+        extra = _frequencies(self.extra_omega, "the extra constraint frequencies", allow_empty=True)
+        extra = extra.ravel()
+        if extra.size and not (np.all(extra > 0)):
+            raise DataError(f"the extra constraint frequency {float(extra[extra <= 0][0])!r} rad/s must be positive")
+        if extra.size > FREQUENCY_POINTS_MAX:
+            raise DataError(f"{extra.size} extra constraint frequencies are above the {FREQUENCY_POINTS_MAX} a design takes")
+        object.__setattr__(self, "extra_omega", tuple(sorted(float(x) for x in extra)))
         self._check_objective()
         if self.dc not in DC_MODES:
             raise DesignError(f"dc = {self.dc!r} must be one of {', '.join(map(repr, DC_MODES))}")
@@ -379,6 +411,7 @@ class DesignProblem:
             Wd = Axis(self.Ts).realize(Wd)  # its Tustin image on a discrete problem, as for W
         elif self.Ts is not None and timebase(Wd) != self.Ts:
             raise DesignError(f"the disturbance weight W_d has dt = {Wd.dt} but the factors have Ts = {self.Ts:g} s")
+        Wd = require_finite(Wd, "the disturbance weight W_d")
         if Wd.nstates and not is_stable(Wd):
             raise DesignError("the disturbance weight W_d must be stable")
         object.__setattr__(self, "disturbance_weight", Wd)

@@ -195,6 +195,11 @@ def load_design_file(path) -> tuple[dict, str]:
         raise ExportError(f"design file {str(p)!r} is not a design file: {exc}") from exc
     except RecursionError as exc:
         raise ExportError(f"design file {str(p)!r} nests too deeply to be a design file") from exc
+    from .io import _depth
+    from .limits import JSON_DEPTH_MAX
+
+    if (depth := _depth(d)) > JSON_DEPTH_MAX:
+        raise ExportError(f"design file {str(p)!r} is nested {depth} levels deep, above the {JSON_DEPTH_MAX} qsynth reads")
     if not isinstance(d, dict) or not isinstance(d.get("controller"), dict):
         raise ExportError(f"design file {str(p)!r} has no 'controller' field (plant, gains, Q): write it "
                           "with 'qsynth design --json' of this version")

@@ -26,8 +26,8 @@ if __name__ == "__main__":
 import time  # noqa: E402
 
 import qsynth as qs  # noqa: E402
-from qsynth.campaign import CampaignSettings, _inputs, _rs, draw_samples, sample_deviation  # noqa: E402
-from qsynth.controller import TwoDOFController  # noqa: E402
+from qsynth.jobs.campaign import CampaignSettings, _inputs, _rs, draw_samples, sample_deviation  # noqa: E402
+from qsynth.controller.twodof import TwoDOFController  # noqa: E402
 from qsynth.robot import BatchLoop  # noqa: E402
 
 

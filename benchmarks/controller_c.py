@@ -55,7 +55,7 @@ def controller(case1: bool):
         R = qs.deviation(f, qs.perturbed_plant(plant, inertia=1.6, damping=1.2, delay=0.6e-3), pade_order=3)
         d = qs.synthesize(qs.DesignProblem(f, R), method="paper", cutoff=100.0)
         return qs.TwoDOFController.from_factors(f, d.Q), d, "paper case 1, corner 100 rad/s"
-    from qsynth.export import reproduce_design
+    from qsynth.app.export_cmd import reproduce_design
 
     ctrl, d, _ = reproduce_design()
     return ctrl, d, "reproduce joint 3 (paper's algorithm, corner 100 rad/s)"
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     if not cc:
         print("controller_c: no C compiler ('cc') on PATH; give one with --cc", file=sys.stderr)
         return 2
-    from qsynth.export import compile_command, export_c, run_driver
+    from qsynth.codegen.c_export import compile_command, export_c, run_driver
 
     ctrl, design, label = controller(args.case1)
     rng = np.random.default_rng(0)

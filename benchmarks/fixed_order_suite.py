@@ -1,4 +1,4 @@
-"""The fixed-order synthesizer on the reference suite (qsynth.synth.suite), orders 1–6.
+"""The fixed-order synthesizer on the reference suite (qsynth.jobs.suite), orders 1–6.
 
 For each problem: the pointwise (non-causal) bound, the convex program at orders 16 and 64,
 and the fixed-order synthesizer at orders 1–6 (one ladder: order n starts from order n − 1).
@@ -41,9 +41,9 @@ def main(argv=None) -> int:
     import numpy as np
 
     from qsynth.synth.convex import synthesize_convex
-    from qsynth.synth.design import Status
+    from qsynth.synth.status import Status
     from qsynth.synth.fixed_order import synthesize_fixed_order
-    from qsynth.synth.suite import known_optimum_problem, reference_problems
+    from qsynth.jobs.suite import known_optimum_problem, reference_problems
 
     rows, summary = [], []
     probs = [p for p in reference_problems(include_slow=not args.fast) if args.problems is None or p.name in args.problems]

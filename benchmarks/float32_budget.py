@@ -4,7 +4,7 @@ Run: ``uv run python benchmarks/float32_budget.py`` (``--help`` lists the option
 
 The controller and the metric are those of ``tests/test_export.py``: the paper's case 1, Q by
 the paper's algorithm (corner 100 rad/s) against R from J×1.6, B×1.2, 0.6 ms; 1e5 test vectors
-from :func:`qsynth.export.make_test_vectors` (closed loop, seed 0 = the test's); the error of a
+from :func:`qsynth.codegen.c_export.make_test_vectors` (closed loop, seed 0 = the test's); the error of a
 signal is max |y − y_python| / max |y_python| over the record (the Python controller in double
 is the reference, run open loop on the recorded r, q).
 
@@ -63,7 +63,7 @@ def design_a():
     return qs.TwoDOFController.from_factors(f, d.Q), d
 
 
-# -- the block-structured export's float32 coefficients (qsynth.export before the lumped step) ------
+# -- the block-structured export's float32 coefficients (qsynth.codegen.c_export before the lumped step) ------
 def _as_float32(x) -> np.ndarray:
     return np.asarray(x, dtype=float).astype(np.float32).astype(float)
 
@@ -211,7 +211,7 @@ def float_block_delta(name, F, B, C, D):
 
 
 def coefficient_sets(ctrl):
-    from qsynth.controller import BLOCK_ORDER
+    from qsynth.controller.twodof import BLOCK_ORDER
 
     plain64, plain32, delta64, delta32 = {}, {}, {}, {}
     for b in BLOCK_ORDER:
@@ -232,7 +232,7 @@ def emulate(ctrl, coefs, r, q, *, delta, arith=None, state=None, inputs=np.float
     to a dtype (default float32); ``state`` maps block names to the dtype the state is stored in
     (default: that of the block's update). Returns y (n × 3: u, ξ, β).
     """
-    from qsynth.controller import BLOCK_ORDER
+    from qsynth.controller.twodof import BLOCK_ORDER
 
     f32 = np.float32
     arith = {k: f32 for k in ("beta", "xi", "e", "u", *BLOCK_ORDER)} | (arith or {})
@@ -372,7 +372,7 @@ def run_lumped_c(ctrl, r, q, cc, tmp: Path, state: str = "float"):
 
 def integrator_mode(ctrl, r, q) -> None:
     """The lumped controller's pole at z = 1 and how much each block state weighs in its coordinate."""
-    from qsynth.controller import BLOCK_ORDER
+    from qsynth.controller.twodof import BLOCK_ORDER
 
     ss = ctrl.as_statespace()
     A, C = np.asarray(ss.A, float), np.asarray(ss.C, float)
@@ -397,7 +397,7 @@ def integrator_mode(ctrl, r, q) -> None:
 def double_rows(ctrl, delta64, plain64, r, q, ref) -> None:
     """Double precision: how far the Python controller, and the same step with F = A − I stored, are
     from an extended-precision (long double) evaluation, in absolute terms."""
-    from qsynth.controller import BLOCK_ORDER
+    from qsynth.controller.twodof import BLOCK_ORDER
 
     L = np.longdouble
     if np.finfo(L).eps >= np.finfo(float).eps:
@@ -424,8 +424,8 @@ def main(argv=None) -> int:
     if not cc:
         print("float32_budget: no C compiler ('cc') on PATH; give one with --cc", file=sys.stderr)
         return 2
-    from qsynth.controller import BLOCK_ORDER
-    from qsynth.export import compile_command, export_c, make_test_vectors
+    from qsynth.controller.twodof import BLOCK_ORDER
+    from qsynth.codegen.c_export import compile_command, export_c, make_test_vectors
 
     f32, f64 = np.float32, np.float64
     ctrl, design = design_a()

@@ -3,14 +3,14 @@
 Run: ``uv run python benchmarks/float32_designs.py`` (``--help`` lists the options and runs nothing).
 
 For each design, for each test-vector seed (1e5 closed-loop samples from
-:func:`qsynth.export.make_test_vectors`, seed 0 = the vectors of ``tests/test_export.py``), it
+:func:`qsynth.codegen.c_export.make_test_vectors`, seed 0 = the vectors of ``tests/test_export.py``), it
 exports the controller, compiles the double and the float32 variant with ``cc -std=c99 -O2``,
 runs both on the vectors and prints
 
 - the double variant's largest absolute error on u, ξ, β (issue 13: ≤ 1e-9);
 - the float32 variant's largest error relative to the signal's largest magnitude (issue 13: ≤ 1e-4),
   once with its state kept and accumulated in float (``state float``) and once in double
-  (``state double``, the mixed precision :data:`qsynth.export.F32_STATE_REAL` selects);
+  (``state double``, the mixed precision :data:`qsynth.codegen.c_export.F32_STATE_REAL` selects);
 - the Python step (the lumped delta realization) against the block formula it is read off
   (β = D q − N u, ξ = r − Q β, u = Y⁻¹(ξ − X q), every block its own state space), in double, absolute.
 
@@ -68,7 +68,7 @@ def designs(which):
             d = qs.synthesize(problem, method=method, **opts)
             out.append((label, qs.TwoDOFController.from_factors(f, d.Q), d))
     if "reproduce" in which:
-        from qsynth.export import reproduce_design
+        from qsynth.app.export_cmd import reproduce_design
 
         ctrl, d, _ = reproduce_design()
         out.append(("reproduce joint 3 (paper's algorithm)", ctrl, d))
@@ -106,7 +106,7 @@ def main(argv=None) -> int:
     if not cc:
         print("float32_designs: no C compiler ('cc') on PATH; give one with --cc", file=sys.stderr)
         return 2
-    import qsynth.export as ex
+    import qsynth.codegen.c_export as ex
 
     print(f"realization: {args.realization}; {args.samples} samples per record; float32: max |y - y_python| / max |y_python|; double: max |y - y_python|")
     worst = {"float": np.zeros(3), "double": np.zeros(3), "f64": np.zeros(3), "blocks": np.zeros(3)}

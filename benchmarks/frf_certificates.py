@@ -2,7 +2,7 @@
 true ‖RQ‖∞ bound.
 
 Runs the paper's algorithm, convex 8/16 and fixed order 2/4 on every case of
-:func:`qsynth.synth.frf_cases.frf_cases` (modes between data points, modes above the data's
+:func:`qsynth.jobs.frf_cases.frf_cases` (modes between data points, modes above the data's
 band, smooth data that stop below Nyquist, noisy H1-like data, one continuous case). Each case's
 R is given to the problem as frequency data only; the true rational R is used afterwards to
 compute each design's true ‖RQ‖∞ (the larger of the Hamiltonian value and a 20 000-point grid
@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     import qsynth as qs
     from qsynth.synth import synthesize
-    from qsynth.synth.frf_cases import frf_cases, true_rs_norm
+    from qsynth.jobs.frf_cases import frf_cases, true_rs_norm
 
     rows, bad, accepted, total = [], 0, 0, 0
     for case in frf_cases():

@@ -2,7 +2,7 @@
 modal delta form (issue 13).
 
 Not the library's step: ``benchmarks/float32_designs.py --realization modal`` runs the export with
-these coefficients in place of :func:`qsynth.controller._lumped_delta`'s (same F, G, H, J layout,
+these coefficients in place of :func:`qsynth.controller.twodof._lumped_delta`'s (same F, G, H, J layout,
 same input-output map, other state coordinates), to measure it against issue 13's float32 spec.
 
 The lumped A is balanced (gebal), put in real Schur form with the poles in decreasing distance
@@ -31,9 +31,9 @@ if __name__ == "__main__":  # a module of float32_designs.py; as a script it onl
 import numpy as np
 import scipy.linalg as sl
 
-from qsynth.controller import _lumped_blocks, _refine_integrator_row
+from qsynth.controller.twodof import _lumped_blocks, _refine_integrator_row
 
-#: Wider than qsynth.controller.INTEGRATOR_TOL (1e-6).
+#: Wider than qsynth.controller.twodof.INTEGRATOR_TOL (1e-6).
 INTEGRATOR_TOL = 1e-4
 
 

@@ -24,8 +24,8 @@ import control as ct  # noqa: E402
 import numpy as np  # noqa: E402
 
 import qsynth as qs  # noqa: E402
-from qsynth.lti import freqresp, grid_h2, grid_hinf, h2_norm, hinf_norm, log_grid  # noqa: E402
-from qsynth.paper_cases import COMPARISON_BAND, PUBLISHED_Q3, PUBLISHED_Q_CASE1  # noqa: E402
+from qsynth.core.lti import freqresp, grid_h2, grid_hinf, h2_norm, hinf_norm, log_grid  # noqa: E402
+from qsynth.jobs.paper_cases import COMPARISON_BAND, PUBLISHED_Q3, PUBLISHED_Q_CASE1  # noqa: E402
 
 
 def rel_dist(Q, Qp):

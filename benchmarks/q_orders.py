@@ -51,7 +51,7 @@ def paper_case_problem():
 
 
 def robot_problem():
-    from qsynth.experiments import RobotSetup, identify
+    from qsynth.jobs.experiments import RobotSetup, identify
 
     setup = RobotSetup()
     ident = identify(setup)

@@ -36,7 +36,7 @@ from test_experiments import exact_sampled_r  # noqa: E402
 from test_simulate import X_DOWN, _pids, _scenario  # noqa: E402
 
 from qsynth.robot import ClosedLoop, paper_robot, robot_model  # noqa: E402
-from qsynth.experiments import RobotSetup, identify  # noqa: E402
+from qsynth.jobs.experiments import RobotSetup, identify  # noqa: E402
 
 
 def mass_matrix() -> None:

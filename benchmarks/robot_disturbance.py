@@ -25,7 +25,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dc", nargs="*", default=["observer", "free"], help="DC conditions to try (default: observer free)")
     args = ap.parse_args(argv)
     import qsynth as qs
-    from qsynth.experiments import RobotSetup, identify, step_command, step_disturbance
+    from qsynth.jobs.experiments import RobotSetup, identify, step_command, step_disturbance
     from qsynth.synth import synthesize
 
     setup = RobotSetup()

@@ -33,8 +33,8 @@ def _imports() -> None:
     )
 
     import qsynth as qs
-    from qsynth.frequency_data import FrequencyData
-    from qsynth.lti import freqresp
+    from qsynth.core.frequency_data import FrequencyData
+    from qsynth.core.lti import freqresp
 
 
 def robot_r() -> None:
@@ -60,7 +60,7 @@ def z_fit() -> None:
 def sampled_identification() -> None:
     from dataclasses import replace
 
-    from qsynth.experiments import RobotSetup, identify
+    from qsynth.jobs.experiments import RobotSetup, identify
     from qsynth.robot.model import nominal_joint_plant
     from qsynth.robot.params import paper_robot
 

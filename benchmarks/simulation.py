@@ -7,7 +7,7 @@ the same 5 s problem (12 500 samples at 400 µs):
   torque saturation on;
 - controllers: the paper's case-1 2-DOF compensator on joints 2 and 3 (Kv = 0.144,
   Kp = 0.632, Ki = 0, Q = 0.25/(0.01 s + 1), per-unit plant J/Kt = 0.0375, B/Kt = 0.158),
-  from ``qsynth.controller``; a plain discrete PID if that module is missing;
+  from ``qsynth.controller.twodof``; a plain discrete PID if that module is missing;
 - start: arm stretched out horizontally at rest (the controllers' zero state matches q = 0);
   references: +0.2 rad steps on joints 2 and 3 at t = 1 s; a 1 Nm step disturbance on
   joint 3 at t = 3 s.
@@ -55,15 +55,15 @@ def controllers():
         import control as ct
 
         import qsynth as qs
-        from qsynth.controller import TwoDOFController
+        from qsynth.controller.twodof import TwoDOFController
 
         plant, gains = qs.presets.paper_case1()
         f = qs.factorize(plant, gains, tau=qs.presets.TAU, tau_d=qs.presets.TAU_D)
         Q = ct.tf([0.25], [0.01, 1.0])
         make = lambda: TwoDOFController.from_factors(f, Q=Q, Ts=TS)  # noqa: E731
-        return {2: make(), 3: make()}, "2-DOF case 1 (qsynth.controller)"
+        return {2: make(), 3: make()}, "2-DOF case 1 (qsynth.controller.twodof)"
     except Exception as exc:  # the controller module is a colleague's: degrade visibly
-        print(f"qsynth.controller unavailable ({exc!r}); using DiscretePID", file=sys.stderr)
+        print(f"qsynth.controller.twodof unavailable ({exc!r}); using DiscretePID", file=sys.stderr)
         make = lambda: DiscretePID(Kp=0.76, Ki=0.1, Kv=0.18)  # noqa: E731
         return {2: make(), 3: make()}, "discrete PID baseline"
 

@@ -11,7 +11,7 @@ Runs, alternating so that the machine's load hits all alike:
 * ``python -c "import qsynth, control"`` (for scale: what the help used to pay);
 
 and prints the median wall time of each and its ratio to ``python -c pass``. ``qsynth`` is the
-console script next to the interpreter (``python -m qsynth.cli`` where there is none).
+console script next to the interpreter (``python -m qsynth.app.cli`` where there is none).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pathlib import Path
 
 PY = [sys.executable]
 SCRIPT = Path(sys.executable).with_name("qsynth")  # the console script next to this interpreter
-CLI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "qsynth.cli"]
+CLI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "qsynth.app.cli"]
 
 CASES = {
     "python -c pass": PY + ["-c", "pass"],

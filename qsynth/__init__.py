@@ -17,11 +17,9 @@ command line answers ``--help`` and reports bad input without loading python-con
 cvxpy, CasADi or matplotlib.
 """
 
-import sys as _sys
 from importlib import import_module as _import_module
-from types import ModuleType as _ModuleType
 
-from .errors import (
+from qsynth.core.errors import (
     DataError,
     DesignError,
     FactorizationError,
@@ -34,68 +32,43 @@ from .errors import (
 
 __version__ = "0.1.0"
 
-#: public name → module that defines it (a submodule itself when the name is the module's).
+#: public name → module that defines it
 _LAZY = {
-    "lti": ".lti", "presets": ".presets", "robot": ".robot",
-    "PerturbedPlant": ".deviation", "deviation": ".deviation", "deviation_response": ".deviation",
-    "perturbed_plant": ".deviation",
-    "CoprimeFactors": ".factorization", "factorize": ".factorization", "factorize_general": ".factorization",
-    "TwoDOFController": ".controller", "export_c": ".export", "sample_plant": ".sampled",
-    "FrequencyData": ".frequency_data",
-    "RationalFit": ".identification", "estimate_deviation": ".identification",
-    "estimate_deviation_step": ".identification", "fit_rational": ".identification",
-    "multisine": ".identification", "prbs": ".identification",
-    "h2_norm": ".lti", "hinf_norm": ".lti", "log_grid": ".lti",
-    "ClosedLoop": ".loop", "closed_loop": ".loop",
-    "JointPlant": ".plant", "PIDGains": ".plant",
-    "METHODS": ".synth", "Design": ".synth", "DesignProblem": ".synth", "Status": ".synth",
-    "default_weight": ".synth", "synthesize": ".synth", "verify": ".synth",
-    # submodules reachable as attributes, as when the package imported them eagerly
-    "controller": ".controller", "export": ".export", "factorization": ".factorization", "frequency_data": ".frequency_data",
-    "identification": ".identification", "loop": ".loop", "plant": ".plant", "synth": ".synth",
-    "experiments": ".experiments", "campaign": ".campaign", "engines": ".engines",
+    "PerturbedPlant": "qsynth.models.plant_deviation", "deviation": "qsynth.models.plant_deviation",
+    "deviation_response": "qsynth.models.plant_deviation", "perturbed_plant": "qsynth.models.plant_deviation",
+    "CoprimeFactors": "qsynth.factors.coprime", "factorize": "qsynth.factors.continuous",
+    "factorize_general": "qsynth.factors.continuous",
+    "TwoDOFController": "qsynth.controller.twodof", "export_c": "qsynth.codegen.c_export",
+    "sample_plant": "qsynth.core.sampled", "FrequencyData": "qsynth.core.frequency_data",
+    "RationalFit": "qsynth.models.identification", "estimate_deviation": "qsynth.models.identification",
+    "estimate_deviation_step": "qsynth.models.identification", "fit_rational": "qsynth.models.identification",
+    "multisine": "qsynth.models.identification", "prbs": "qsynth.models.identification",
+    "h2_norm": "qsynth.core.lti", "hinf_norm": "qsynth.core.lti", "log_grid": "qsynth.core.lti",
+    "ClosedLoop": "qsynth.factors.loop", "closed_loop": "qsynth.factors.loop",
+    "JointPlant": "qsynth.core.plant", "PIDGains": "qsynth.core.plant",
+    "METHODS": "qsynth.synth", "Design": "qsynth.synth", "DesignProblem": "qsynth.synth", "Status": "qsynth.synth",
+    "default_weight": "qsynth.synth", "synthesize": "qsynth.synth", "verify": "qsynth.synth",
 }
+#: modules reachable as attributes: ``qs.lti``, ``qs.presets``, ``qs.robot``, ``qs.synth``, ``qs.experiments``
+_MODULES = {"lti": "qsynth.core.lti", "presets": "qsynth.core.presets", "robot": "qsynth.robot",
+            "synth": "qsynth.synth", "experiments": "qsynth.jobs.experiments"}
 
-#: names that are both a submodule and the public function it defines
-_SHADOWED = {"deviation"}
-
-__all__ = [
-    "lti", "presets", "robot",
-    "JointPlant", "PIDGains", "CoprimeFactors", "factorize", "factorize_general", "sample_plant",
-    "PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "FrequencyData",
-    "ClosedLoop", "closed_loop", "TwoDOFController", "export_c",
-    "estimate_deviation", "estimate_deviation_step", "fit_rational", "RationalFit", "multisine", "prbs", "DesignProblem", "Design", "Status", "default_weight",
-    "synthesize", "verify", "METHODS", "hinf_norm", "h2_norm", "log_grid",
+__all__ = sorted(set(_LAZY) | set(_MODULES)) + [
     "QsynthError", "GainsError", "FactorizationError", "UnstableError", "ImproperError",
     "DataError", "DesignError", "SolverFailure",
 ]
 
 
 def __getattr__(name: str):
-    try:
-        module = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'qsynth' has no attribute {name!r}") from None
-    mod = _import_module(module, __name__)
-    value = mod if module == "." + name and name not in _SHADOWED else getattr(mod, name)
+    if name in _MODULES:
+        value = _import_module(_MODULES[name])
+    elif name in _LAZY:
+        value = getattr(_import_module(_LAZY[name]), name)
+    else:
+        raise AttributeError(f"module 'qsynth' has no attribute {name!r}")
     globals()[name] = value  # later look-ups skip __getattr__
     return value
 
 
 def __dir__():
-    names = {n for n in globals() if not n.startswith("_") or n.endswith("__")}
-    return sorted((names | set(_LAZY) | set(__all__)) - {"__getattr__", "__dir__"})
-
-
-class _Package(_ModuleType):
-    """``qsynth.deviation`` is the function, as ``from .deviation import deviation`` made it
-    when the package imported eagerly; importing the submodule of the same name (which sets
-    the package attribute to the module) must not replace it."""
-
-    def __setattr__(self, name, value):
-        if name in _SHADOWED and isinstance(value, _ModuleType):
-            value = getattr(value, name)
-        super().__setattr__(name, value)
-
-
-_sys.modules[__name__].__class__ = _Package
+    return sorted(set(globals()) | set(__all__))

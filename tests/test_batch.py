@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from qsynth.experiments import RobotSetup
+from qsynth.jobs.experiments import RobotSetup
 from qsynth.robot import BatchLoop, ClosedLoop, SimulationError, robot_model
 
 #: d = 0 is the same arithmetic as ClosedLoop up to the order of floating-point operations.

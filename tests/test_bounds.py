@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qsynth import limits
+from qsynth.core import limits
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Address space of the subprocess: far below what each refused input used to take (4.7 GB for
@@ -26,7 +26,7 @@ def _limit_memory():
 def run_limited(argv, cwd, timeout=180):
     """``qsynth argv`` in a fresh interpreter under :data:`MEMORY_LIMIT` (the timeout only guards
     against a hang)."""
-    proc = subprocess.run([sys.executable, "-m", "qsynth.cli", *argv], cwd=cwd, capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-m", "qsynth.app.cli", *argv], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, preexec_fn=_limit_memory)
     return proc.returncode, proc.stdout, proc.stderr
 
@@ -67,7 +67,7 @@ def test_chunked_solve_agrees_with_one_solve(monkeypatch):
     points gives what one stacked solve gives."""
     import control as ct
 
-    import qsynth.lti as lti
+    import qsynth.core.lti as lti
 
     n = 60
     A = np.diag(np.ones(n - 1), -1)
@@ -94,7 +94,7 @@ def test_largest_accepted_delay_chain_fits_in_the_limit(tmp_path):
     the limit it now runs, and agrees with a solve per point."""
     script = """
 import numpy as np, control as ct
-from qsynth.lti import freqresp
+from qsynth.core.lti import freqresp
 n = 607
 A = np.diag(np.ones(n - 1), -1); A[0, 0] = 0.5
 B = np.zeros((n, 1)); B[0, 0] = 1.0
@@ -139,8 +139,8 @@ def test_design_problem_refuses_a_model_above_the_order_bound():
 
 
 def test_frequency_data_rows_bounded(tmp_path):
-    from qsynth.errors import DataError
-    from qsynth.io import read_frequency_data
+    from qsynth.core.errors import DataError
+    from qsynth.core.data_files import read_frequency_data
 
     n = limits.FREQUENCY_POINTS_MAX + 1
     w = np.logspace(0, 3, n)
@@ -151,7 +151,7 @@ def test_frequency_data_rows_bounded(tmp_path):
 
 
 def test_record_rows_bounded(tmp_path, monkeypatch):
-    import qsynth.io as io
+    import qsynth.core.data_files as io
 
     monkeypatch.setattr(io, "RECORD_SAMPLES_MAX", 100)
     p = tmp_path / "rec.csv"
@@ -163,8 +163,8 @@ def test_record_rows_bounded(tmp_path, monkeypatch):
 
 
 def test_file_sizes_and_lines_bounded(tmp_path):
-    from qsynth.errors import DataError
-    from qsynth.io import read_model, read_record
+    from qsynth.core.errors import DataError
+    from qsynth.core.data_files import read_model, read_record
 
     big = tmp_path / "big.csv"
     with big.open("wb") as fh:  # sparse: no disk used
@@ -205,7 +205,7 @@ def test_identification_sizes_bounded():
     (["design", "--ts", "1e-5", "--delay", "1e-3"], "use Ts above 3.23e-05 s, a delay of at most 0.0003 s"),
 ])
 def test_typed_sizes_bounded_before_any_numerics(argv, needle, capsys):
-    from qsynth.cli import main
+    from qsynth.app.cli import main
 
     code = main(argv)
     assert needle in one_line(code, capsys.readouterr().err)

@@ -13,11 +13,9 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.campaign import (CampaignError, CampaignRanges, CampaignRecord, CampaignSettings, Sample, _Context,
-                             _q_matrices, draw_samples, evaluate_chunk, read_csv, run_campaign, run_parameters,
-                             sample_deviation, write_csv)
-from qsynth.cli import main
-from qsynth.engines import DaskEngine, EngineError, ProcessEngine, SerialEngine
+from qsynth.jobs.campaign import CampaignError, CampaignRanges, CampaignRecord, CampaignSettings, Sample, _Context, _q_matrices, draw_samples, evaluate_chunk, read_csv, run_campaign, run_parameters, sample_deviation, write_csv
+from qsynth.app.cli import main
+from qsynth.jobs.engines import DaskEngine, EngineError, ProcessEngine, SerialEngine
 from qsynth.robot import ClosedLoop, linearized_joint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -227,7 +225,7 @@ def test_a_signal_stops_the_dask_local_cluster(tmp_path, sig, code, line):
     if not Path("/proc/self/stat").exists():
         pytest.skip("needs /proc to see the cluster's processes")
     out = tmp_path / "c"
-    proc = subprocess.Popen([sys.executable, "-m", "qsynth.cli", "campaign", "--n", "32", "--cluster", "local",
+    proc = subprocess.Popen([sys.executable, "-m", "qsynth.app.cli", "campaign", "--n", "32", "--cluster", "local",
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
     try:
@@ -298,7 +296,7 @@ def test_cli_refuses_both_engines(tmp_path, capsys):
 def test_cli_without_dask_says_how_to_install_it(tmp_path):
     """dask hidden from the import system (sys.modules[...] = None): one line, exit 2."""
     script = ("import sys; sys.modules['distributed'] = None; sys.modules['dask'] = None\n"
-              "from qsynth.cli import main\n"
+              "from qsynth.app.cli import main\n"
               f"sys.exit(main(['campaign', '--n', '2', '--out', {str(tmp_path / 'o')!r}, '--cluster', 'local']))\n")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 2, proc.stderr
@@ -339,7 +337,7 @@ def test_redesign_adds_the_worst_sample_and_does_not_get_worse():
 
 def test_corner_models_certify_every_corner_and_are_the_first_design_set():
     ranges = CampaignRanges()
-    from qsynth.campaign import corner_samples
+    from qsynth.jobs.campaign import corner_samples
 
     corners = corner_samples(ranges)
     assert {(c.payload, c.q3) for c in corners} == {(m, q) for m in ranges.payload for q in ranges.q3}

@@ -8,11 +8,10 @@ import threading
 
 import pytest
 
-from qsynth import campaign as cp
-from qsynth import campaign_files as files
-from qsynth.campaign import (COLUMNS, CampaignError, CampaignRecord, CampaignSettings, Row, _cells, _row_from_cells,
-                             run_campaign, run_parameters)
-from qsynth.engines import HeldSignals, SerialEngine
+from qsynth.jobs import campaign as cp
+from qsynth.jobs import campaign_files as files
+from qsynth.jobs.campaign import COLUMNS, CampaignError, CampaignRecord, CampaignSettings, Row, _cells, _row_from_cells, run_campaign, run_parameters
+from qsynth.jobs.engines import HeldSignals, SerialEngine
 
 
 def _row(i, **kw):

@@ -1,7 +1,7 @@
 """Certificates (issue 10) and model sets (issue 12): what a design proves, against what.
 
 A certificate is checked against the truth it cannot see: frequency-data cases keep their true
-rational R (:mod:`qsynth.synth.frf_cases`), and no accepted design may have a true ‖RQ‖∞ above
+rational R (:mod:`qsynth.jobs.frf_cases`), and no accepted design may have a true ‖RQ‖∞ above
 the bound. Model sets are checked model by model with the exact norm.
 """
 
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.lti import DEFAULT_TS, freqresp, hinf_norm
+from qsynth.core.lti import DEFAULT_TS, freqresp, hinf_norm
 from qsynth.synth import synthesize
-from qsynth.synth.frf_cases import frf_cases, true_rs_norm
-from qsynth.synth.models import RADIUS_SIGMAS, UNRESOLVED_FACTOR, coherence_radius, deviation_model
+from qsynth.jobs.frf_cases import frf_cases, true_rs_norm
+from qsynth.models.deviation_model import RADIUS_SIGMAS, UNRESOLVED_FACTOR, coherence_radius, deviation_model
 
 FAST = [("paper", {}), ("convex", {"order": 8}), ("fixed-order", {"order": 2})]
 FULL = FAST + [("convex", {"order": 16}), ("fixed-order", {"order": 4})]
@@ -178,8 +178,8 @@ def test_deviation_model_validates_its_options(cases):
 
 
 def test_cli_designs_for_a_model_set(case1, tmp_path, capsys):
-    from qsynth.cli import main
-    from qsynth.io import write_model
+    from qsynth.app.cli import main
+    from qsynth.core.data_files import write_model
 
     plant, f = case1
     paths = []

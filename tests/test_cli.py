@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from qsynth.cli import main
+from qsynth.app.cli import main
 
 
 def run(argv, capsys):
@@ -77,7 +77,7 @@ def test_identify_then_design(tmp_path, capsys):
     import control as ct
 
     import qsynth as qs
-    from qsynth.identification import multisine
+    from qsynth.models.identification import multisine
 
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)
@@ -115,7 +115,7 @@ def test_identify_then_design(tmp_path, capsys):
 
 def test_no_traceback_from_the_console_script():
     """The installed entry point, as a user runs it."""
-    proc = subprocess.run([sys.executable, "-m", "qsynth.cli", "design", "--ki", "10"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "qsynth.app.cli", "design", "--ki", "10"], capture_output=True, text=True)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and proc.stderr.startswith("qsynth: error:")
 
@@ -315,7 +315,7 @@ def test_violated_design_exits_1(capsys):
 
 def test_unstable_with_the_true_plant_exits_1(capsys, monkeypatch):
     """The exit status follows the printed verdict (the closed-loop check is stubbed to fail)."""
-    import qsynth.commands as commands
+    import qsynth.app.commands as commands
 
     class Unstable:
         stable = False
@@ -329,7 +329,7 @@ def test_unstable_with_the_true_plant_exits_1(capsys, monkeypatch):
 def test_library_warnings_become_one_sentence(capsys, monkeypatch):
     import warnings
 
-    import qsynth.commands as commands
+    import qsynth.app.commands as commands
 
     real = commands.synthesize
 
@@ -350,7 +350,7 @@ def test_library_warnings_become_one_sentence(capsys, monkeypatch):
 def test_help_shows_every_default():
     import argparse
 
-    from qsynth.cli import build_parser
+    from qsynth.app.cli import build_parser
 
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
@@ -490,7 +490,7 @@ def test_malformed_model_file(text, needle, tmp_path, capsys):
 
 def test_library_reprs_are_made_readable(capsys, monkeypatch):
     """A message from a library that prints a system or a numpy scalar by repr."""
-    import qsynth.commands as commands
+    import qsynth.app.commands as commands
 
     def fail(args):
         raise ValueError("<TransferFunction>: sys[29] has gain np.float64(nan) at np.float64(1.5)\nsecond line")

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.commands import discrete_coefficients, discrete_zpk, second_order_sections, sos_response
-from qsynth.errors import DataError
+from qsynth.app.commands import discrete_coefficients, discrete_zpk, second_order_sections, sos_response
+from qsynth.core.errors import DataError
 
 TS = 400e-6
 

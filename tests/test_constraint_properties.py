@@ -2,7 +2,7 @@
 
 Every Design of every synthesizer has exact ‖RQ‖∞ ≤ bound and is stable and proper; each
 accepted Design gives a stable closed loop with the perturbed plant, by its poles
-(qsynth.loop.closed_loop), independently of the small-gain argument.
+(qsynth.factors.loop.closed_loop), independently of the small-gain argument.
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import qsynth as qs
-from qsynth.lti import hinf_norm, is_stable, relative_degree
+from qsynth.core.lti import hinf_norm, is_stable, relative_degree
 from qsynth.synth.convex import synthesize_convex
-from qsynth.synth.design import Status
+from qsynth.synth.status import Status
 from qsynth.synth.fixed_order import synthesize_fixed_order
 from qsynth.synth.paper import synthesize_paper
 

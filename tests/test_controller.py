@@ -6,11 +6,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from qsynth.controller import BLOCK_ORDER, TwoDOFController
-from qsynth.errors import DesignError, ImproperError, UnstableError
-from qsynth.factorization import factorize
-from qsynth.lti import freqresp, log_grid
-from qsynth.presets import TS, paper_case1, paper_case2, paper_pid_baseline
+from qsynth.controller.twodof import BLOCK_ORDER, TwoDOFController
+from qsynth.core.errors import DesignError, ImproperError, UnstableError
+from qsynth.factors.continuous import factorize
+from qsynth.core.lti import freqresp, log_grid
+from qsynth.core.presets import TS, paper_case1, paper_case2, paper_pid_baseline
 
 #: Largest |β| on the ZOH-driven nominal plant, relative to the peak of D q, for a 1 rad step
 #: in r with Q = 0 (measured 1.2e-3: β_max = 4.6e-3 against max |D q| = 3.73).
@@ -272,7 +272,7 @@ def _block_formula(ctrl, r, q):
 @pytest.mark.parametrize("which", ["paper Q1", "PID with Ki, Q = 0", "discrete factors"])
 def test_step_is_the_block_formula(case1, which):
     """Over 1e5 samples of a closed-loop record the step and the block formula give the same u, ξ, β."""
-    from qsynth.export import make_test_vectors
+    from qsynth.codegen.c_export import make_test_vectors
 
     plant, f = case1
     if which == "paper Q1":

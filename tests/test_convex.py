@@ -9,10 +9,10 @@ import pytest
 import scipy.linalg as sl
 
 import qsynth as qs
-from qsynth.lti import freqresp, hinf_norm, is_stable
+from qsynth.core.lti import freqresp, hinf_norm, is_stable
 from qsynth.synth.basis import laguerre_basis, make_basis, pole_basis
 from qsynth.synth.convex import synthesize_convex
-from qsynth.synth.design import Status
+from qsynth.synth.status import Status
 
 #: Tolerance of orthonormality / response identities (floating point, not a design tolerance).
 NUM_TOL = 1e-9

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.lti import freqresp, is_stable, log_grid
+from qsynth.core.lti import freqresp, is_stable, log_grid
 
 W = log_grid(1e-2, 1e4, 400)
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.discrete_factors import discrete_pid
-from qsynth.lti import DEFAULT_TS, freqresp, is_stable, log_grid
-from qsynth.sampled import sample_plant
+from qsynth.factors.discrete import discrete_pid
+from qsynth.core.lti import DEFAULT_TS, freqresp, is_stable, log_grid
+from qsynth.core.sampled import sample_plant
 
 TS = DEFAULT_TS
 #: Check grid over (0, π/Ts]. It starts at 1e-2 rad/s: evaluating z − 1 at z = e^{jωTs}

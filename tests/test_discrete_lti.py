@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.lti import DEFAULT_TS, as_ss, freqresp, grid_h2, h2_norm, hinf_norm, is_stable, log_grid, require_stable, ss_inverse
+from qsynth.core.lti import DEFAULT_TS, as_ss, freqresp, grid_h2, h2_norm, hinf_norm, is_stable, log_grid, require_stable, ss_inverse
 
 TS = DEFAULT_TS
 #: Evaluations of the same rational function by two routes agree to rounding (well-conditioned
@@ -86,11 +86,12 @@ def test_log_grid_validates_the_sampling_period_once():
 def test_one_sampling_period_and_one_validator():
     import importlib
 
-    from qsynth import controller, presets
+    from qsynth.controller import twodof as controller
+    from qsynth.core import presets
 
     # qsynth.robot re-exports a function named simulate, which shadows the module.
     model = importlib.import_module("qsynth.robot.model")
-    simulate = importlib.import_module("qsynth.robot.simulate")
+    simulate = importlib.import_module("qsynth.robot.sampled_loop")
 
     assert controller.DEFAULT_TS is DEFAULT_TS and presets.TS is DEFAULT_TS and simulate.TS is DEFAULT_TS
     for call, err in ((lambda: simulate.DiscretePID(1.0, Ts=0.0), simulate.SimulationError),
@@ -103,8 +104,8 @@ def test_one_sampling_period_and_one_validator():
 
 
 def test_zpk_tf_keeps_a_delay_chain_structure():
-    from qsynth.lti import relative_degree, zpk_tf
-    from qsynth.sampled import sample_plant
+    from qsynth.core.lti import relative_degree, zpk_tf
+    from qsynth.core.sampled import sample_plant
 
     Pd = sample_plant(qs.presets.paper_plant().tf, TS, delay=3 * TS)  # z^-1 · z^-3 · ZOH{P}
     tf = zpk_tf(Pd)

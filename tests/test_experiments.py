@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.experiments import RobotSetup, identify, step_disturbance, violation_case
+from qsynth.jobs.experiments import RobotSetup, identify, step_disturbance, violation_case
 from qsynth.robot.model import robot_model
 from qsynth.robot.params import paper_robot
 
@@ -87,7 +87,7 @@ def test_violation_case_goes_unstable_and_step_2c_restores_it():
 
 @pytest.mark.slow
 def test_one_q_for_both_payloads_is_stable_with_and_without_the_tool():
-    from qsynth.experiments import two_payload_case
+    from qsynth.jobs.experiments import two_payload_case
 
     r = two_payload_case(realizations=2, n_samples=5000)
     for label, d in r.designs.items():

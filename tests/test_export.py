@@ -15,18 +15,9 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.controller import BLOCK_ORDER
-from qsynth.export import (
-    ExportError,
-    coefficient_layout,
-    coefficient_vector,
-    compile_command,
-    export_c,
-    parametric_step,
-    run_driver,
-    make_test_vectors,
-    write_coefficients,
-)
+from qsynth.controller.twodof import BLOCK_ORDER
+from qsynth.codegen.c_export import ExportError, compile_command, export_c, run_driver, make_test_vectors
+from qsynth.controller.coefficients import coefficient_layout, coefficient_vector, parametric_step, write_coefficients
 
 #: Samples compared (issue 13): 1e5 = 40 s at 400 µs.
 N_SAMPLES = 100_000
@@ -310,7 +301,7 @@ def test_export_errors(designs, tmp_path):
 
 # -- command line ------------------------------------------------------------------------------------
 def test_cli_export_design_json(cc, tmp_path, capsys):
-    from qsynth.cli import main
+    from qsynth.app.cli import main
 
     assert main(["design", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
@@ -337,7 +328,7 @@ def test_cli_export_design_json(cc, tmp_path, capsys):
     ("dir is file", "is a file, not a folder"),
 ])
 def test_cli_export_errors(tmp_path, capsys, setup, needle):
-    from qsynth.cli import main
+    from qsynth.app.cli import main
 
     js = tmp_path / "design.json"
     out = tmp_path / "c"
@@ -356,8 +347,8 @@ def test_cli_export_errors(tmp_path, capsys, setup, needle):
 @pytest.mark.slow
 def test_cli_export_reproduce_design(cc, tmp_path, capsys):
     """``qsynth export --c DIR``: the joint-3 design of the report (identification on the robot)."""
-    from qsynth.cli import main
-    from qsynth.reproduce import joint3_design
+    from qsynth.app.cli import main
+    from qsynth.jobs.reproduce import joint3_design
 
     out = tmp_path / "c"
     assert main(["export", "--c", str(out)]) == 0
@@ -375,7 +366,7 @@ def test_cli_export_reproduce_design(cc, tmp_path, capsys):
 @pytest.mark.slow
 def test_float32_within_spec_on_reproduce_design(cc, tmp_path):
     """Issue 13's float32 spec on the design ``qsynth export --c DIR`` exports by default."""
-    from qsynth.export import reproduce_design
+    from qsynth.app.export_cmd import reproduce_design
 
     ctrl, design, description = reproduce_design()
     res = export_c(ctrl, tmp_path / "code", design=design, description=description, n_vectors=N_SAMPLES)

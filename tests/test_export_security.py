@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.cli import main
-from qsynth.design_file import MAX_Q_STATES, NORM_RTOL, r_models_record, verify_design
-from qsynth.errors import ExportError
-from qsynth.lti import as_ss, freqresp
+from qsynth.app.cli import main
+from qsynth.codegen.design_file import MAX_Q_STATES, NORM_RTOL, r_models_record, verify_design
+from qsynth.core.errors import ExportError
+from qsynth.core.lti import as_ss, freqresp
 
 #: Closes the header comment, includes a file and declares a variable, then reopens a comment.
 PAYLOAD = 'x */ #include "/etc/passwd" int injected = 1; /*'
@@ -154,7 +154,7 @@ def _snapshot(folder):
 def test_comment_rendering_cannot_close_or_open_a_comment():
     """Random strings over the characters that matter: the rendering is printable ASCII with no
     comment delimiter, no trigraph start and no final backslash, and keeps safe text as it is."""
-    from qsynth.export import _comment_safe
+    from qsynth.codegen.c_export import _comment_safe
 
     rng = np.random.default_rng(0)
     alphabet = list("*/?\\ a\n\t\r\x00\x7f\u00e9\u2016") + ["*/", "/*", "??/"]
@@ -418,7 +418,7 @@ def _fail_vectors(*args, **kwargs):
 def test_a_failure_after_the_code_is_written_leaves_nothing(exists, design_doc, tmp_path, capsys, monkeypatch,
                                                              existing_out):
     """The C files are generated, then a check fails: the output folder is as it was."""
-    import qsynth.export as ex
+    import qsynth.codegen.c_export as ex
 
     monkeypatch.setattr(ex, "make_test_vectors", _fail_vectors)
     out = existing_out if exists else tmp_path / "new"
@@ -476,7 +476,7 @@ def test_cli_design_on_data_and_a_model_exports_re_verified(tmp_path, capsys, cc
     the data file changed afterwards does not matter (the data are in the design file)."""
     import control as ct
 
-    from qsynth.identification import multisine
+    from qsynth.models.identification import multisine
 
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.lti import freqresp, is_stable, log_grid
+from qsynth.core.lti import freqresp, is_stable, log_grid
 
 W_CHECK = log_grid(1e-3, 1e5, 2000)
 #: Tolerance for identities between systems evaluated on the check grid.

@@ -1,6 +1,6 @@
 """A campaign stopped on the way: signals, a killed worker, resume, a used output folder.
 
-The runs are real ``qsynth campaign`` processes (``python -m qsynth.cli``) in their own session,
+The runs are real ``qsynth campaign`` processes (``python -m qsynth.app.cli``) in their own session,
 so every process they start (the pool's workers, multiprocessing's resource tracker) can be
 found: through psutil when it is installed, else through /proc."""
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from qsynth.cli import main
+from qsynth.app.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 32  # four tasks of 8 samples: a signal after the first finished task finds work left
@@ -95,7 +95,7 @@ class Run:
 
     def __init__(self, out, *args):
         self.out = Path(out)
-        self.proc = subprocess.Popen([sys.executable, "-m", "qsynth.cli", "campaign", "--n", str(N), *args,
+        self.proc = subprocess.Popen([sys.executable, "-m", "qsynth.app.cli", "campaign", "--n", str(N), *args,
                                       "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      text=True, cwd=ROOT, start_new_session=True)
         self.lines = []
@@ -136,7 +136,7 @@ class Run:
 def _complete_rows(path: Path, n: int = N, seed: int = 0) -> list[list[str]]:
     """The rows of a partial campaign.csv, checked: the header once, complete rows of whole tasks,
     each the row of its sample of the draw."""
-    from qsynth.campaign import _cell, draw_samples
+    from qsynth.jobs.campaign import _cell, draw_samples
 
     text = path.read_bytes().decode("utf-8")
     assert text.endswith("\r\n"), "the file ends inside a row"
@@ -177,7 +177,7 @@ def test_the_used_out_check_imports_no_numerics(tmp_path):
     """The refusal comes from the argument checks, before python-control, CasADi and the rest load."""
     (tmp_path / "campaign.json").write_text("{}")
     heavy = ("control", "casadi", "cvxpy", "matplotlib", "scipy.signal")
-    script = ("import json, sys\nfrom qsynth.cli import main\n"
+    script = ("import json, sys\nfrom qsynth.app.cli import main\n"
               f"code = main(['campaign', '--n', '4', '--out', {str(tmp_path)!r}])\n"
               f"print(json.dumps([code, [m for m in {heavy!r} if m in sys.modules]]))\n")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
@@ -186,7 +186,7 @@ def test_the_used_out_check_imports_no_numerics(tmp_path):
 
 
 def test_resume_with_other_options_is_refused(tmp_path, capsys):
-    from qsynth.campaign import CampaignRanges, CampaignRecord, CampaignSettings, run_parameters
+    from qsynth.jobs.campaign import CampaignRanges, CampaignRecord, CampaignSettings, run_parameters
 
     CampaignRecord.start(tmp_path, run_parameters(4, 0, ranges=CampaignRanges(), settings=CampaignSettings(),
                                                   method="paper", options={}, redesign=False, models="nominal"))

@@ -13,13 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import qsynth as qs
-from qsynth.lti import freqresp, is_stable
+from qsynth.core.lti import freqresp, is_stable
 from qsynth.synth.convex import synthesize_convex
 from qsynth.synth.convex import SOLVE_TIGHTEN as convex_tighten
 from qsynth.synth.fixed_order import MAX_ORDER, MIN_DAMPING, FixedOrderNLP, synthesize_fixed_order
 from qsynth.synth.fixed_order import START_MARGIN
 from qsynth.synth.refine import guard_frequencies
-from qsynth.synth.suite import known_optimum_problem, reference_problem
+from qsynth.jobs.suite import known_optimum_problem, reference_problem
 
 #: Agreement of the CasADi (Re, Im) evaluation with the state-space Q (floating point).
 NUM_TOL = 1e-8
@@ -168,7 +168,7 @@ def test_known_optimum_fixed_order_is_feasible_and_close():
 def test_deterministic_across_blas_threads():
     """The same problem gives the same objective to 1e-6 relative with 1 and 2 BLAS threads,
     each in a fresh process."""
-    code = ("from qsynth.synth.suite import reference_problem;"
+    code = ("from qsynth.jobs.suite import reference_problem;"
             "from qsynth.synth.fixed_order import synthesize_fixed_order;"
             "d = synthesize_fixed_order(reference_problem('paper-case2'), order=3);"
             "print(repr(d.objective_grid))")

@@ -6,19 +6,13 @@ import control as ct
 import numpy as np
 import pytest
 
-from qsynth.controller import TwoDOFController
-from qsynth.errors import DataError, DesignError
-from qsynth.factorization import factorize
-from qsynth.frequency_data import FrequencyData
-from qsynth.identification import (
-    estimate_deviation,
-    estimate_deviation_step,
-    fit_rational,
-    multisine,
-    prbs,
-)
-from qsynth.lti import freqresp, is_stable, log_grid
-from qsynth.presets import TS, paper_case1
+from qsynth.controller.twodof import TwoDOFController
+from qsynth.core.errors import DataError, DesignError
+from qsynth.factors.continuous import factorize
+from qsynth.core.frequency_data import FrequencyData
+from qsynth.models.identification import estimate_deviation, estimate_deviation_step, fit_rational, multisine, prbs
+from qsynth.core.lti import freqresp, is_stable, log_grid
+from qsynth.core.presets import TS, paper_case1
 
 #: The issue's acceptance band for the estimate, wherever coherence > COHERENT.
 MAG_TOL = 0.05

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.cli import main
-from qsynth.errors import DataError, DesignError, QsynthError
+from qsynth.app.cli import main
+from qsynth.core.errors import DataError, DesignError, QsynthError
 
 ROOT = Path(__file__).resolve().parents[1]
 TS = 400e-6
@@ -98,7 +98,7 @@ def test_records_with_strings_and_nan():
 
 
 def test_csv_with_a_string_names_line_and_column(tmp_path):
-    from qsynth.io import read_frequency_data
+    from qsynth.core.data_files import read_frequency_data
 
     p = tmp_path / "R.csv"
     p.write_text("omega_rad_s,re,im\n1,0.1,0\n2,abc,0\n")
@@ -107,7 +107,7 @@ def test_csv_with_a_string_names_line_and_column(tmp_path):
 
 
 def test_csv_with_a_byte_order_mark_is_read(tmp_path):
-    from qsynth.io import read_frequency_data, read_record
+    from qsynth.core.data_files import read_frequency_data, read_record
 
     p = tmp_path / "rec.csv"
     p.write_text("xi,beta\n1,2\n3,4\n", encoding="utf-8-sig")
@@ -223,7 +223,7 @@ def _contents(folder):
 
 
 def test_refused_identify_writes_and_changes_nothing(record, tmp_path, capsys, monkeypatch):
-    import qsynth.commands as commands
+    import qsynth.app.commands as commands
 
     out = tmp_path / "out"
     code, _, err = _run(["identify", str(record), "--out", str(out)], capsys)
@@ -252,7 +252,7 @@ def test_identify_replaces_the_whole_set(record, tmp_path, capsys):
 
 
 def test_write_files_leaves_no_target_when_a_writer_fails(tmp_path):
-    from qsynth.io import write_files
+    from qsynth.core.data_files import write_files
 
     (tmp_path / "a.txt").write_text("old a")
 
@@ -297,7 +297,7 @@ def test_jit_and_fixed_order_leave_no_file_in_the_working_directory(tmp_path):
 
 
 def test_cache_folder_follows_the_platform_and_the_override(monkeypatch, tmp_path):
-    from qsynth.robot import cache
+    from qsynth.core import cache
 
     monkeypatch.setenv("QSYNTH_CACHE_DIR", str(tmp_path / "mine"))
     assert cache.cache_dir() == tmp_path / "mine"

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="ne
 
 
 def _interrupt_when_loaded(argv, library: str, after: float = 0.5, timeout: float = 300.0):
-    proc = subprocess.Popen([sys.executable, "-m", "qsynth.cli", *argv], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "qsynth.app.cli", *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
     maps = Path(f"/proc/{proc.pid}/maps")
     deadline = time.monotonic() + timeout
@@ -76,7 +76,7 @@ def test_ctrl_c_during_a_campaign_ends_its_workers(tmp_path):
     command ends them, prints one line and exits 130, and no worker outlives it."""
     import os
 
-    proc = subprocess.Popen([sys.executable, "-m", "qsynth.cli", "campaign", "--n", "400", "--out", str(tmp_path / "c")],
+    proc = subprocess.Popen([sys.executable, "-m", "qsynth.app.cli", "campaign", "--n", "400", "--out", str(tmp_path / "c")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
     try:

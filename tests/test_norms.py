@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.lti import freqresp, grid_h2, grid_hinf, h2_norm, hinf_norm, log_grid
+from qsynth.core.lti import freqresp, grid_h2, grid_hinf, h2_norm, hinf_norm, log_grid
 
 WN, ZETA = 30.0, 0.2
 G2 = ct.tf([WN**2], [1.0, 2 * ZETA * WN, WN**2])

@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.cli import main
-from qsynth.errors import DataError, DesignError, UnstableError
-from qsynth.limits import FIT_ERROR_MAX, PADE_MAX
-from qsynth.loop import closed_loop
-from qsynth.lti import freqresp, h2_norm, log_grid
-from qsynth.synth.design import NOISE_TS, Status
+from qsynth.app.cli import main
+from qsynth.core.errors import DataError, DesignError, UnstableError
+from qsynth.core.limits import FIT_ERROR_MAX, PADE_MAX
+from qsynth.factors.loop import closed_loop
+from qsynth.core.lti import freqresp, h2_norm, log_grid
+from qsynth.synth.design import NOISE_TS
+from qsynth.synth.status import Status
 from qsynth.synth.problem import (
     DEFAULT_NOISE_FACTOR,
     NOISE_CORNER_FRACTION,
@@ -291,7 +292,7 @@ def test_cli_design_reports_objective_dc_and_noise(capsys):
 
 
 def _record(tmp_path):
-    from qsynth.identification import multisine
+    from qsynth.models.identification import multisine
 
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)
@@ -305,7 +306,7 @@ def _record(tmp_path):
 
 
 def test_identify_refuses_a_poor_fit(tmp_path, capsys):
-    from qsynth.identification import estimate_deviation, fit_rational
+    from qsynth.models.identification import estimate_deviation, fit_rational
 
     rec, xi, beta, Ts = _record(tmp_path)
     fd = estimate_deviation(xi, beta, Ts)

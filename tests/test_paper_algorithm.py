@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.lti import freqresp, hinf_norm, is_stable, log_grid, relative_degree
+from qsynth.core.lti import freqresp, hinf_norm, is_stable, log_grid, relative_degree
 
 W_PAPER = log_grid(1e-2, 1e2, 2000)  # the band of the comparisons, 0.01–100 rad/s
 Q_CASE1_PAPER = ct.tf([2.500e-1], [1.000e-2, 1.000])

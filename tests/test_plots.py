@@ -8,9 +8,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from qsynth.frequency_data import FrequencyData
-from qsynth.plots import disturbance_plot, gain_panels, gain_plot, identification_plot, log_axis, violation_plot
-from qsynth.experiments import oscillation, settled_metrics
+from qsynth.core.frequency_data import FrequencyData
+from qsynth.app.plots import disturbance_plot, gain_panels, gain_plot, identification_plot, log_axis, violation_plot
+from qsynth.jobs.experiments import oscillation, settled_metrics
 
 
 def _labels(fig):

@@ -4,14 +4,14 @@ depend on the window once each run has settled."""
 import pytest
 
 import qsynth as qs
-from qsynth.experiments import RobotSetup, settled_disturbance
+from qsynth.jobs.experiments import RobotSetup, settled_disturbance
 
 
 @pytest.mark.slow
 def test_fig9_ratios_window_independent_on_the_robot():
     """Doubling every window changes the IAE ratio (2-DOF ÷ PID baseline) by < 1 % and the
     peak ratio by < 0.1 %; the old 2 s window does not settle the PID baseline."""
-    from qsynth.reproduce import joint3_design
+    from qsynth.jobs.reproduce import joint3_design
 
     setup = RobotSetup()
     d = joint3_design(quick=True, setup=setup)

@@ -9,8 +9,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import qsynth as qs
-from qsynth.lti import DEFAULT_TS, freqresp, log_grid
-from qsynth.sampled import sample_plant, split_delay
+from qsynth.core.lti import DEFAULT_TS, freqresp, log_grid
+from qsynth.core.sampled import sample_plant, split_delay
 
 TS = DEFAULT_TS
 #: solve_ivp (DOP853, rtol 1e-11, atol 1e-13 on states of size ~1) integrates each held
@@ -291,11 +291,11 @@ def robot_identified_r():
     continuous joint-3 plant."""
     from dataclasses import replace
 
-    from qsynth.identification import estimate_deviation, multisine_lines
-    from qsynth.experiments import OffsetController, RobotSetup
+    from qsynth.models.identification import estimate_deviation, multisine_lines
+    from qsynth.jobs.experiments import OffsetController, RobotSetup
     from qsynth.robot.model import nominal_joint_plant
     from qsynth.robot.params import paper_robot
-    from qsynth.robot.simulate import ClosedLoop
+    from qsynth.robot.sampled_loop import ClosedLoop
 
     p0 = paper_robot(payload_mass=3.0)
     params = replace(p0, gravity=0.0, joints=tuple(replace(j, coulomb=0.0) for j in p0.joints))
@@ -319,7 +319,7 @@ def robot_identified_r():
 def robot_r_check(computation_delay=1):
     """β/ξ on the robot against the design's R (or R with another timing model, to show what
     the check discriminates): frequencies, relative magnitude error, phase error [°]."""
-    from qsynth.deviation import deviation_response
+    from qsynth.models.plant_deviation import deviation_response
 
     w, est, f, true = robot_identified_r()
     if computation_delay == 1:
@@ -346,7 +346,7 @@ def test_robot_check_sees_the_computation_delay():
 # -- a z-domain rational fit of the identified R ---------------------------------------------
 
 def test_z_fit_recovers_a_discrete_system_up_to_nyquist():
-    from qsynth.frequency_data import FrequencyData
+    from qsynth.core.frequency_data import FrequencyData
 
     G = ct.ss(ct.sample_system(ct.tf([2.0e7], [1.0, 60.0, 9.0e6]) * ct.tf([200.0, 1e4], [1.0, 200.0]), TS, "zoh"))
     w = log_grid(1.0, Ts=TS, n=400)
@@ -359,7 +359,7 @@ def test_z_fit_recovers_a_discrete_system_up_to_nyquist():
 
 
 def test_z_fit_of_the_robot_r_holds_to_nyquist():
-    from qsynth.frequency_data import FrequencyData
+    from qsynth.core.frequency_data import FrequencyData
 
     w, est, f, true = robot_identified_r()
     R = freqresp(qs.deviation(f, true), w)
@@ -374,7 +374,7 @@ def test_z_fit_of_the_robot_r_holds_to_nyquist():
 
 
 def test_robot_setup_runs_a_discrete_q_on_the_sampled_factors():
-    from qsynth.experiments import RobotSetup, step_disturbance
+    from qsynth.jobs.experiments import RobotSetup, step_disturbance
 
     setup = RobotSetup()
     f = setup.sampled_factors(3)
@@ -407,7 +407,7 @@ def test_closed_loop_samples_a_delayed_plant_exactly(case1_discrete):
 
 
 def test_deviation_reads_frequency_data_as_the_sampled_plant(case1_discrete):
-    from qsynth.frequency_data import FrequencyData
+    from qsynth.core.frequency_data import FrequencyData
 
     plant, f = case1_discrete
     pp = qs.perturbed_plant(plant, inertia=1.6, damping=1.2, delay=0.6e-3)
@@ -425,7 +425,7 @@ def test_sampled_identification_gives_the_discrete_r_and_a_z_fit():
     and β is quantization noise): β/ξ is the discrete R of the sampled factors, fit in z."""
     from dataclasses import replace
 
-    from qsynth.experiments import RobotSetup, identify
+    from qsynth.jobs.experiments import RobotSetup, identify
     from qsynth.robot.model import nominal_joint_plant
     from qsynth.robot.params import paper_robot
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.lti import DEFAULT_TS, freqresp, is_discrete, is_stable, timebase
+from qsynth.core.lti import DEFAULT_TS, freqresp, is_discrete, is_stable, timebase
 from qsynth.synth import synthesize
 from test_sampled import lifted_sampled_plant, loop_poles
 

@@ -146,10 +146,10 @@ def test_simulate_convenience(robot):
 
 
 def test_two_dof_controller_in_the_graph(robot):
-    """The colleague's 2-DOF controller (qsynth.controller) runs in the graph exactly as in
+    """The colleague's 2-DOF controller (qsynth.controller.twodof) runs in the graph exactly as in
     the Python loop; its xi and beta come through."""
     import qsynth as qs
-    from qsynth import controller as ctl
+    from qsynth.controller import twodof as ctl
     from qsynth.robot import nominal_joint_plant
 
     kt, J, B = nominal_joint_plant(robot, 3)

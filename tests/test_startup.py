@@ -14,10 +14,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 PROBE = """
 import json, sys
-import qsynth.cli
+import qsynth.app.cli
 code = None
 try:
-    code = qsynth.cli.main({argv!r})
+    code = qsynth.app.cli.main({argv!r})
 except SystemExit as exc:
     code = exc.code
 print(json.dumps({{"code": code, "loaded": [m for m in {heavy!r} if m in sys.modules]}}))
@@ -70,7 +70,7 @@ import sys, json
 import qsynth as qs
 cheap = [m for m in {HEAVY!r} if m in sys.modules]
 names = {{n: type(getattr(qs, n)).__name__ for n in qs.__all__}}
-import qsynth.deviation  # the submodule of the same name must not replace the function
+import qsynth.models.plant_deviation  # the submodule of the same name must not replace the function
 print(json.dumps({{"cheap": cheap, "names": names, "dir": sorted(dir(qs)), "deviation": callable(qs.deviation),
                    "module": type(qs.deviation).__name__}}))
 """

@@ -1,6 +1,6 @@
 """The closed loop with the robot's uncertain parameters as inputs: one compiled graph, many robots.
 
-:class:`~qsynth.robot.simulate.ClosedLoop` bakes the robot (its payload, friction) and the
+:class:`~qsynth.robot.sampled_loop.ClosedLoop` bakes the robot (its payload, friction) and the
 controllers' working configuration into the graph, so every new robot is a new graph and a new
 compilation (seconds). A Monte-Carlo campaign varies exactly those numbers, so here they are
 inputs of the graph. Per run, the parameter vector is
@@ -16,7 +16,7 @@ inputs of the graph. Per run, the parameter vector is
   sample is integrated with ``substeps`` classical RK4 steps; with d = 0 the first part has
   zero length and the step is the one of :meth:`RobotModel.step`;
 - q0: the working configuration. Each controller reads ``q_meas − q0`` and ``r − q0`` (an
-  encoder zeroed at the start, as :class:`qsynth.experiments.OffsetController` does), and the
+  encoder zeroed at the start, as :class:`qsynth.jobs.experiments.OffsetController` does), and the
   run starts at rest at q0 (joint 1, locked, at 0).
 
 The parameters ride in the accumulated state of ``Function.mapaccum`` (carried unchanged), so
@@ -34,11 +34,11 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
-from .model import _check_joint, _check_locked, _lagrangian, drive_constants
-from .params import RobotParams
-from .simulate import Controller, SimulationError, StabilityBounds, _have_compiler
-from .cache import jit_options
-from .timing import sampling_period
+from qsynth.robot.model import _check_joint, _check_locked, _lagrangian, drive_constants
+from qsynth.robot.params import RobotParams
+from qsynth.robot.sampled_loop import Controller, SimulationError, StabilityBounds, _have_compiler
+from qsynth.core.cache import jit_options
+from qsynth.core.defaults import sampling_period
 
 __all__ = ["BatchLoop", "BatchRuns", "PARAMETERS", "linearized_joint"]
 
@@ -80,7 +80,7 @@ class BatchLoop:
     batch : int
         Runs evaluated by one call of the compiled graph (``Function.map``).
     quantize, saturate, substeps, bounds, jit :
-        As :class:`~qsynth.robot.simulate.ClosedLoop` (substeps: RK4 steps per part of a sample).
+        As :class:`~qsynth.robot.sampled_loop.ClosedLoop` (substeps: RK4 steps per part of a sample).
     """
 
     _cache: dict = {}

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .timing import sampling_period
-from .params import Component, RobotParams
+from qsynth.core.defaults import sampling_period
+from qsynth.robot.params import Component, RobotParams
 
 __all__ = [
     "ModelError",

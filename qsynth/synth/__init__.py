@@ -11,10 +11,11 @@ from importlib import import_module
 from importlib.util import find_spec
 from pathlib import Path
 
-from ..errors import DesignError
-from ..limits import ORDER_RANGES, check_order
-from .design import Design, Status, check_q, make_design
-from .problem import DesignProblem, RSNorm, default_weight
+from qsynth.core.errors import DesignError
+from qsynth.core.limits import ORDER_RANGES, check_order
+from qsynth.synth.design import Design, check_q, make_design
+from qsynth.synth.status import Status
+from qsynth.synth.problem import DesignProblem, RSNorm, default_weight
 
 __all__ = ["synthesize", "verify", "METHODS", "DesignProblem", "Design", "Status", "default_weight", "check_q", "make_design", "RSNorm"]
 
@@ -118,7 +119,7 @@ def _synthesize_doc() -> str:
         'Design Q for ``problem`` with ``method`` ∈ {"paper", "convex", "fixed-order"}.',
         "",
         "Options go by keyword to the method's synthesizer; an option the method does not have,",
-        "or an order outside the documented range, is a :class:`~qsynth.errors.DesignError` that",
+        "or an order outside the documented range, is a :class:`~qsynth.core.errors.DesignError` that",
         "names it and lists the valid ones. Ranges: "
         + "; ".join(f"{m} order {lo}–{hi}" for m, (lo, hi) in ORDER_RANGES.items()) + ".",
         "",
@@ -142,8 +143,8 @@ def verify(problem: DesignProblem, Q, method: str = "user") -> Design:
     """Evaluate a Q of your own on ``problem``: objective, verified ‖R Q‖∞, status.
 
     ``method`` is only the label stored in the :class:`Design`. Raises
-    :class:`~qsynth.errors.UnstableError` / :class:`~qsynth.errors.ImproperError` when Q is
-    not in RH∞, :class:`~qsynth.errors.DesignError` when ``problem`` is not a DesignProblem or
+    :class:`~qsynth.core.errors.UnstableError` / :class:`~qsynth.core.errors.ImproperError` when Q is
+    not in RH∞, :class:`~qsynth.core.errors.DesignError` when ``problem`` is not a DesignProblem or
     ``method`` not a string. The status is FEASIBLE when the constraint holds, else VIOLATED.
     """
     import time
@@ -152,6 +153,6 @@ def verify(problem: DesignProblem, Q, method: str = "user") -> Design:
         raise DesignError(f"problem must be a DesignProblem, got a {type(problem).__name__}")
     if not isinstance(method, str):
         raise DesignError(f"method label must be a string, got a {type(method).__name__}")
-    from .records import GivenSteps
+    from qsynth.synth.records import GivenSteps
 
     return make_design(problem, Q, method, Status.FEASIBLE, time.perf_counter(), GivenSteps("given"))

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from ..errors import DesignError
+from qsynth.core.errors import DesignError
 
 __all__ = ["Basis", "Section", "laguerre_basis", "pole_basis", "gobf_basis", "make_basis", "van_der_corput"]
 

@@ -1,7 +1,7 @@
 """What a design's robust-stability claim proves, against what (``Design.certificate``).
 
 A certificate lists every model of the problem with its ‖R_k Q‖∞ by each route the model has
-(:class:`~qsynth.synth.models.ModelCheck`: exact on a rational model; for frequency data also
+(:class:`~qsynth.models.deviation_model.ModelCheck`: exact on a rational model; for frequency data also
 on the data with the coherence radius, outside the data's band under a stated bound, and at
 peaks the data do not resolve), the roll-off statement (|Q| and |u/q| above the noise corner)
 and the DC condition. It is *accepted* only when the synthesizer's status is a design, every
@@ -68,7 +68,7 @@ class Certificate:
 def certify(problem, Q, status: str, accepted_statuses, checks, noise_gain: float, noise_gain_nominal: float,
             q_dc: float, dc_disturbance_gain: float) -> Certificate:
     """The :class:`Certificate` of ``Q`` on ``problem`` from its model checks."""
-    from ..lti import freqresp
+    from qsynth.core.lti import freqresp
 
     reasons = []
     if status not in accepted_statuses:

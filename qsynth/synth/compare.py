@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import control as ct
 
-from .convex import synthesize_convex
-from .design import Design, make_design, Status
-from .fixed_order import synthesize_fixed_order
-from .paper import synthesize_paper
-from .problem import DesignProblem
+from qsynth.synth.convex import synthesize_convex
+from qsynth.synth.design import Design, make_design
+from qsynth.synth.status import Status
+from qsynth.synth.fixed_order import synthesize_fixed_order
+from qsynth.synth.paper import synthesize_paper
+from qsynth.synth.problem import DesignProblem
 
 __all__ = ["order_table", "crossing_order", "format_table"]
 

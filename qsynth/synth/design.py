@@ -8,40 +8,47 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ..errors import DataError, DesignError, ImproperError, UnstableError
-from ..lti import as_ss, freqresp, is_stable, minreal, relative_degree, require_finite, zpk_string
-from .problem import DesignProblem, RSNorm, dc_gain, disturbance_sensitivity, noise_gain
-from .certificate import certify
-from .models import ModelCheck
-from .records import GivenSteps
+from qsynth.core.errors import DataError, DesignError, ImproperError, UnstableError
+from qsynth.core.lti import (
+    freqresp,
+    is_stable,
+    minreal,
+    relative_degree,
+    require_finite,
+    zpk_string,
+)
+from qsynth.models.deviation_model import ModelCheck
+from qsynth.synth.certificate import certify
+from qsynth.synth.problem import (
+    DesignProblem,
+    RSNorm,
+    dc_gain,
+    disturbance_sensitivity,
+    noise_gain,
+)
+from qsynth.synth.records import GivenSteps
+from qsynth.synth.status import Status
 
-__all__ = ["Design", "Status", "make_design", "check_q", "NOISE_TS", "DC_TOL"]
+__all__ = ['NOISE_TS', 'DC_TOL', 'HF_NOTE_TOL', 'DC_ROUNDING', 'check_q', 'Design', 'make_design']
+
 
 #: Sampling period at which every Design reports |u/q| at 0.5 × Nyquist (the paper's 400 µs,
-#: :data:`qsynth.presets.TS`) [s].
+#: :data:`qsynth.core.presets.TS`) [s].
 NOISE_TS = 400e-6
+
+
 #: |Q(0) − target| allowed by the DC condition, relative to max(1, |target|): rounding only,
 #: because :meth:`DesignProblem.impose_dc` sets the DC gain exactly.
 DC_TOL = 1e-9
+
+
 #: |Q| above the noise bound by more than this (relative; solver tolerances stay below) is noted
 #: in the Design's message. The noise bound is a design target, not part of the certificate.
 HF_NOTE_TOL = 1e-3
+
+
 #: A DC residual below this (relative) is rounding, removed exactly by ``impose_dc``.
 DC_ROUNDING = 1e-6
-
-
-class Status:
-    """Status strings of a :class:`Design`."""
-
-    OPTIMAL = "optimal"  #: solver converged, constraint verified
-    FEASIBLE = "feasible"  #: a verified design, not claimed optimal (e.g. the paper's algorithm)
-    TRIVIAL = "trivial"  #: only Q ≈ 0 satisfies the constraint
-    VIOLATED = "violated"  #: the returned Q breaks ‖RQ‖∞ ≤ bound (e.g. a user-fixed gain)
-    INFEASIBLE = "infeasible"  #: the requested structure cannot meet the constraint
-    INACCURATE = "inaccurate"  #: solver stopped "almost solved": not a design
-    SOLVER_ERROR = "solver_error"  #: numerical failure of the backend or of the objective: not a design
-
-    ACCEPTED = frozenset({OPTIMAL, FEASIBLE, TRIVIAL})
 
 
 def check_q(Q, name: str = "Q") -> ct.StateSpace:

@@ -32,7 +32,7 @@ minimum-norm change of the numerator), and every Q handed back goes through
 :meth:`DesignProblem.impose_dc`, which removes IPOPT's residual exactly.
 
 Why IPOPT ran out of iterations before, and what fixed it (measured on the reference suite,
-:mod:`qsynth.synth.suite`, with ``benchmarks/fixed_order_suite.py``):
+:mod:`qsynth.jobs.suite`, with ``benchmarks/fixed_order_suite.py``):
 
 * **Scale and the barrier.** The objective was normalized by Q = 0, so at the optimum it was
   3e-3 while IPOPT's barrier started at μ = 0.1 on ~600 constraints: the first iterations
@@ -82,14 +82,15 @@ import casadi as ca
 import control as ct
 import numpy as np
 
-from ..errors import DesignError
-from ..limits import ORDER_RANGES
-from ..lti import as_ss, freqresp
-from .basis import Section, gobf_basis
-from .design import Design, Status, make_design
-from .problem import DesignProblem
-from .records import NO_REFINEMENT, FixedOrderSteps, StartRecord
-from .refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, verify, zero_q
+from qsynth.core.errors import DesignError
+from qsynth.core.limits import ORDER_RANGES
+from qsynth.core.lti import as_ss, freqresp
+from qsynth.synth.basis import Section, gobf_basis
+from qsynth.synth.design import Design, make_design
+from qsynth.synth.status import Status
+from qsynth.synth.problem import DesignProblem
+from qsynth.synth.records import NO_REFINEMENT, FixedOrderSteps, StartRecord
+from qsynth.synth.refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, verify, zero_q
 
 __all__ = ["synthesize_fixed_order", "FixedOrderNLP", "IPOPT_DEFAULTS", "MIN_DAMPING", "MAX_ORDER"]
 
@@ -106,7 +107,7 @@ MAX_CHUNKS = 12
 N_POLISH = 2
 #: Smallest damping ratio of a complex pole pair of Q.
 MIN_DAMPING = 0.05
-#: Largest order accepted (the documented range, :data:`qsynth.limits.ORDER_RANGES`).
+#: Largest order accepted (the documented range, :data:`qsynth.core.limits.ORDER_RANGES`).
 MAX_ORDER = ORDER_RANGES["fixed-order"][1]
 #: The NLP uses ``bound·(1 − SOLVE_TIGHTEN)``.
 SOLVE_TIGHTEN = 1e-6
@@ -761,8 +762,8 @@ def _hf_holds(problem: DesignProblem, Q, tol: float = 0.0) -> bool:
 
 def _dc_holds(problem: DesignProblem, Q) -> bool:
     """The DC condition (a start that breaks it is not a candidate as given)."""
-    from .design import DC_TOL
-    from .problem import dc_gain
+    from qsynth.synth.design import DC_TOL
+    from qsynth.synth.problem import dc_gain
 
     t = problem.dc_target
     return t is None or abs(dc_gain(Q) - t) <= DC_TOL * max(1.0, abs(t))
@@ -772,8 +773,8 @@ def _default_starts(problem: DesignProblem, reduce_from: int) -> list:
     """The paper's Q and the convex Q of order ``reduce_from`` (memoized on the problem)."""
     key = ("fixed-order starts", int(reduce_from))
     if key not in problem._cache:
-        from .convex import synthesize_convex
-        from .paper import synthesize_paper
+        from qsynth.synth.convex import synthesize_convex
+        from qsynth.synth.paper import synthesize_paper
 
         out = []
         dp = synthesize_paper(problem)

@@ -33,11 +33,12 @@ import time
 import control as ct
 import numpy as np
 
-from ..errors import DesignError
-from ..lti import freqresp, relative_degree
-from .design import Design, Status, make_design
-from .problem import DesignProblem, dc_gain
-from .records import PaperSteps
+from qsynth.core.errors import DesignError
+from qsynth.core.lti import freqresp, relative_degree
+from qsynth.synth.design import Design, make_design
+from qsynth.synth.status import Status
+from qsynth.synth.problem import DesignProblem, dc_gain
+from qsynth.synth.records import PaperSteps
 
 __all__ = ["synthesize_paper", "paper_filter", "TRIVIAL_GAIN", "DC_ROUNDING"]
 
@@ -93,12 +94,12 @@ def qmin_discrete(factors) -> ct.TransferFunction:
     each factor (z − z_s) of N becomes (1 − z_s). Those zeros are artefacts of the hold, near
     z = −1; inverted they would be poles of Q at or near Nyquist (a Q that rings at π/Ts, or
     an unstable one), which no low-pass filter removes. Q_min(1) is unchanged."""
-    from ..lti import zpk_tf
+    from qsynth.core.lti import zpk_tf
 
     Ts = factors.Ts
     # N in zeros/poles/gain form: ct.tf(N) of a factor with delay states leaves 1e-13 numerator
     # coefficients where exact zeros belong, and with them the wrong relative degree
-    # (qsynth.discrete_factors.q_min_tf measured the same)
+    # (qsynth.factors.discrete.q_min_tf measured the same)
     tN, tY = zpk_tf(factors.N), ct.tf(factors.Y)
     nN, dN = np.asarray(tN.num[0][0], float), np.asarray(tN.den[0][0], float)
     nY, dY = np.asarray(tY.num[0][0], float), np.asarray(tY.den[0][0], float)

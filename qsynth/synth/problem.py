@@ -15,7 +15,7 @@ with trapezoid weights q_k, i.e. the one-sided integral over the grid's band (eq
 Constraint (paper eq. 9–12, with a margin): ``|R(jω) Q(jω)| ≤ bound = 1 − margin`` on the
 constraint grid; verified exactly (Hamiltonian H∞) when R is rational, and on R's frequency
 data made 10× denser when it is not. R must be stable (the small-gain theorem of eq. 9 needs
-R ∈ RH∞): an unstable rational R is an :class:`~qsynth.errors.UnstableError`.
+R ∈ RH∞): an unstable rational R is an :class:`~qsynth.core.errors.UnstableError`.
 
 Objectives (``objective=``)
 ---------------------------
@@ -68,13 +68,12 @@ from dataclasses import dataclass, field, replace
 import control as ct
 import numpy as np
 
-from ..errors import DataError, DesignError
-from ..factorization import CoprimeFactors
-from ..frequency_data import FrequencyData
-from ..limits import FREQUENCY_POINTS_MAX, MODELS_MAX
-from ..lti import (as_ss, freqresp, h2_norm, hinf_norm, is_discrete, is_stable, log_grid, quadrature_weights,
-                   require_finite, timebase)
-from .models import UNRESOLVED_FACTOR, DeviationModel, ModelCheck, deviation_model
+from qsynth.core.errors import DataError, DesignError
+from qsynth.factors.coprime import CoprimeFactors
+from qsynth.core.frequency_data import FrequencyData
+from qsynth.core.limits import FREQUENCY_POINTS_MAX, MODELS_MAX
+from qsynth.core.lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete, is_stable, log_grid, quadrature_weights, require_finite, timebase
+from qsynth.models.deviation_model import UNRESOLVED_FACTOR, DeviationModel, ModelCheck, deviation_model
 
 __all__ = ["DesignProblem", "default_weight", "RSNorm", "DEFAULT_WEIGHT_CORNER", "Axis", "OBJECTIVES", "DC_MODES",
            "DEFAULT_NOISE_FACTOR", "NOISE_CORNER_FRACTION", "dc_gain", "noise_gain", "disturbance_sensitivity",
@@ -297,7 +296,7 @@ class DesignProblem:
         data show, enlarged by the coherence radius); stated in every certificate.
     unresolved_factor : float
         At a peak the data do not resolve, |R| is taken as this factor times what the data and
-        the fit show there (default :data:`~qsynth.synth.models.UNRESOLVED_FACTOR`).
+        the fit show there (default :data:`~qsynth.models.deviation_model.UNRESOLVED_FACTOR`).
     """
 
     factors: CoprimeFactors

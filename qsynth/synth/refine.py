@@ -28,9 +28,9 @@ from typing import Callable
 import control as ct
 import numpy as np
 
-from ..lti import freqresp, minreal
-from .problem import DesignProblem, RSNorm
-from .records import RefinementRecord, RefinementStep
+from qsynth.core.lti import freqresp, minreal
+from qsynth.synth.problem import DesignProblem, RSNorm
+from qsynth.synth.records import RefinementRecord, RefinementStep
 
 __all__ = ["RefinementResult", "refine", "verify", "scale_q", "guard_frequencies", "trivial_message", "no_gain_message", "zero_q", "POLISH_TOL", "SCALE_SAFETY"]
 

@@ -1,0 +1,61 @@
+"""``qsynth export``: the C code of a design file, or of the reproduce job's joint-3 design."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from qsynth.codegen.c_export import (
+    DEFAULT_VECTORS,
+    ExportResult,
+    _check_name,
+    _controller_from_doc,
+    _target_directory,
+    export_c,
+)
+from qsynth.codegen.design_file import load_design_file, verify_design
+
+__all__ = ['reproduce_design', 'export_command']
+
+
+def reproduce_design(quick: bool = False):
+    """The joint-3 controller and design that ``qsynth reproduce`` runs on the robot (Fig. 7–9)."""
+    from qsynth.jobs.reproduce import joint3_design
+
+    jd = joint3_design(quick=quick)
+    ctrl = jd.setup.controller(3, jd.design.Q).inner
+    fit = jd.ident.fits[3]
+    description = (f"joint 3 of qsynth's simulated robot (reproduce: the paper's algorithm, filter corner "
+                   f"{jd.cutoff:g} rad/s);\nR = order-{fit.order} stable rational fit of R identified on the robot "
+                   f"(Q = 0, {jd.realizations} x 12 500 pairs, fit max rel. error {fit.rel_error:.3f});\n"
+                   f"angles relative to the start position {jd.setup.config[2]:g} rad (encoder zeroed at power-up)")
+    return ctrl, jd.design, description
+
+
+def export_command(args) -> ExportResult:
+    """``qsynth export --c DIR [--design design.json] [--name NAME] [--vectors N]``.
+
+    A design file is re-verified (:func:`qsynth.codegen.design_file.verify_design`) before its
+    controller is built; the header names it by its path (made safe for a C comment) and the
+    SHA-256 of its bytes."""
+    out = Path(args.c)
+    n_vectors = DEFAULT_VECTORS if args.vectors is None else args.vectors
+    name = _check_name(args.name)
+    _target_directory(out)
+    if args.design is not None:
+        where = f"design file {str(args.design)!r}"
+        d, digest = load_design_file(args.design)
+        verified = verify_design(d, where)
+        ctrl = _controller_from_doc(d, where, verified.Q)
+        res = export_c(ctrl, out, name=name, design=verified, n_vectors=n_vectors,
+                       description=f"design file {args.design} (sha256 {digest})")
+        what = f"design {args.design}"
+    else:
+        ctrl, design, description = reproduce_design(quick=getattr(args, "quick", False))
+        res = export_c(ctrl, out, name=name, design=design, description=description, n_vectors=n_vectors)
+        what = "the joint-3 design of qsynth reproduce"
+    print(f"exported      {what}: NX = {res.nx}, {res.n_coeffs} coefficients, Ts = {ctrl.Ts:g} s")
+    for f in res.files:
+        print(f"wrote         {f}")
+    print(f"build & check cc -std=c99 -O2 -o {out / 'test_driver'} {out / 'test_driver.c'} {out / (res.name + '.c')} "
+          f"{out / (res.name + '_casadi.c')} -lm && {out / 'test_driver'} {res.vectors}")
+    return res

@@ -23,8 +23,24 @@ import textwrap
 import warnings
 from pathlib import Path
 
-from qsynth.core.errors import QsynthError, SolverFailure
-from qsynth.core.limits import DEFAULT_TS, DELAY_SAMPLES_MAX, FIT_ERROR_MAX, FIT_ORDER_MAX, MODELS_MAX, NPERSEG_MAX, ORDER_RANGES, PADE_MAX, PLANT_ORDER_MAX, RECORD_SAMPLES_MAX, TS_RANGE, VECTORS_MAX, check_delay_samples, sampling_period
+from qsynth.core.defaults import DEFAULT_NOISE_FACTOR
+from qsynth.core.errors import QsynthError, SolverFailure, UsageError
+from qsynth.core.limits import (
+    DEFAULT_TS,
+    DELAY_SAMPLES_MAX,
+    FIT_ERROR_MAX,
+    FIT_ORDER_MAX,
+    MODELS_MAX,
+    NPERSEG_MAX,
+    ORDER_RANGES,
+    PADE_MAX,
+    PLANT_ORDER_MAX,
+    RECORD_SAMPLES_MAX,
+    TS_RANGE,
+    VECTORS_MAX,
+    check_delay_samples,
+    sampling_period,
+)
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_NOT_USABLE", "EXIT_USAGE", "EXIT_INTERRUPTED", "EXIT_TERMINATED"]
 
@@ -39,9 +55,6 @@ EXIT_EPILOG = textwrap.fill(  # the help keeps line breaks (RawDescriptionHelpFo
     "optimal, feasible or trivial, the verified ‖RQ‖∞ above the bound, or unstable with the true "
     "plant) or a solver failure, 2 bad input, 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).", width=88)
 
-
-class CLIError(QsynthError, ValueError):
-    """Bad command-line input."""
 
 
 def _fmt(v: float) -> str:
@@ -284,7 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--dc", choices=["auto", "zero", "observer", "free"], default="auto",
                    help="DC condition on Q: auto keeps the PID's integral action (Q(0) = 0 when Ki > 0); "
                    "observer asks the DOB for it when Ki = 0 (Q(0) = Q_min(0)); free imposes nothing (default auto)")
-    g.add_argument("--noise-factor", type=_noise_factor, default=2.0, metavar="K|off",
+    g.add_argument("--noise-factor", type=_noise_factor, default=DEFAULT_NOISE_FACTOR, metavar="K|off",
                    help="bound |u/q| = |C_Q| ≤ K |C_PID| above --noise-corner through |Q|; off: no bound (default 2)")
     g.add_argument("--noise-corner", type=_positive("noise corner"), default=None,
                    help="where the noise bound starts [rad/s] (default: 0.3 × the design grid's top)")
@@ -378,27 +391,27 @@ def _input_file(option: str, path: Path | None) -> None:
     if path is None:
         return
     if path.is_dir():
-        raise CLIError(f"{option} {str(path)!r} is a directory, not a file")
+        raise UsageError(f"{option} {str(path)!r} is a directory, not a file")
     if not path.exists():
-        raise CLIError(f"{option} {str(path)!r} does not exist")
+        raise UsageError(f"{option} {str(path)!r} does not exist")
 
 
 def _output_file(option: str, path: Path | None) -> None:
     if path is None:
         return
     if path.is_dir():
-        raise CLIError(f"{option} {str(path)!r} is a directory; name a file in it, e.g. {str(path / 'bode.png')!r}")
+        raise UsageError(f"{option} {str(path)!r} is a directory; name a file in it, e.g. {str(path / 'bode.png')!r}")
     parent = path.parent
     if not parent.is_dir():
         what = "is a file" if parent.exists() else "does not exist"
-        raise CLIError(f"{option} {str(path)!r}: its folder {str(parent)!r} {what}; create the folder first")
+        raise UsageError(f"{option} {str(path)!r}: its folder {str(parent)!r} {what}; create the folder first")
 
 
 def _output_dir(option: str, path: Path) -> None:
     if path.exists() and not path.is_dir():
-        raise CLIError(f"{option} {str(path)!r} is a file, not a folder; name a new or existing folder")
+        raise UsageError(f"{option} {str(path)!r} is a file, not a folder; name a new or existing folder")
     if not path.exists() and not path.parent.is_dir():
-        raise CLIError(f"{option} {str(path)!r}: its parent folder {str(path.parent)!r} does not exist")
+        raise UsageError(f"{option} {str(path)!r}: its parent folder {str(path.parent)!r} does not exist")
 
 
 def _plant_tf_poles(text: str) -> int | None:
@@ -426,15 +439,15 @@ def _check_args(args) -> None:
 
         check_out(args.out, resume=args.resume, force=args.force)
         if args.cluster is not None and args.scheduler is not None:  # argparse's group already refuses it
-            raise CLIError("give --cluster or --scheduler, not both")
+            raise UsageError("give --cluster or --scheduler, not both")
         if args.method == "paper" and args.order is not None:
-            raise CLIError("--order applies to the convex and fixed-order methods; the paper's algorithm picks its own")
+            raise UsageError("--order applies to the convex and fixed-order methods; the paper's algorithm picks its own")
         if args.method != "paper" and args.cutoff is not None:
-            raise CLIError(f"--cutoff applies to the paper's method, not '{args.method}'")
+            raise UsageError(f"--cutoff applies to the paper's method, not '{args.method}'")
         if args.order is not None:
             lo, hi = ORDER_RANGES[args.method]
             if not lo <= args.order <= hi:
-                raise CLIError(f"--order {args.order} is outside the {args.method} range {lo}–{hi}")
+                raise UsageError(f"--order {args.order} is outside the {args.method} range {lo}–{hi}")
     elif args.command == "export":
         _output_dir("--c", args.c)
         _input_file("--design", args.design)
@@ -446,29 +459,29 @@ def _check_args(args) -> None:
         _output_file("--bode", args.bode)
         n_models = len(args.r_data or ()) + len(args.r_model or ())
         if n_models > MODELS_MAX:
-            raise CLIError(f"{n_models} models of R (--r-data/--r-model) are above the {MODELS_MAX} a design checks")
+            raise UsageError(f"{n_models} models of R (--r-data/--r-model) are above the {MODELS_MAX} a design checks")
         if args.plant_tf:
             poles = _plant_tf_poles(args.plant_tf)
             if poles is not None and poles > PLANT_ORDER_MAX:
-                raise CLIError(f"--plant-tf has {poles} poles, above the {PLANT_ORDER_MAX} qsynth designs for")
+                raise UsageError(f"--plant-tf has {poles} poles, above the {PLANT_ORDER_MAX} qsynth designs for")
         if not (args.r_data or args.r_model) and not getattr(args, "continuous", False):
-            check_delay_samples(args.delay, args.ts, CLIError, "--delay")
+            check_delay_samples(args.delay, args.ts, UsageError, "--delay")
         if args.B == 0 and not args.plant_tf:
-            raise CLIError(
+            raise UsageError(
                 "--B 0 (a frictionless joint) is not supported: the PID factorization (paper eq. 15) needs B > 0 "
                 "for N = Kt/(J s + B) to be stable, and the general factorization of the double integrator "
                 "Kt/(J s²) fails its Bezout check numerically; give a small damping instead, e.g. --B 1e-3")
         if args.method == "paper":
             if args.order is not None:
-                raise CLIError("--order applies to the convex and fixed-order methods; the paper's algorithm "
+                raise UsageError("--order applies to the convex and fixed-order methods; the paper's algorithm "
                                "picks its own")
         else:
             if args.cutoff is not None or args.gain is not None:
-                raise CLIError(f"--cutoff/--gain apply to the paper's method, not '{args.method}'")
+                raise UsageError(f"--cutoff/--gain apply to the paper's method, not '{args.method}'")
             if args.order is not None:
                 lo, hi = ORDER_RANGES[args.method]
                 if not lo <= args.order <= hi:
-                    raise CLIError(f"--order {args.order} is outside the {args.method} range {lo}–{hi}")
+                    raise UsageError(f"--order {args.order} is outside the {args.method} range {lo}–{hi}")
 
 
 _SYSTEM_REPR = re.compile(r"<(TransferFunction|StateSpace|LinearIOSystem|NonlinearIOSystem)>:?\s*(sys\[\d+\]|\S+)?")
@@ -589,12 +602,15 @@ def _run(args) -> int:
         out = design_command(args)
         return EXIT_OK if out.get("usable", True) else EXIT_NOT_USABLE
     if args.command == "campaign":
-        from qsynth.jobs.engines import EngineError, make_engine  # standard library only
+        from qsynth.jobs.engines import (  # standard library only
+            EngineError,
+            make_engine,
+        )
 
         try:
             engine = make_engine(args.cluster, args.scheduler, args.workers)
         except EngineError as exc:
-            raise CLIError(str(exc)) from None
+            raise UsageError(str(exc)) from None
         from qsynth.app.campaign_cmd import campaign_command
 
         campaign_command(args, engine)

@@ -10,16 +10,22 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from qsynth.models.plant_deviation import PerturbedPlant, deviation
 from qsynth.codegen.design_file import file_origin, perturbed_origin, r_models_record
+from qsynth.core.data_files import (
+    read_frequency_data,
+    read_model,
+    read_record,
+    write_files,
+    write_frequency_data,
+    write_model,
+)
 from qsynth.core.errors import DataError
-from qsynth.factors.continuous import factorize, factorize_general
-from qsynth.core.frequency_data import FrequencyData
 from qsynth.core.limits import FIT_ERROR_MAX
-from qsynth.core.data_files import read_frequency_data, read_model, read_record, write_files, write_frequency_data, write_model
 from qsynth.core.lti import freqresp, is_stable, log_grid, zpk_discrete, zpk_string
-from qsynth.factors.loop import closed_loop
 from qsynth.core.plant import JointPlant, PIDGains
+from qsynth.factors.continuous import factorize, factorize_general
+from qsynth.factors.loop import closed_loop
+from qsynth.models.plant_deviation import PerturbedPlant, deviation
 from qsynth.synth import DesignProblem, synthesize
 from qsynth.synth.problem import noise_gain
 
@@ -462,7 +468,11 @@ def _json_default(x):
 
 
 def identify_command(args) -> dict:
-    from qsynth.models.identification import estimate_deviation, estimate_deviation_step, fit_rational
+    from qsynth.models.identification import (
+        estimate_deviation,
+        estimate_deviation_step,
+        fit_rational,
+    )
 
     xi, beta = read_record(args.record)
     if args.excitation == "step":

@@ -290,7 +290,7 @@ def file_sha256(path) -> str:
 def file_origin(kind: str, path) -> dict:
     """The origin record of a model read from a file (``kind`` "frequency data" or "model file")."""
     if kind not in _FILE_ORIGINS:
-        raise ValueError(f"origin kind {kind!r} must be one of {', '.join(_FILE_ORIGINS)}")
+        raise ExportError(f"origin kind {kind!r} must be one of {', '.join(_FILE_ORIGINS)}")
     return {"kind": kind, "path": str(path), "sha256": file_sha256(path)}
 
 
@@ -305,7 +305,7 @@ def r_models_record(problem, origins) -> list[dict]:
     """``R_models`` of a design file: every model of ``problem`` with its origin (module docstring)."""
     models = problem.models
     if len(origins) != len(models):
-        raise ValueError(f"{len(origins)} origins for {len(models)} deviation models")
+        raise ExportError(f"{len(origins)} origins for {len(models)} deviation models")
     out = []
     for m, origin in zip(models, origins):
         rec = {"label": m.label, "kind": m.kind}

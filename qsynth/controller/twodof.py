@@ -64,8 +64,18 @@ import numpy as np
 import scipy.linalg as sl
 
 from qsynth.core.errors import DesignError, ImproperError
+from qsynth.core.lti import (
+    DEFAULT_TS,
+    as_ss,
+    is_discrete,
+    relative_degree,
+    require_proper,
+    require_stable,
+    sampling_period,
+    ss_inverse,
+    timebase,
+)
 from qsynth.factors.coprime import CoprimeFactors
-from qsynth.core.lti import DEFAULT_TS, as_ss, is_discrete, relative_degree, require_proper, require_stable, sampling_period, ss_inverse, timebase
 
 __all__ = ["TwoDOFController", "DiscreteBlock", "BlockCoefficients", "BLOCK_ORDER", "DEFAULT_TS"]
 

@@ -27,7 +27,15 @@ import numpy as np
 
 from qsynth.core.errors import DataError
 from qsynth.core.frequency_data import FrequencyData
-from qsynth.core.limits import CSV_BYTES_MAX, CSV_LINE_MAX, FREQUENCY_POINTS_MAX, JSON_BYTES_MAX, JSON_DEPTH_MAX, R_ORDER_MAX, RECORD_SAMPLES_MAX
+from qsynth.core.limits import (
+    CSV_BYTES_MAX,
+    CSV_LINE_MAX,
+    FREQUENCY_POINTS_MAX,
+    JSON_BYTES_MAX,
+    JSON_DEPTH_MAX,
+    R_ORDER_MAX,
+    RECORD_SAMPLES_MAX,
+)
 
 __all__ = ["read_record", "write_frequency_data", "read_frequency_data", "write_model", "read_model", "read_json",
            "write_files"]

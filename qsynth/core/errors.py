@@ -17,6 +17,14 @@ __all__ = [
     "DesignError",
     "SolverFailure",
     "ExportError",
+    "UsageError",
+    "RobotError",
+    "ModelError",
+    "SimulationError",
+    "CampaignError",
+    "CampaignFilesError",
+    "EngineError",
+    "WorkerLost",
 ]
 
 
@@ -55,3 +63,36 @@ class SolverFailure(QsynthError, RuntimeError):
 class ExportError(QsynthError, ValueError):
     """Code export impossible: bad name or directory, incompatible coefficients, or a design file
     that is malformed or whose certificate does not hold for its Q."""
+
+
+class UsageError(QsynthError, ValueError):
+    """Bad command-line input (an option's value, a missing file, conflicting options)."""
+
+
+class RobotError(QsynthError, ValueError):
+    """An argument of the simulated robot is invalid."""
+
+
+class ModelError(RobotError):
+    """An argument of the robot model is invalid (joint number, configuration, locking, a mass)."""
+
+
+class SimulationError(RobotError):
+    """An input of a closed-loop simulation is invalid (shape, NaN, Ts, joint, controller), or a run
+    that must stay bounded did not."""
+
+
+class CampaignError(QsynthError, ValueError):
+    """A campaign's input is invalid (sample count, a range, a setting)."""
+
+
+class CampaignFilesError(CampaignError):
+    """An output folder's campaign files do not allow what was asked (reuse, resume)."""
+
+
+class EngineError(QsynthError, RuntimeError):
+    """An engine cannot be used (dask not installed, scheduler unreachable, bad worker count)."""
+
+
+class WorkerLost(SolverFailure):
+    """Workers died on the same tasks more often than the engine retries them."""

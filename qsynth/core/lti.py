@@ -117,7 +117,7 @@ def as_ss(sys, dt=None) -> ct.StateSpace:
     elif isinstance(sys, (str, bytes)):
         raise DataError(f"expected a control.StateSpace, TransferFunction or number, got the string {sys!r}")
     else:
-        raise TypeError(f"expected a control.StateSpace, TransferFunction or scalar, got {type(sys).__name__}")
+        raise DataError(f"expected a control.StateSpace, TransferFunction or scalar, got {type(sys).__name__}")
     if out.ninputs != 1 or out.noutputs != 1:
         raise DataError(f"qsynth handles SISO systems; got {out.noutputs} outputs and {out.ninputs} inputs")
     return out

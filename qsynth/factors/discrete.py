@@ -38,7 +38,14 @@ import control as ct
 import numpy as np
 
 from qsynth.core.errors import FactorizationError, GainsError
-from qsynth.core.lti import STABILITY_TOL, as_ss, require_stable, sampling_period, ss_inverse, zpk_tf
+from qsynth.core.lti import (
+    STABILITY_TOL,
+    as_ss,
+    require_stable,
+    sampling_period,
+    ss_inverse,
+    zpk_tf,
+)
 from qsynth.core.plant import JointPlant, PIDGains
 from qsynth.core.sampled import sample_plant, split_delay
 
@@ -120,7 +127,9 @@ def factorize_discrete(plant: JointPlant, gains: PIDGains, tau: float, Ts: float
     FactorizationError
         C_PID improper, Y = 1/C_d unstable, or U not unimodular.
     """
-    from qsynth.factors.coprime import finish_factors  # local: factorization dispatches here
+    from qsynth.factors.coprime import (
+        finish_factors,  # local: factorization dispatches here
+    )
 
     Ts = sampling_period(Ts, FactorizationError)
     l, m = split_delay(delay, Ts)

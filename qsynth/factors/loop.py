@@ -24,8 +24,8 @@ import control as ct
 import numpy as np
 
 from qsynth.core.errors import GainsError
-from qsynth.factors.coprime import CoprimeFactors
 from qsynth.core.lti import STABILITY_TOL, as_ss, is_discrete, ss_inverse
+from qsynth.factors.coprime import CoprimeFactors
 
 __all__ = ["ClosedLoop", "closed_loop"]
 
@@ -83,7 +83,9 @@ def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
     """
     Ts = getattr(factors, "Ts", None)
     if Ts is not None and plant is not None and hasattr(plant, "delay") and hasattr(plant, "tf"):
-        from qsynth.core.sampled import sample_plant  # a PerturbedPlant: its delay sampled exactly
+        from qsynth.core.sampled import (
+            sample_plant,  # a PerturbedPlant: its delay sampled exactly
+        )
 
         plant = sample_plant(plant.tf, Ts, plant.delay, computation_delay=1)
     elif Ts is not None and plant is not None and not is_discrete(plant) and not np.isscalar(plant):
@@ -91,7 +93,9 @@ def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
 
         plant = sample_plant(plant, Ts, 0.0, computation_delay=1)
     if Ts is not None and plant is None and "plant" in factors.info:
-        from qsynth.core.sampled import sample_plant  # the nominal P_d in state space, not its polynomial form
+        from qsynth.core.sampled import (
+            sample_plant,  # the nominal P_d in state space, not its polynomial form
+        )
 
         plant = sample_plant(factors.info["plant"].tf, Ts, factors.info.get("delay", 0.0), computation_delay=1)
     P = ct.ss(factors.plant if plant is None else plant)

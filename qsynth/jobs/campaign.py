@@ -45,7 +45,7 @@ import control as ct
 import numpy as np
 
 from qsynth.controller.twodof import TwoDOFController
-from qsynth.core.errors import DesignError, QsynthError, SolverFailure
+from qsynth.core.errors import CampaignError, DesignError, QsynthError, SolverFailure
 from qsynth.core.lti import hinf_norm
 from qsynth.jobs import campaign_files as files
 from qsynth.jobs.engines import ProcessEngine, WorkerLoss, thread_env
@@ -66,9 +66,6 @@ __all__ = ['JOINT', 'CampaignError', 'CampaignRanges', 'CampaignSettings', 'Samp
 #: The joint whose Q the campaign tests (the paper's joint 3).
 JOINT = 3
 
-
-class CampaignError(QsynthError, ValueError):
-    """A campaign's input is invalid (sample count, a range, a setting)."""
 
 
 def _check_range(name: str, lo_hi, lo_min: float | None = None, hi_max: float | None = None,

@@ -25,7 +25,7 @@ import os
 import re
 from pathlib import Path
 
-from qsynth.core.errors import QsynthError
+from qsynth.core.errors import CampaignFilesError
 
 __all__ = ["CSV", "JSON", "FIGURE", "SPEC", "CampaignFilesError", "round_csv", "campaign_files", "check_out",
            "clear", "write_text", "read_spec", "write_spec", "spec_differences", "RowFile", "write_rows", "read_rows"]
@@ -37,9 +37,6 @@ SPEC = "campaign_spec.json"
 _ROUND = re.compile(r"^campaign_round\d+\.csv$")
 _PART = ".part"  # suffix of a file being replaced (write_rows, write_spec)
 
-
-class CampaignFilesError(QsynthError, ValueError):
-    """An output folder's campaign files do not allow what was asked (reuse, resume)."""
 
 
 def round_csv(k: int) -> str:

@@ -29,13 +29,13 @@ import os
 import signal
 import threading
 import time
-from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable
 
-from qsynth.core.errors import QsynthError, SolverFailure
+from qsynth.core.errors import EngineError, WorkerLost
 
 __all__ = ["THREAD_ENV", "EngineError", "WorkerLost", "WorkerLoss", "HeldSignals", "pin_threads", "thread_env",
            "SerialEngine", "ProcessEngine", "DaskEngine", "make_engine", "DASK_INSTALL", "POLL"]
@@ -54,12 +54,6 @@ POLL = 0.1
 _HELD = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGALRM") if hasattr(signal, name))
 
 
-class EngineError(QsynthError, RuntimeError):
-    """An engine cannot be used (dask not installed, scheduler unreachable, bad worker count)."""
-
-
-class WorkerLost(SolverFailure):
-    """Workers died on the same tasks more often than the engine retries them."""
 
 
 @dataclass(frozen=True)

@@ -27,13 +27,20 @@ import casadi as ca
 import numpy as np
 
 from qsynth.controller.twodof import TwoDOFController
-from qsynth.factors.coprime import CoprimeFactors
-from qsynth.factors.continuous import factorize
+from qsynth.core.errors import DataError, SimulationError
 from qsynth.core.frequency_data import FrequencyData
-from qsynth.models.identification import RationalFit, estimate_deviation, estimate_deviation_step, fit_rational, multisine_lines
 from qsynth.core.lti import is_discrete
 from qsynth.core.plant import JointPlant, PIDGains
 from qsynth.core.presets import TAU, TS, paper_case1
+from qsynth.factors.continuous import factorize
+from qsynth.factors.coprime import CoprimeFactors
+from qsynth.models.identification import (
+    RationalFit,
+    estimate_deviation,
+    estimate_deviation_step,
+    fit_rational,
+    multisine_lines,
+)
 from qsynth.robot.model import nominal_joint_plant
 from qsynth.robot.params import RobotParams, paper_robot
 from qsynth.robot.sampled_loop import N_SAMPLES, ClosedLoop, SimulationResult
@@ -223,15 +230,15 @@ def identify(
     rational fits 38 % off with one realization, 7 % with eight).
     """
     if excitation not in ("multisine", "step"):
-        raise ValueError(f"excitation = {excitation!r} must be 'multisine' or 'step'")
+        raise DataError(f"excitation = {excitation!r} must be 'multisine' or 'step'")
     joints = tuple(joints)
     if not joints or any(j not in JOINTS for j in joints):
-        raise ValueError(f"joints = {joints!r} must be a non-empty subset of {JOINTS}")
+        raise DataError(f"joints = {joints!r} must be a non-empty subset of {JOINTS}")
     controllers = {j: setup.controller(j, sampled=sampled) for j in joints}
     loop = setup.loop(controllers, n_samples)
     n_real = int(realizations) if excitation == "multisine" else 1
     if n_real < 1:
-        raise ValueError(f"realizations = {realizations!r} must be at least 1")
+        raise DataError(f"realizations = {realizations!r} must be at least 1")
     runs, xis, betas = [], {j: [] for j in joints}, {j: [] for j in joints}
     skip = ID_PERIOD if (excitation == "multisine" and n_samples >= 3 * ID_PERIOD) else 0
     for m in range(n_real):
@@ -247,7 +254,7 @@ def identify(
                 r[j] = setup.config[j - 1] + np.full(n_samples, float(amplitude))
         run = loop.run(r=r, x0=setup.x0())
         if not run.stable:
-            raise RuntimeError(f"the identification run went unstable at {run.unstable_at:.3f} s: {run.message}")
+            raise SimulationError(f"the identification run went unstable at {run.unstable_at:.3f} s: {run.message}")
         runs.append(run)
         usable = skip + (n_samples - skip) // ID_PERIOD * ID_PERIOD if excitation == "multisine" else n_samples
         for j in joints:
@@ -491,7 +498,7 @@ def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable
     keep = t >= t_step
     t, e = t[keep], e[keep]
     if t.size < 4:
-        raise ValueError("a settled-metrics record needs at least 4 samples after the onset")
+        raise DataError("a settled-metrics record needs at least 4 samples after the onset")
     dt = float(t[1] - t[0])
     a = np.abs(e)
     k = int(np.argmax(a))

@@ -15,11 +15,11 @@ import control as ct
 import numpy as np
 
 from qsynth.core import presets
-from qsynth.models.plant_deviation import deviation, perturbed_plant
-from qsynth.factors.coprime import CoprimeFactors
-from qsynth.factors.continuous import factorize
 from qsynth.core.frequency_data import FrequencyData
 from qsynth.core.lti import DEFAULT_TS, freqresp, hinf_norm
+from qsynth.factors.continuous import factorize
+from qsynth.factors.coprime import CoprimeFactors
+from qsynth.models.plant_deviation import deviation, perturbed_plant
 
 __all__ = ["FRFCase", "frf_cases", "true_rs_norm"]
 

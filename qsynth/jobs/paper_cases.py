@@ -16,9 +16,9 @@ import control as ct
 import numpy as np
 
 from qsynth.core import presets
-from qsynth.models.plant_deviation import deviation, perturbed_plant
-from qsynth.factors.continuous import factorize
 from qsynth.core.lti import freqresp, log_grid
+from qsynth.factors.continuous import factorize
+from qsynth.models.plant_deviation import deviation, perturbed_plant
 from qsynth.synth import DesignProblem, synthesize
 
 __all__ = ["PUBLISHED_Q_CASE1", "PUBLISHED_Q3", "paper_cases", "CaseRow", "COMPARISON_BAND", "sampled_paper_cases", "SampledCaseRow"]

@@ -103,14 +103,30 @@ def _plain(obj):
 
 def run(out: Path, quick: bool = False) -> dict:
     import qsynth as qs
-    from qsynth.core.lti import freqresp
-    from qsynth.jobs.paper_cases import paper_cases, sampled_paper_cases
+    from qsynth.app.plots import (
+        design_colors,
+        disturbance_plot,
+        gain_panels,
+        identification_plot,
+        response_plot,
+        violation_plot,
+    )
     from qsynth.core.frequency_data import FrequencyData
-    from qsynth.app.plots import design_colors, disturbance_plot, gain_panels, identification_plot, response_plot, violation_plot
-    from qsynth.jobs.experiments import RobotSetup, identify, settled_disturbance, step_command, step_etfe_diagnosis, two_payload_case, violation_case, violation_diagnosis
+    from qsynth.core.lti import freqresp
+    from qsynth.jobs.experiments import (
+        RobotSetup,
+        identify,
+        settled_disturbance,
+        step_command,
+        step_etfe_diagnosis,
+        two_payload_case,
+        violation_case,
+        violation_diagnosis,
+    )
+    from qsynth.jobs.paper_cases import paper_cases, sampled_paper_cases
+    from qsynth.models.deviation_model import deviation_model
     from qsynth.synth import synthesize
     from qsynth.synth.compare import order_table
-    from qsynth.models.deviation_model import deviation_model
 
     say = _Progress()
     out = Path(out)

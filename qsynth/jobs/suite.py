@@ -25,11 +25,12 @@ import control as ct
 import numpy as np
 
 from qsynth.core import presets
-from qsynth.models.plant_deviation import PerturbedPlant, deviation, perturbed_plant
-from qsynth.factors.coprime import CoprimeFactors
-from qsynth.factors.continuous import factorize
+from qsynth.core.errors import DesignError
 from qsynth.core.lti import log_grid, ss_inverse
 from qsynth.core.plant import JointPlant, PIDGains
+from qsynth.factors.continuous import factorize
+from qsynth.factors.coprime import CoprimeFactors
+from qsynth.models.plant_deviation import PerturbedPlant, deviation, perturbed_plant
 from qsynth.synth.problem import DesignProblem
 
 __all__ = ["ReferenceProblem", "reference_problems", "reference_problem", "known_optimum_problem", "KnownOptimum"]
@@ -71,7 +72,7 @@ def known_optimum_problem(c: float = 2.0, r: float = 1.0, a: float = 20.0, k: fl
     prob = DesignProblem(f, ct.ss([], [], [], [[float(r)]]), margin=margin, **_REFERENCE)
     rho = prob.bound / r
     if not c > rho:
-        raise ValueError(f"known optimum needs c = {c} > bound/r = {rho}")
+        raise DesignError(f"known optimum needs c = {c} > bound/r = {rho}")
     _, b = prob.objective_terms()
     return KnownOptimum(prob, float(rho), float((c - rho) * np.sqrt(np.sum(np.abs(b) ** 2))))
 

@@ -46,7 +46,15 @@ import numpy as np
 from qsynth.core.errors import DataError, DesignError, UnstableError
 from qsynth.core.frequency_data import FrequencyData
 from qsynth.core.limits import FREQUENCY_POINTS_MAX, R_ORDER_MAX
-from qsynth.core.lti import as_ss, freqresp, hinf_norm, is_discrete, is_stable, require_finite, timebase
+from qsynth.core.lti import (
+    as_ss,
+    freqresp,
+    hinf_norm,
+    is_discrete,
+    is_stable,
+    require_finite,
+    timebase,
+)
 
 __all__ = ["DeviationModel", "UnresolvedPeak", "ModelCheck", "deviation_model", "RADIUS_SIGMAS", "UNRESOLVED_FACTOR",
            "FIT_TARGET", "PEAK_RATIO", "coherence_radius"]
@@ -286,7 +294,9 @@ def _auto_fit(data: FrequencyData, Ts, order: int | None):
     relative error is within FIT_TARGET or within 10 % of the best of those orders. n_max keeps
     the fit's 2n + 1 real unknowns at most half the points, so that it cannot interpolate noise
     (with 20 points a 12-pole fit invents lightly damped poles between them)."""
-    from qsynth.models.identification import fit_rational  # identification imports nothing from synth; lazy for import time
+    from qsynth.models.identification import (
+        fit_rational,  # identification imports nothing from synth; lazy for import time
+    )
 
     n_pts = int(np.sum(data.coherence > 0.9)) if data.coherence is not None else len(data)
     n_max = int(np.clip((n_pts // 2 - 1) // 2, 1, 12))

@@ -42,7 +42,12 @@ import scipy.signal as sps
 
 from qsynth.core.errors import DataError, DesignError
 from qsynth.core.frequency_data import FrequencyData
-from qsynth.core.limits import FIT_ORDER_MAX, FREQUENCY_POINTS_MAX, NPERSEG_MAX, RECORD_SAMPLES_MAX
+from qsynth.core.limits import (
+    FIT_ORDER_MAX,
+    FREQUENCY_POINTS_MAX,
+    NPERSEG_MAX,
+    RECORD_SAMPLES_MAX,
+)
 from qsynth.core.lti import freqresp, sampling_period
 
 __all__ = [

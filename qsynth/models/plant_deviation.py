@@ -28,15 +28,22 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from qsynth.core.errors import DataError, GainsError
-from qsynth.core.limits import PADE_MAX
-from qsynth.factors.coprime import CoprimeFactors
+from qsynth.core.errors import DataError, FactorizationError
 from qsynth.core.frequency_data import FrequencyData
-from qsynth.core.lti import as_ss, is_discrete, log_grid, require_stable, ss_inverse, timebase
-from qsynth.core.lti import freqresp
-from qsynth.factors.loop import closed_loop, require_stable_loop
-from qsynth.core.sampled import sample_plant
+from qsynth.core.limits import PADE_MAX
+from qsynth.core.lti import (
+    as_ss,
+    freqresp,
+    is_discrete,
+    log_grid,
+    require_stable,
+    ss_inverse,
+    timebase,
+)
 from qsynth.core.plant import JointPlant
+from qsynth.core.sampled import sample_plant
+from qsynth.factors.coprime import CoprimeFactors
+from qsynth.factors.loop import closed_loop, require_stable_loop
 
 __all__ = ["PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "NEGLIGIBLE_DELAY"]
 
@@ -156,7 +163,7 @@ def deviation(factors: CoprimeFactors, perturbed, omega=None, pade_order: int | 
     if isinstance(perturbed, (ct.TransferFunction, ct.StateSpace)):
         perturbed = PerturbedPlant(ct.tf(perturbed), 0.0, "")
     if not isinstance(perturbed, PerturbedPlant):
-        raise TypeError(f"cannot form R from a {type(perturbed).__name__}")
+        raise DataError(f"cannot form R from a {type(perturbed).__name__}")
     if perturbed.delay >= NEGLIGIBLE_DELAY and pade_order is None:
         # Stability of the delayed loop is not checked here (it needs a Nyquist test);
         # the Padé route below checks it for a rational approximation.
@@ -191,7 +198,7 @@ def _discrete_deviation(factors: CoprimeFactors, perturbed) -> ct.StateSpace:
         Pd = sample_plant(perturbed.tf, Ts, perturbed.delay, computation_delay=1)
         label = perturbed.label or str(perturbed.tf)
     elif not label:
-        raise TypeError(f"cannot form R from a {type(perturbed).__name__}")
+        raise DataError(f"cannot form R from a {type(perturbed).__name__}")
     # Stability is checked on the implemented structure (separate N and D blocks, as the
     # controller runs them); R itself is built on the shared-state β row, minimal by construction.
     require_stable_loop(
@@ -214,7 +221,7 @@ def _beta_row(factors: CoprimeFactors) -> ct.StateSpace:
     """
     N, D = factors.N, factors.D
     if D.nstates != 1:
-        raise ValueError(f"the shared-state β row needs a first-order D; this D has {D.nstates} states")
+        raise FactorizationError(f"the shared-state β row needs a first-order D; this D has {D.nstates} states")
     p = float(D.A[0, 0])
     r_D = float(D.C[0, 0] * D.B[0, 0])
     F = factors.info.get("integrator_feedback")
@@ -227,7 +234,7 @@ def _beta_row(factors: CoprimeFactors) -> ct.StateSpace:
         lam, V = np.linalg.eig(N.A)
         i = int(np.argmin(np.abs(lam - p)))
         if abs(lam[i] - p) > 1e-9:
-            raise ValueError(f"N has no pole at D's pole {p:.9g}; the nearest is {lam[i]:.9g}")
+            raise FactorizationError(f"N has no pole at D's pole {p:.9g}; the nearest is {lam[i]:.9g}")
         v = V[:, [i]].real
     cv = float((N.C @ v)[0, 0])
     g = v * (r_D / cv)

@@ -34,11 +34,16 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
-from qsynth.robot.model import _check_joint, _check_locked, _lagrangian, drive_constants
-from qsynth.robot.params import RobotParams
-from qsynth.robot.sampled_loop import Controller, SimulationError, StabilityBounds, _have_compiler
 from qsynth.core.cache import jit_options
 from qsynth.core.defaults import sampling_period
+from qsynth.robot.model import _check_joint, _check_locked, _lagrangian, drive_constants
+from qsynth.robot.params import RobotParams
+from qsynth.robot.sampled_loop import (
+    Controller,
+    SimulationError,
+    StabilityBounds,
+    _have_compiler,
+)
 
 __all__ = ["BatchLoop", "BatchRuns", "PARAMETERS", "linearized_joint"]
 

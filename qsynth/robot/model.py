@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from qsynth.core.defaults import sampling_period
+from qsynth.core.errors import ModelError
 from qsynth.robot.params import Component, RobotParams
 
 __all__ = [
@@ -41,9 +42,6 @@ __all__ = [
     "quantize",
 ]
 
-
-class ModelError(ValueError):
-    """An argument of the robot model is invalid (joint number, configuration, locking)."""
 
 
 def _rz(a):

@@ -32,6 +32,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from qsynth.core.errors import ModelError
+
 __all__ = [
     "Component",
     "JointParams",
@@ -169,11 +171,11 @@ class RobotParams:
         for name in ("payload_mass", "calibration_payload"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name} = {v!r} must be a finite non-negative mass in kg")
+                raise ModelError(f"{name} = {v!r} must be a finite non-negative mass in kg")
         if not (math.isfinite(self.v_eps) and self.v_eps > 0.0):
-            raise ValueError(f"v_eps = {self.v_eps!r} must be a positive speed in rad/s")
+            raise ModelError(f"v_eps = {self.v_eps!r} must be a positive speed in rad/s")
         if len(self.calibration_config) != 3:
-            raise ValueError(
+            raise ModelError(
                 f"calibration_config = {self.calibration_config!r} must have three angles"
             )
 

@@ -39,8 +39,9 @@ from scipy.integrate import solve_ivp
 
 from qsynth.core.cache import jit_options
 from qsynth.core.defaults import DEFAULT_TS, sampling_period
-from qsynth.robot.model import robot_model
+from qsynth.core.errors import SimulationError
 from qsynth.robot.model import quantize as quantize_np
+from qsynth.robot.model import robot_model
 from qsynth.robot.params import RobotParams
 
 __all__ = [
@@ -65,9 +66,6 @@ N_SAMPLES = 12_500
 IVP_RTOL = 1e-11
 IVP_ATOL = 1e-12
 
-
-class SimulationError(ValueError):
-    """An input of a closed-loop simulation is invalid (shape, NaN, Ts, joint, controller)."""
 
 
 class Controller(Protocol):

@@ -14,8 +14,8 @@ from pathlib import Path
 from qsynth.core.errors import DesignError
 from qsynth.core.limits import ORDER_RANGES, check_order
 from qsynth.synth.design import Design, check_q, make_design
-from qsynth.synth.status import Status
 from qsynth.synth.problem import DesignProblem, RSNorm, default_weight
+from qsynth.synth.status import Status
 
 __all__ = ["synthesize", "verify", "METHODS", "DesignProblem", "Design", "Status", "default_weight", "check_q", "make_design", "RSNorm"]
 

@@ -14,10 +14,10 @@ import control as ct
 
 from qsynth.synth.convex import synthesize_convex
 from qsynth.synth.design import Design, make_design
-from qsynth.synth.status import Status
 from qsynth.synth.fixed_order import synthesize_fixed_order
 from qsynth.synth.paper import synthesize_paper
 from qsynth.synth.problem import DesignProblem
+from qsynth.synth.status import Status
 
 __all__ = ["order_table", "crossing_order", "format_table"]
 

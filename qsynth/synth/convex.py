@@ -42,13 +42,19 @@ import cvxpy as cp
 import numpy as np
 
 from qsynth.core.errors import DesignError
-from qsynth.core.lti import freqresp
 from qsynth.synth.basis import Basis, Section, gobf_basis, make_basis
 from qsynth.synth.design import Design, make_design
-from qsynth.synth.status import Status
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import ConvexSteps
-from qsynth.synth.refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, zero_q
+from qsynth.synth.refine import (
+    POINTS_PER_REFINEMENT,
+    guard_frequencies,
+    no_gain_message,
+    refine,
+    trivial_message,
+    zero_q,
+)
+from qsynth.synth.status import Status
 
 __all__ = ["ConvexProgram", "synthesize_convex", "default_pole", "dc_pole", "RANK_TOL"]
 

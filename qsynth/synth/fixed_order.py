@@ -87,10 +87,18 @@ from qsynth.core.limits import ORDER_RANGES
 from qsynth.core.lti import as_ss, freqresp
 from qsynth.synth.basis import Section, gobf_basis
 from qsynth.synth.design import Design, make_design
-from qsynth.synth.status import Status
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import NO_REFINEMENT, FixedOrderSteps, StartRecord
-from qsynth.synth.refine import POINTS_PER_REFINEMENT, guard_frequencies, no_gain_message, refine, trivial_message, verify, zero_q
+from qsynth.synth.refine import (
+    POINTS_PER_REFINEMENT,
+    guard_frequencies,
+    no_gain_message,
+    refine,
+    trivial_message,
+    verify,
+    zero_q,
+)
+from qsynth.synth.status import Status
 
 __all__ = ["synthesize_fixed_order", "FixedOrderNLP", "IPOPT_DEFAULTS", "MIN_DAMPING", "MAX_ORDER"]
 

@@ -36,9 +36,9 @@ import numpy as np
 from qsynth.core.errors import DesignError
 from qsynth.core.lti import freqresp, relative_degree
 from qsynth.synth.design import Design, make_design
-from qsynth.synth.status import Status
 from qsynth.synth.problem import DesignProblem, dc_gain
 from qsynth.synth.records import PaperSteps
+from qsynth.synth.status import Status
 
 __all__ = ["synthesize_paper", "paper_filter", "TRIVIAL_GAIN", "DC_ROUNDING"]
 

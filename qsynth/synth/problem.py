@@ -69,11 +69,27 @@ import control as ct
 import numpy as np
 
 from qsynth.core.errors import DataError, DesignError
-from qsynth.factors.coprime import CoprimeFactors
 from qsynth.core.frequency_data import FrequencyData
 from qsynth.core.limits import FREQUENCY_POINTS_MAX, MODELS_MAX
-from qsynth.core.lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete, is_stable, log_grid, quadrature_weights, require_finite, timebase
-from qsynth.models.deviation_model import UNRESOLVED_FACTOR, DeviationModel, ModelCheck, deviation_model
+from qsynth.core.lti import (
+    as_ss,
+    freqresp,
+    h2_norm,
+    hinf_norm,
+    is_discrete,
+    is_stable,
+    log_grid,
+    quadrature_weights,
+    require_finite,
+    timebase,
+)
+from qsynth.factors.coprime import CoprimeFactors
+from qsynth.models.deviation_model import (
+    UNRESOLVED_FACTOR,
+    DeviationModel,
+    ModelCheck,
+    deviation_model,
+)
 
 __all__ = ["DesignProblem", "default_weight", "RSNorm", "DEFAULT_WEIGHT_CORNER", "Axis", "OBJECTIVES", "DC_MODES",
            "DEFAULT_NOISE_FACTOR", "NOISE_CORNER_FRACTION", "dc_gain", "noise_gain", "disturbance_sensitivity",

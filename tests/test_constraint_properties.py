@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import qsynth as qs
 from qsynth.core.lti import hinf_norm, is_stable, relative_degree
 from qsynth.synth.convex import synthesize_convex
-from qsynth.synth.status import Status
+from qsynth.synth.status import DESIGN_STATUSES
 from qsynth.synth.fixed_order import synthesize_fixed_order
 from qsynth.synth.paper import synthesize_paper
 
@@ -60,7 +60,7 @@ def _check(f, P, prob, d):
         loop = qs.closed_loop(f, d.Q, P)
         assert loop.stable, f"{d.method}: closed-loop pole with real part {loop.max_real_pole:.3g}"
     else:
-        assert d.status not in Status.ACCEPTED or d.rs_norm > prob.bound
+        assert d.status not in DESIGN_STATUSES or d.rs_norm > prob.bound
 
 
 def _property(spec):

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
+from qsynth.synth.compiled import CompiledProblem
 from qsynth.app.cli import main
 from qsynth.core.errors import DataError, DesignError, QsynthError
 
@@ -168,10 +169,10 @@ def test_non_finite_objective_is_not_accepted(discrete, monkeypatch):
     good = qs.verify(problem, 0.1)
     assert good.accepted and good.status == qs.Status.FEASIBLE
     for bad in (math.inf, math.nan):
-        monkeypatch.setattr(qs.DesignProblem, "objective_exact", lambda self, Q, v=bad: v)
-        d = qs.verify(problem, 0.1)
-        assert d.status == qs.Status.SOLVER_ERROR and not d.accepted and not d.certificate.accepted
-        assert "not a design" in d.message
+        monkeypatch.setattr(CompiledProblem, "objective_exact", lambda self, Q, v=bad: v)
+        cert = qs.verify(problem, 0.1)
+        assert cert.status == qs.Status.SOLVER_ERROR and not cert.accepted
+        assert any("not a design" in note for note in cert.notes)
 
 
 def _run(argv, capsys):
@@ -278,7 +279,7 @@ plant, gains = qs.presets.paper_case1()
 fd = qs.factorize(plant, gains, Ts=400e-6)
 R = qs.deviation(fd, qs.perturbed_plant(plant, 1.6, 1.2, delay=0.6e-3))
 d = qs.synthesize(qs.DesignProblem(fd, R), "fixed-order", order=1, n_random=0)
-print(repr((during, cached, sorted(os.listdir(".")), d.status)))
+print(repr((during, cached, sorted(os.listdir(".")), str(d.status))))
 """
 
 

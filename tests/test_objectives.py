@@ -16,14 +16,10 @@ from qsynth.core.errors import DataError, DesignError, UnstableError
 from qsynth.core.limits import FIT_ERROR_MAX, PADE_MAX
 from qsynth.factors.loop import closed_loop
 from qsynth.core.lti import freqresp, h2_norm, log_grid
-from qsynth.synth.design import NOISE_TS
+from qsynth.core.defaults import DEFAULT_TS
 from qsynth.synth.status import Status
-from qsynth.synth.problem import (
-    DEFAULT_NOISE_FACTOR,
-    NOISE_CORNER_FRACTION,
-    disturbance_sensitivity,
-    noise_gain,
-)
+from qsynth.core.defaults import DEFAULT_NOISE_FACTOR, NOISE_CORNER_FRACTION
+from qsynth.synth.loop_maps import disturbance_sensitivity, noise_gain
 
 #: Floating-point identities (combining rows, the same norm two ways): rounding only.
 NUM_TOL = 1e-10
@@ -36,7 +32,7 @@ OPT_TOL = 1e-5
 #: trapezoid rule and the two tails outside the grid, measured below 1e-4.
 QUADRATURE_TOL = 1e-3
 
-HALF_NYQUIST = 0.5 * np.pi / NOISE_TS
+HALF_NYQUIST = 0.5 * np.pi / DEFAULT_TS
 
 
 def _setup(plant, gains, inertia=1.6, damping=1.2, delay=0.6e-3, pade=3):

@@ -27,7 +27,7 @@ from qsynth.factors.continuous import factorize, factorize_general
 from qsynth.factors.loop import closed_loop
 from qsynth.models.plant_deviation import PerturbedPlant, deviation
 from qsynth.synth import DesignProblem, synthesize
-from qsynth.synth.problem import noise_gain
+from qsynth.synth.loop_maps import noise_gain
 
 __all__ = ["design_command", "identify_command", "discrete_coefficients", "discrete_zpk", "second_order_sections",
            "sos_response", "loop_bandwidth"]

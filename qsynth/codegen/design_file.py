@@ -50,7 +50,8 @@ import numpy as np
 from qsynth.core.errors import ExportError, QsynthError
 from qsynth.core.frequency_data import FrequencyData
 from qsynth.core.limits import ORDER_RANGES
-from qsynth.synth import METHODS, Status
+from qsynth.synth import METHODS
+from qsynth.synth.status import DESIGN_STATUSES
 
 __all__ = ["verify_design", "VerifiedDesign", "load_design_file", "read_q", "json_number", "json_matrix",
            "r_models_record", "file_origin", "perturbed_origin", "origin_text", "file_sha256", "MAX_Q_STATES",
@@ -73,8 +74,8 @@ MAX_DESIGN_FILE_BYTES = 64 * 2**20
 #: file holds the same matrices as the design (JSON writes floats exactly), so the two agree to
 #: rounding of the same computation (measured: equal).
 NORM_RTOL = 1e-6
-#: Statuses of an accepted design (:attr:`qsynth.synth.Status.ACCEPTED`: feasible, optimal, trivial).
-ACCEPTED_STATUSES = tuple(sorted(Status.ACCEPTED))
+#: Statuses of an accepted design (:data:`qsynth.synth.status.DESIGN_STATUSES`: feasible, optimal, trivial).
+ACCEPTED_STATUSES = tuple(sorted(str(s) for s in DESIGN_STATUSES))
 #: Method names a design file may carry (the synthesizers of :data:`qsynth.synth.METHODS`).
 METHOD_NAMES = tuple(METHODS)
 #: Longest path string kept in an origin record.

@@ -13,11 +13,16 @@ from pathlib import Path
 
 from qsynth.core.errors import DesignError
 from qsynth.core.limits import ORDER_RANGES, check_order
+from qsynth.synth.certificate import Certificate
 from qsynth.synth.design import Design, check_q, make_design
-from qsynth.synth.problem import DesignProblem, RSNorm, default_weight
+from qsynth.synth.records import GivenSteps
+from qsynth.synth.problem import DesignProblem
+from qsynth.synth.compiled import RSNorm
+from qsynth.synth.loop_maps import default_weight
 from qsynth.synth.status import Status
 
-__all__ = ["synthesize", "verify", "METHODS", "DesignProblem", "Design", "Status", "default_weight", "check_q", "make_design", "RSNorm"]
+__all__ = ["synthesize", "verify", "METHODS", "DesignProblem", "Design", "Certificate", "Status", "default_weight", "check_q",
+           "make_design", "RSNorm"]
 
 #: method name → (module, function). Modules are imported on first use so that the paper
 #: algorithm does not pay for cvxpy or CasADi.
@@ -139,13 +144,16 @@ def _synthesize_doc() -> str:
 synthesize.__doc__ = _synthesize_doc()
 
 
-def verify(problem: DesignProblem, Q, method: str = "user") -> Design:
-    """Evaluate a Q of your own on ``problem``: objective, verified ‖R Q‖∞, status.
+def verify(problem: DesignProblem, Q, method: str = "user") -> Certificate:
+    """The :class:`~qsynth.synth.certificate.Certificate` of a Q of your own on ``problem``: every
+    statement (robust stability on every model and route, DC, objective, roll-off), its numbers
+    (``rs_norm``, ``objective``, …) and ``accepted``.
 
-    ``method`` is only the label stored in the :class:`Design`. Raises
-    :class:`~qsynth.core.errors.UnstableError` / :class:`~qsynth.core.errors.ImproperError` when Q is
-    not in RH∞, :class:`~qsynth.core.errors.DesignError` when ``problem`` is not a DesignProblem or
-    ``method`` not a string. The status is FEASIBLE when the constraint holds, else VIOLATED.
+    Q is checked and made minimal as a synthesizer's Q is. ``method`` only words the roll-off
+    statement. Raises :class:`~qsynth.core.errors.UnstableError` /
+    :class:`~qsynth.core.errors.ImproperError` when Q is not in RH∞, and
+    :class:`~qsynth.core.errors.DesignError` when ``problem`` is not a DesignProblem or ``method``
+    not a string. The status is FEASIBLE when every binding statement holds, else VIOLATED.
     """
     import time
 
@@ -153,6 +161,4 @@ def verify(problem: DesignProblem, Q, method: str = "user") -> Design:
         raise DesignError(f"problem must be a DesignProblem, got a {type(problem).__name__}")
     if not isinstance(method, str):
         raise DesignError(f"method label must be a string, got a {type(method).__name__}")
-    from qsynth.synth.records import GivenSteps
-
-    return make_design(problem, Q, method, Status.FEASIBLE, time.perf_counter(), GivenSteps("given"))
+    return make_design(problem, Q, method, Status.FEASIBLE, time.perf_counter(), GivenSteps("given")).certificate

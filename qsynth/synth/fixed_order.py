@@ -77,6 +77,7 @@ IPOPT instance serves every refinement step.
 from __future__ import annotations
 
 import time
+import weakref
 
 import casadi as ca
 import control as ct
@@ -624,8 +625,8 @@ def synthesize_fixed_order(
     if not (isinstance(reduce_from, (int, np.integer)) and reduce_from >= 1):
         raise DesignError(f"reduce_from = {reduce_from!r} must be a positive integer")
     key = _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options)
-    if ladder and key in problem._cache:
-        return problem._cache[key]
+    if ladder and key in _memo_of(problem):
+        return _memo_of(problem)[key]
     method = "fixed-order"
     n = int(order)
     triv = trivial_message(problem)
@@ -770,8 +771,8 @@ def _hf_holds(problem: DesignProblem, Q, tol: float = 0.0) -> bool:
 
 def _dc_holds(problem: DesignProblem, Q) -> bool:
     """The DC condition (a start that breaks it is not a candidate as given)."""
-    from qsynth.synth.design import DC_TOL
-    from qsynth.synth.problem import dc_gain
+    from qsynth.synth.certificate import DC_TOL
+    from qsynth.synth.loop_maps import dc_gain
 
     t = problem.dc_target
     return t is None or abs(dc_gain(Q) - t) <= DC_TOL * max(1.0, abs(t))
@@ -780,7 +781,8 @@ def _dc_holds(problem: DesignProblem, Q) -> bool:
 def _default_starts(problem: DesignProblem, reduce_from: int) -> list:
     """The paper's Q and the convex Q of order ``reduce_from`` (memoized on the problem)."""
     key = ("fixed-order starts", int(reduce_from))
-    if key not in problem._cache:
+    memo = _memo_of(problem)
+    if key not in memo:
         from qsynth.synth.convex import synthesize_convex
         from qsynth.synth.paper import synthesize_paper
 
@@ -791,11 +793,20 @@ def _default_starts(problem: DesignProblem, reduce_from: int) -> list:
         dc = synthesize_convex(problem, order=int(reduce_from))
         if dc.accepted and dc.Q.nstates:
             out.append((f"convex {reduce_from} reduced", dc.Q))
-        problem._cache[key] = tuple(out)
-    return list(problem._cache[key])
+        memo[key] = tuple(out)
+    return list(memo[key])
+
+
+#: Designs of lower orders and default starts, per compiled problem (the ladder reuses them);
+#: entries go with the problem.
+_MEMO: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _memo_of(problem: DesignProblem) -> dict:
+    return _MEMO.setdefault(problem.compiled, {})
 
 
 def _memo(problem: DesignProblem, key, d: Design, ladder: bool) -> Design:
     if ladder:
-        problem._cache[key] = d
+        _memo_of(problem)[key] = d
     return d

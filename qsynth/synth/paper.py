@@ -36,7 +36,8 @@ import numpy as np
 from qsynth.core.errors import DesignError
 from qsynth.core.lti import freqresp, relative_degree
 from qsynth.synth.design import Design, make_design
-from qsynth.synth.problem import DesignProblem, dc_gain
+from qsynth.synth.problem import DesignProblem
+from qsynth.synth.loop_maps import dc_gain
 from qsynth.synth.records import PaperSteps
 from qsynth.synth.status import Status
 

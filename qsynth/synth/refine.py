@@ -29,7 +29,8 @@ import control as ct
 import numpy as np
 
 from qsynth.core.lti import freqresp, minreal
-from qsynth.synth.problem import DesignProblem, RSNorm
+from qsynth.synth.problem import DesignProblem
+from qsynth.synth.compiled import RSNorm
 from qsynth.synth.records import RefinementRecord, RefinementStep
 
 __all__ = ["RefinementResult", "refine", "verify", "scale_q", "guard_frequencies", "trivial_message", "no_gain_message", "zero_q", "POLISH_TOL", "SCALE_SAFETY"]

@@ -1,0 +1,182 @@
+"""From a :class:`~qsynth.synth.spec.ProblemSpec` to the
+:class:`~qsynth.synth.compiled.CompiledProblem` every synthesizer works on: :func:`compile_problem`,
+one pure function.
+
+What it resolves (the defaults in :mod:`qsynth.core.defaults`):
+
+* the model set: each R a :class:`~qsynth.models.deviation_model.DeviationModel` on the factors'
+  time base (frequency data get their stable rational fit, coherence radius, out-of-band bound);
+* the grid: ``GRID_POINTS`` log-spaced points from ``GRID_LOW`` to ``GRID_HIGH`` (continuous, or the
+  top of frequency data above it) or to π/Ts (discrete);
+* the weights W, W_d (default ω_w/(s + ω_w); on a discrete problem their Tustin images);
+* the DC condition (``dc="auto"``: Q(0) = 0 when the nominal controller integrates);
+* the noise bound |Q| ≤ ρ above its corner (from ``noise_factor``), and the objective terms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from qsynth.core.defaults import GRID_HIGH, GRID_LOW, GRID_POINTS, NOISE_CORNER_FRACTION
+from qsynth.core.errors import DesignError
+from qsynth.core.lti import as_ss, freqresp, is_discrete, is_stable, log_grid, quadrature_weights, require_finite, timebase
+from qsynth.models.deviation_model import deviation_model
+from qsynth.synth.axis import Axis
+from qsynth.synth.compiled import CompiledProblem
+from qsynth.synth.loop_maps import dc_gain, default_weight, integrates
+from qsynth.synth.spec import ProblemSpec
+
+__all__ = ["compile_problem", "noise_rho", "noise_q_bound"]
+
+
+def compile_problem(spec: ProblemSpec) -> CompiledProblem:
+    """The compiled problem of ``spec`` (module docstring)."""
+    Ts = spec.Ts
+    models = _models(spec)
+    omega = _grid(spec, models)
+    weight = _weight(spec.weight, Ts, "the weight W", strictly_proper=True)
+    wd = _weight(spec.disturbance_weight, Ts, "the disturbance weight W_d", strictly_proper=False)
+    dc_mode = spec.dc if spec.dc != "auto" else ("zero" if integrates(spec.factors) else "free")
+    weights = spec.objective_weights()
+    a, b = objective_terms(spec.factors, omega, weight, wd, weights)
+    q_hf_bound, q_hf_frequency = _noise_bound(spec, omega, models)
+    return CompiledProblem(
+        spec=spec, factors=spec.factors, Ts=Ts, omega=_frozen(omega), weight=weight, disturbance_weight=wd,
+        objective=_objective(spec), objective_weights=weights, models=models, margin=float(spec.margin), rolloff=bool(spec.rolloff),
+        dc_mode=dc_mode, dc_target=_dc_target(spec.factors, dc_mode), noise_factor=spec.noise_factor,
+        q_hf_bound=q_hf_bound, q_hf_frequency=q_hf_frequency, extra_omega=spec.extra_frequencies(),
+        terms=(_frozen(a), _frozen(b)))
+
+
+def _objective(spec: ProblemSpec):
+    obj = spec.objective
+    return obj if isinstance(obj, str) else ("sum", float(obj[1]))
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+def _models(spec: ProblemSpec) -> tuple:
+    items = spec.model_items()
+    return tuple(deviation_model(item, spec.Ts, label=(f"R{k + 1}" if spec.many else "R"), r_outside=spec.r_outside,
+                                 unresolved_factor=spec.unresolved_factor)
+                 for k, item in enumerate(items))
+
+
+def _grid(spec: ProblemSpec, models: tuple) -> np.ndarray:
+    given = spec.grid()
+    if given is not None:
+        return given
+    Ts = spec.Ts
+    top = GRID_HIGH if Ts is None else np.pi / Ts
+    his = [m.band[1] for m in models if m.band is not None]
+    if Ts is None and his:
+        top = max(top, max(his))
+    return log_grid(GRID_LOW, top, GRID_POINTS)
+
+
+def _weight(given, Ts, name: str, strictly_proper: bool):
+    W = default_weight() if given is None else as_ss(given)
+    if Ts is None:
+        if is_discrete(W):
+            raise DesignError(f"{name} is discrete (dt = {W.dt}) but the factors are continuous")
+        if strictly_proper and not (W.nstates and abs(W.D[0, 0]) == 0):
+            raise DesignError(f"{name} must be strictly proper so that ‖W S‖₂ is finite")
+    elif not is_discrete(W):
+        W = Axis(Ts).realize(W)  # a continuous weight on a discrete problem: its Tustin image
+    elif timebase(W) != Ts:
+        raise DesignError(f"{name} has dt = {W.dt} but the factors have Ts = {Ts:g} s")
+    W = require_finite(W, name)
+    if not strictly_proper and W.nstates and not is_stable(W):
+        raise DesignError(f"{name} must be stable")
+    return W
+
+
+def _dc_target(factors, dc_mode: str) -> float | None:
+    """The value Q(0) must take (0 or Q_min(0) = Y(0)/N(0)), None when free."""
+    if dc_mode == "free":
+        return None
+    if dc_mode == "zero":
+        return 0.0
+    n0 = dc_gain(factors.N)
+    if n0 == 0:
+        raise DesignError("dc = 'observer' needs N(0) ≠ 0, but the plant has a zero at s = 0")
+    return dc_gain(factors.Y) / n0
+
+
+def objective_terms(factors, omega, weight, disturbance_weight, weights) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) with J(Q)² ≈ Σ |a_k − b_k Q(jω_k)|² on ``omega``.
+
+    Output term: a = c W Y U⁻¹ D, b = c W N U⁻¹ D; input-disturbance term:
+    a = c W_d N Y U⁻¹, b = c W_d N N U⁻¹ (c_k = √(q_k/π)). With both, the rows of one
+    frequency combine exactly: b̃ = (|b₁|² + α|b₂|²)^½, ã = b̃ · Σ conj(b_t) a_t / b̃², the
+    least-squares ratio, which is Q_min(jω_k).
+    """
+    w = omega
+    f = factors
+    c = np.sqrt(quadrature_weights(w) / np.pi)
+    uinv, Yw, Nw = freqresp(f.Uinv, w), freqresp(f.Y, w), freqresp(f.N, w)
+    ws, wd = weights
+    terms = []
+    if ws > 0:
+        common = np.sqrt(ws) * c * freqresp(weight, w) * uinv * freqresp(f.D, w)
+        terms.append((common * Yw, common * Nw))
+    if wd > 0:
+        common = np.sqrt(wd) * c * freqresp(disturbance_weight, w) * uinv * Nw
+        terms.append((common * Yw, common * Nw))
+    if len(terms) == 1:
+        return terms[0]
+    bb = np.sqrt(sum(np.abs(b) ** 2 for _, b in terms))
+    ab = sum(np.conj(b) * a for a, b in terms)
+    return ab / np.maximum(bb, 1e-300), bb.astype(complex)
+
+
+def _noise_bound(spec: ProblemSpec, omega: np.ndarray, models: tuple) -> tuple[float | None, float | None]:
+    """(q_hf_bound, q_hf_frequency): as given, or derived from ``noise_factor`` (None, None: no bound)."""
+    if spec.q_hf_bound is not None:
+        return float(spec.q_hf_bound), (None if spec.q_hf_frequency is None else float(spec.q_hf_frequency))
+    k = spec.noise_factor
+    if k is None:
+        return None, (None if spec.q_hf_frequency is None else float(spec.q_hf_frequency))
+    if spec.q_hf_frequency is not None:
+        w0 = float(spec.q_hf_frequency)
+    else:
+        w0 = NOISE_CORNER_FRACTION * float(omega[-1])
+        his = [m.band[1] for m in models if m.band is not None]
+        if his:  # above measured data only the roll-off holds
+            w0 = min(w0, min(his))
+    return noise_q_bound(spec.factors, spec.Ts, float(k), w0, float(omega[-1])), w0
+
+
+def noise_rho(factors, k: float, omega) -> np.ndarray:
+    """ρ_k(ω) = (k − 1)|X||Y| / (|Y||D| + k|X||N|): by the triangle inequality |Q| ≤ ρ_k gives
+    |C_Q| ≤ k |C0|, C_Q = (X + D Q)/(Y − N Q) the equivalent feedback controller."""
+    f = factors
+    w = np.asarray(omega, float)
+    X, Y, N, D = (np.abs(freqresp(g, w)) for g in (f.X, f.Y, f.N, f.D))
+    return (k - 1) * X * Y / np.maximum(Y * D + k * X * N, 1e-300)
+
+
+def noise_q_bound(factors, Ts, k: float, w0: float, grid_top: float) -> float:
+    """min of ρ_k over ω ≥ w0: up to π/Ts on the unit circle; in continuous time up to 10⁴ × the
+    grid's top and at ω = ∞ (the D matrices)."""
+    f = factors
+    if Ts is not None:  # the unit circle ends at Nyquist; no limit ω → ∞ beyond it
+        ny = np.pi / Ts
+        w = np.logspace(np.log10(min(w0, ny)), np.log10(ny), 400)
+        rho = float(np.min(noise_rho(f, k, w)))
+    else:
+        top = max(grid_top, w0)
+        w = np.logspace(np.log10(w0), np.log10(top) + 4, 400)
+        rho = float(np.min(noise_rho(f, k, w)))
+        X, Y, N, D = (abs(float(as_ss(g).D[0, 0])) for g in (f.X, f.Y, f.N, f.D))
+        den = Y * D + k * X * N
+        if den > 0:
+            rho = min(rho, (k - 1) * X * Y / den)
+    if not (np.isfinite(rho) and rho > 0):
+        raise DesignError(f"the noise bound |C_Q| ≤ {k:g}|C0| above {w0:.4g} rad/s leaves no room for Q "
+                          f"(|Q| ≤ {rho:.3g}); choose a higher corner or noise_factor=None")
+    return rho

@@ -1,0 +1,78 @@
+"""The closed-loop maps of the 2-DOF structure that the design works with, each affine in Q
+(X = 1 for the PID factorization):
+
+    S = (Y − N Q) U⁻¹ D            sensitivity (output objective)
+    P S = N (Y − N Q) U⁻¹           torque disturbance at the plant input → angle
+    C_Q = (X + D Q)/(Y − N Q)       the equivalent feedback controller, |u/q| (noise)
+
+and the DC facts the DC condition rests on.
+"""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+from qsynth.core.defaults import DEFAULT_WEIGHT_CORNER, GRID_HIGH, GRID_LOW
+from qsynth.core.errors import DesignError
+from qsynth.core.lti import as_ss, freqresp, is_discrete, log_grid
+from qsynth.factors.coprime import CoprimeFactors
+
+__all__ = ["dc_gain", "integrates", "disturbance_sensitivity", "noise_gain", "default_weight", "INTEGRATOR_TOL"]
+
+#: |Y(0)| below this fraction of max |Y| on the default band counts as Y(0) = 0 (general factors).
+INTEGRATOR_TOL = 1e-9
+
+
+def dc_gain(sys) -> float:
+    """G(0) = −C A⁻¹ B + D of a stable state-space system (or a scalar), exactly; for a
+    discrete system G(z = 1) = C (I − A)⁻¹ B + D."""
+    G = as_ss(sys)
+    d = float(G.D[0, 0])
+    if G.nstates == 0:
+        return d
+    A = np.asarray(G.A, float)
+    if is_discrete(G):
+        h = np.linalg.solve(np.eye(A.shape[0]) - A, np.asarray(G.B, float))
+        return float((np.asarray(G.C, float) @ h)[0, 0] + d)
+    h = np.linalg.solve(A, np.asarray(G.B, float))
+    return float(-(np.asarray(G.C, float) @ h)[0, 0] + d)
+
+
+def integrates(factors: CoprimeFactors) -> bool:
+    """True when the nominal controller C0 = X/Y has a pole at s = 0, i.e. Y(0) = 0.
+
+    PID factorization: ``Ki > 0`` (``factors.info["gains"]``). General factors:
+    |Y(0)| ≤ :data:`INTEGRATOR_TOL` · max |Y(jω)| on the default band (:data:`~qsynth.core.defaults.GRID_LOW` … ``GRID_HIGH``).
+    """
+    info = factors.info or {}
+    if info.get("kind") in ("pid", "pid-discrete") and "gains" in info:
+        return float(info["gains"].Ki) > 0
+    y0 = abs(dc_gain(factors.Y))
+    ymax = float(np.max(np.abs(freqresp(factors.Y, log_grid(GRID_LOW, GRID_HIGH, 200)))))
+    return y0 <= INTEGRATOR_TOL * max(ymax, 1e-300)
+
+
+def disturbance_sensitivity(factors: CoprimeFactors, Q=0.0) -> ct.StateSpace:
+    """P S = N (Y − N Q) U⁻¹: torque disturbance at the plant input → angle ."""
+    Qs = as_ss(Q)
+    return factors.N * (factors.Y - factors.N * Qs) * factors.Uinv
+
+
+def noise_gain(factors: CoprimeFactors, Q, omega) -> np.ndarray:
+    """|u/q|(jω) = |C_Q(jω)| = |(X + D Q)/(Y − N Q)| on ``omega`` ( X = 1 for the
+    PID factorization, and Q = 0 gives the nominal controller's |C0|)."""
+    w = np.atleast_1d(np.asarray(omega, float))
+    f = factors
+    q = freqresp(as_ss(Q), w)
+    X, Y, N, D = (freqresp(g, w) for g in (f.X, f.Y, f.N, f.D))
+    return np.abs((X + D * q) / (Y - N * q))
+
+
+def default_weight(corner: float = DEFAULT_WEIGHT_CORNER) -> ct.StateSpace:
+    """First-order low-pass ``ω_w/(s + ω_w)`` (strictly proper, so ‖W S‖₂ is finite)."""
+    if not (np.isfinite(corner) and corner > 0):
+        raise DesignError(f"weight corner = {corner!r} rad/s must be positive")
+    return ct.ss(ct.tf([corner], [1.0, corner]))
+
+

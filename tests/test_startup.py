@@ -70,7 +70,7 @@ import sys, json
 import qsynth as qs
 cheap = [m for m in {HEAVY!r} if m in sys.modules]
 names = {{n: type(getattr(qs, n)).__name__ for n in qs.__all__}}
-import qsynth.models.plant_deviation  # the submodule of the same name must not replace the function
+import qsynth.models.plant_deviation  # importing a module must not replace a public function
 print(json.dumps({{"cheap": cheap, "names": names, "dir": sorted(dir(qs)), "deviation": callable(qs.deviation),
                    "module": type(qs.deviation).__name__}}))
 """
@@ -82,7 +82,7 @@ print(json.dumps({{"cheap": cheap, "names": names, "dir": sorted(dir(qs)), "devi
     assert doc["names"]["factorize"] == "function" and doc["names"]["lti"] == "module"
     assert doc["names"]["DesignProblem"] == "type"
     assert set(doc["names"]) <= set(doc["dir"])
-    assert {"synth", "plant", "factorization", "controller"} <= set(doc["dir"])
+    assert {"synth", "lti", "presets", "robot", "experiments"} <= set(doc["dir"])
     assert doc["deviation"] and doc["module"] == "function"
 
 

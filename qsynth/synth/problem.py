@@ -124,8 +124,8 @@ class DesignProblem:
     (:class:`~qsynth.synth.spec.ProblemSpec`), ``problem.compiled`` what they resolve to
     (:class:`~qsynth.synth.compiled.CompiledProblem`, by
     :func:`~qsynth.synth.compile.compile_problem`), and every attribute of the compiled
-    problem (``omega``, ``bound``, ``models``, ``R_response``, ``objective_exact``, …) reads
-    through.
+    problem (``omega``, ``bound``, ``models``, ``R_response``, ``objective_exact``, …), then of
+    the spec, reads through.
     """
 
     __slots__ = ("spec", "compiled")
@@ -153,7 +153,10 @@ class DesignProblem:
     def __getattr__(self, name):
         if name in ("spec", "compiled"):  # not set yet: a failed __init__
             raise AttributeError(name)
-        return getattr(self.compiled, name)
+        try:
+            return getattr(self.compiled, name)
+        except AttributeError:
+            return getattr(self.spec, name)  # an option the compiled problem does not restate
 
     def __setattr__(self, name, value):
         raise FrozenInstanceError(f"a DesignProblem is immutable; cannot set {name!r}")

@@ -15,7 +15,8 @@ import pytest
 
 import qsynth as qs
 from qsynth.app.cli import main
-from qsynth.codegen.design_file import MAX_Q_STATES, NORM_RTOL, r_models_record, verify_design
+from qsynth.codegen.design_file import MAX_Q_STATES, r_models_record
+from qsynth.codegen.design_verify import NORM_RTOL, verify_design
 from qsynth.core.errors import ExportError
 from qsynth.core.lti import as_ss, freqresp
 

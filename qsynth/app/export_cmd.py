@@ -8,11 +8,11 @@ from qsynth.codegen.c_export import (
     DEFAULT_VECTORS,
     ExportResult,
     _check_name,
-    _controller_from_doc,
     _target_directory,
     export_c,
 )
-from qsynth.codegen.design_file import load_design_file, verify_design
+from qsynth.codegen.design_file import load_design_file, read_controller
+from qsynth.codegen.design_verify import verify_design
 
 __all__ = ['reproduce_design', 'export_command']
 
@@ -34,7 +34,7 @@ def reproduce_design(quick: bool = False):
 def export_command(args) -> ExportResult:
     """``qsynth export --c DIR [--design design.json] [--name NAME] [--vectors N]``.
 
-    A design file is re-verified (:func:`qsynth.codegen.design_file.verify_design`) before its
+    A design file is re-verified (:func:`qsynth.codegen.design_verify.verify_design`) before its
     controller is built; the header names it by its path (made safe for a C comment) and the
     SHA-256 of its bytes."""
     out = Path(args.c)
@@ -45,7 +45,7 @@ def export_command(args) -> ExportResult:
         where = f"design file {str(args.design)!r}"
         d, digest = load_design_file(args.design)
         verified = verify_design(d, where)
-        ctrl = _controller_from_doc(d, where, verified.Q)
+        ctrl = read_controller(d, where, verified.Q)
         res = export_c(ctrl, out, name=name, design=verified, n_vectors=n_vectors,
                        description=f"design file {args.design} (sha256 {digest})")
         what = f"design {args.design}"

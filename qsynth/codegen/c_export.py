@@ -25,7 +25,7 @@ Files written by :func:`export_c` for ``name = "qsynth_ctrl"``::
 
 The files are written in a temporary folder and moved into the output folder only when every
 one is written (:class:`_Staging`), so a failed export leaves that folder as it was. A design file
-is re-verified before it is exported (:func:`qsynth.codegen.design_file.verify_design`: its Q against the
+is re-verified before it is exported (:func:`qsynth.codegen.design_verify.verify_design`: its Q against the
 deviation models it records); the header comment is built from the values the exporter checked or
 computed, never from the file's text, and every line of it passes :func:`_comment_safe`; the
 prefix ``name`` is a checked C identifier and every number is written from a float.
@@ -53,15 +53,8 @@ import casadi as ca
 import control as ct
 import numpy as np
 
-from qsynth.codegen.design_file import (
-    MAX_Q_STATES,
-    VerifiedDesign,
-    json_number,
-    load_design_file,
-    origin_text,
-    read_q,
-    verify_design,
-)
+from qsynth.codegen.design_file import origin_text
+from qsynth.codegen.design_verify import VerifiedDesign, verify_design
 from qsynth.controller.coefficients import (
     block_orders,
     coefficient_layout,
@@ -69,11 +62,10 @@ from qsynth.controller.coefficients import (
     parametric_step,
 )
 from qsynth.controller.twodof import BLOCK_ORDER, TwoDOFController
-from qsynth.core.errors import ExportError, QsynthError
-from qsynth.core.limits import TS_RANGE, sampling_period
+from qsynth.core.errors import ExportError
 from qsynth.core.lti import as_ss, freqresp, is_discrete, zpk_string
 
-__all__ = ['DEFAULT_VECTORS', 'CONSISTENCY_TOL', 'Q_MATCH_TOL', 'F32_STATE_REAL', 'MAX_NAME', 'ALLOWED_INCLUDES', 'ExportResult', 'make_test_vectors', 'export_c', 'compile_command', 'run_driver', 'controller_from_design_json']
+__all__ = ['DEFAULT_VECTORS', 'CONSISTENCY_TOL', 'Q_MATCH_TOL', 'F32_STATE_REAL', 'MAX_NAME', 'ALLOWED_INCLUDES', 'ExportResult', 'make_test_vectors', 'export_c', 'compile_command', 'run_driver']
 
 
 #: Samples in the test-vector CSV that :func:`export_c` writes by default (4 s at 400 µs).
@@ -259,7 +251,7 @@ def _time_base_text(Ts) -> str:
 
 def _claim(design, description) -> _Claim | None:
     """The header's claim of a Design, a :class:`VerifiedDesign` or the dict of ``qsynth design --json``
-    (which is re-verified: :func:`qsynth.codegen.design_file.verify_design`)."""
+    (which is re-verified: :func:`qsynth.codegen.design_verify.verify_design`)."""
     if design is None:
         return None
     if isinstance(design, dict):
@@ -921,7 +913,7 @@ def export_c(controller: TwoDOFController, directory, *, name: str = "qsynth_ctr
         :data:`MAX_NAME` characters, not a keyword, not starting with ``_`` or ``casadi``.
     design : Design, VerifiedDesign or dict, optional
         The design the controller's Q came from: a Design, a design file re-verified by
-        :func:`qsynth.codegen.design_file.verify_design`, or the dict ``qsynth design --json`` writes
+        :func:`qsynth.codegen.design_verify.verify_design`, or the dict ``qsynth design --json`` writes
         (re-verified here). It must be accepted and its Q must be the controller's; its
         method, order, Q and certificate ‖RQ‖∞ go into the header comment (for a design file,
         the values recomputed on export, not the file's text).
@@ -942,7 +934,7 @@ def export_c(controller: TwoDOFController, directory, *, name: str = "qsynth_ctr
     ExportError
         Bad ``name``, ``directory`` is a file or its parent folder does not exist, a design that
         is not accepted, a design file whose certificate does not hold for its Q
-        (:func:`qsynth.codegen.design_file.verify_design`), a design whose Q is not the controller's, or
+        (:func:`qsynth.codegen.design_verify.verify_design`), a design whose Q is not the controller's, or
         a generated step that disagrees with the controller. Nothing is written then: the files
         are made in a temporary folder and moved into ``directory`` only when all are written.
     """
@@ -1009,82 +1001,3 @@ def run_driver(executable, vectors, *args, timeout: float = 120.0) -> dict:
         elif w and w[0] == "steps":
             out["ns_per_step"] = float(w[3])
     return out
-
-
-# -- design files and the command line --------------------------------------------------------------
-def _controller_from_doc(d: dict, where: str, Q=None) -> TwoDOFController:
-    """The discrete controller of a design file's ``controller`` field (every value a checked JSON number)."""
-    from qsynth.core.plant import JointPlant, PIDGains
-    from qsynth.factors.continuous import factorize, factorize_general
-
-    c = d.get("controller")
-    if not isinstance(c, dict):
-        raise ExportError(f"{where} has no 'controller' field (plant, gains, Q): write it with 'qsynth design --json' "
-                          "of this version")
-    at = f"{where} controller"
-    try:
-        g = c["gains"]
-        if not isinstance(g, dict):
-            raise ExportError(f"{at}['gains'] must be an object with Kp, Ki, Kv, tau_d")
-        gains = PIDGains(**{k: json_number(g[k], f"{at}['gains'][{k!r}]", low=0.0)
-                            for k in ("Kp", "Ki", "Kv", "tau_d")})
-        tau = json_number(c["tau"], f"{at}['tau']", low=0.0, low_open=True)
-        Ts = sampling_period(json_number(c["Ts"], f"{at}['Ts']"), ExportError)
-        if not TS_RANGE[0] <= Ts <= TS_RANGE[1]:
-            raise ExportError(f"{at}['Ts'] = {Ts:g} s is outside {TS_RANGE[0]:g}–{TS_RANGE[1]:g} s")
-        Q = read_q(c, at) if Q is None else Q
-        dt = float(Q.dt or 0.0)
-        if c.get("plant_tf") is not None:
-            if dt > 0:
-                raise ExportError(f"{at}: a discrete Q needs the joint plant (Kt, J, B), not plant_tf")
-            pt = c["plant_tf"]
-            if not (isinstance(pt, list) and len(pt) == 2):
-                raise ExportError(f"{at}['plant_tf'] must be [numerator, denominator]")
-            num, den = (list(_json_list(v, f"{at}['plant_tf'][{k}]")) for k, v in enumerate(pt))
-            factors = factorize_general(ct.tf(num, den), gains.tf, tau=tau)
-        else:
-            pl = c["plant"]
-            if not isinstance(pl, dict):
-                raise ExportError(f"{at}['plant'] must be an object with Kt, J, B")
-            Kt, J, B = (json_number(pl[k], f"{at}['plant'][{k!r}]") for k in ("Kt", "J", "B"))
-            # a Q designed in z runs on the discrete factors of that period, as designed
-            factors = factorize(JointPlant(Kt, J, B), gains, tau=tau, Ts=dt if dt > 0 else None)
-        if dt > 0 and abs(dt - Ts) > 1e-15 * Ts:
-            raise ExportError(f"{at}: Q has dt = {dt:g} s but the controller's Ts is {Ts:g} s")
-    except ExportError:
-        raise
-    except KeyError as exc:
-        raise ExportError(f"{at} has no {exc.args[0]!r}") from None
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, QsynthError):
-            raise ExportError(f"{at} is not a valid design: {exc}") from exc
-        raise ExportError(f"{at} is malformed: {exc}") from exc
-    Qc = float(Q.D[0, 0]) if Q.nstates == 0 else Q
-    try:
-        return TwoDOFController.from_factors(factors, Qc, Ts=Ts)
-    except QsynthError as exc:
-        raise ExportError(f"{at} gives no controller: {exc}") from exc
-
-
-def _json_list(value, where: str) -> list[float]:
-    if not isinstance(value, list) or not 1 <= len(value) <= MAX_Q_STATES + 1:
-        raise ExportError(f"{where} must be a list of 1 to {MAX_Q_STATES + 1} coefficients")
-    return [json_number(v, f"{where}[{k}]") for k, v in enumerate(value)]
-
-
-def controller_from_design_json(path) -> tuple[TwoDOFController, dict]:
-    """The controller of a design written by ``qsynth design --json``, and the json dict.
-
-    Rebuilt from the json's ``controller`` field: the plant (``Kt, J, B`` or ``plant_tf``), the PID
-    gains, τ, ``Ts`` and Q as a state space (``dt = 0``: continuous, discretized by Tustin at
-    ``Ts`` as in :meth:`TwoDOFController.from_factors`). Every value must be a JSON number; Q has
-    at most :data:`qsynth.codegen.design_file.MAX_Q_STATES` states. The certificate is not checked here:
-    :func:`qsynth.codegen.design_file.verify_design` (which :func:`export_command` runs first) does.
-
-    Raises
-    ------
-    ExportError
-        Missing, unreadable or too large file, not JSON, or a field missing or malformed.
-    """
-    d, _ = load_design_file(path)
-    return _controller_from_doc(d, f"design file {str(path)!r}"), d

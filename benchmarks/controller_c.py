@@ -71,7 +71,8 @@ def main(argv=None) -> int:
     if not cc:
         print("controller_c: no C compiler ('cc') on PATH; give one with --cc", file=sys.stderr)
         return 2
-    from qsynth.codegen.c_export import compile_command, export_c, run_driver
+    from qsynth.codegen.c_export import export_c
+    from qsynth.codegen.driver import compile_command, run_driver
 
     ctrl, design, label = controller(args.case1)
     rng = np.random.default_rng(0)

@@ -4,7 +4,7 @@ Run: ``uv run python benchmarks/float32_budget.py`` (``--help`` lists the option
 
 The controller and the metric are those of ``tests/test_export.py``: the paper's case 1, Q by
 the paper's algorithm (corner 100 rad/s) against R from J×1.6, B×1.2, 0.6 ms; 1e5 test vectors
-from :func:`qsynth.codegen.c_export.make_test_vectors` (closed loop, seed 0 = the test's); the error of a
+from :func:`qsynth.codegen.vectors.make_test_vectors` (closed loop, seed 0 = the test's); the error of a
 signal is max |y − y_python| / max |y_python| over the record (the Python controller in double
 is the reference, run open loop on the recorded r, q).
 
@@ -425,7 +425,9 @@ def main(argv=None) -> int:
         print("float32_budget: no C compiler ('cc') on PATH; give one with --cc", file=sys.stderr)
         return 2
     from qsynth.controller.twodof import BLOCK_ORDER
-    from qsynth.codegen.c_export import compile_command, export_c, make_test_vectors
+    from qsynth.codegen.c_export import export_c
+    from qsynth.codegen.driver import compile_command
+    from qsynth.codegen.vectors import make_test_vectors
 
     f32, f64 = np.float32, np.float64
     ctrl, design = design_a()

@@ -3,7 +3,7 @@
 Run: ``uv run python benchmarks/float32_designs.py`` (``--help`` lists the options and runs nothing).
 
 For each design, for each test-vector seed (1e5 closed-loop samples from
-:func:`qsynth.codegen.c_export.make_test_vectors`, seed 0 = the vectors of ``tests/test_export.py``), it
+:func:`qsynth.codegen.vectors.make_test_vectors`, seed 0 = the vectors of ``tests/test_export.py``), it
 exports the controller, compiles the double and the float32 variant with ``cc -std=c99 -O2``,
 runs both on the vectors and prints
 
@@ -107,6 +107,8 @@ def main(argv=None) -> int:
         print("float32_designs: no C compiler ('cc') on PATH; give one with --cc", file=sys.stderr)
         return 2
     import qsynth.codegen.c_export as ex
+    from qsynth.codegen.driver import compile_command
+    from qsynth.codegen.vectors import make_test_vectors
 
     print(f"realization: {args.realization}; {args.samples} samples per record; float32: max |y - y_python| / max |y_python|; double: max |y - y_python|")
     worst = {"float": np.zeros(3), "double": np.zeros(3), "f64": np.zeros(3), "blocks": np.zeros(3)}
@@ -117,7 +119,7 @@ def main(argv=None) -> int:
                 ctrl = modal(ctrl, args.realization)
             print(f"\n{label}: NX = {ctrl.nx}")
             for seed in args.seeds:
-                vec = ex.make_test_vectors(ctrl, args.samples, seed)
+                vec = make_test_vectors(ctrl, args.samples, seed)
                 ref = np.column_stack([vec["u"], vec["xi"], vec["beta"]])
                 scale = np.max(np.abs(ref), axis=0)
                 d = tmp / f"d{di}s{seed}"
@@ -132,7 +134,7 @@ def main(argv=None) -> int:
                     runs = ((True,) if state == "float" else (True, False))
                     for f32 in runs:
                         exe = d / f"drv_{state}_{int(f32)}"
-                        subprocess.run(ex.compile_command(res, exe, f32=f32, cc=cc), check=True, capture_output=True)
+                        subprocess.run(compile_command(res, exe, f32=f32, cc=cc), check=True, capture_output=True)
                         out = d / f"o_{state}_{int(f32)}.csv"
                         subprocess.run([str(exe), str(vpath), "-o", str(out)], check=True, capture_output=True)
                         y = np.loadtxt(out, delimiter=",", skiprows=1)[:, 1:]

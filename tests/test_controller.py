@@ -272,7 +272,7 @@ def _block_formula(ctrl, r, q):
 @pytest.mark.parametrize("which", ["paper Q1", "PID with Ki, Q = 0", "discrete factors"])
 def test_step_is_the_block_formula(case1, which):
     """Over 1e5 samples of a closed-loop record the step and the block formula give the same u, ξ, β."""
-    from qsynth.codegen.c_export import make_test_vectors
+    from qsynth.codegen.vectors import make_test_vectors
 
     plant, f = case1
     if which == "paper Q1":

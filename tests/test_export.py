@@ -16,8 +16,11 @@ import pytest
 
 import qsynth as qs
 from qsynth.controller.twodof import BLOCK_ORDER
-from qsynth.codegen.c_export import ExportError, compile_command, export_c, run_driver, make_test_vectors
+from qsynth.codegen.c_export import export_c
+from qsynth.codegen.driver import compile_command, run_driver
+from qsynth.codegen.vectors import make_test_vectors
 from qsynth.controller.coefficients import coefficient_layout, coefficient_vector, parametric_step, write_coefficients
+from qsynth.core.errors import ExportError
 
 #: Samples compared (issue 13): 1e5 = 40 s at 400 µs.
 N_SAMPLES = 100_000

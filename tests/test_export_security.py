@@ -155,18 +155,18 @@ def _snapshot(folder):
 def test_comment_rendering_cannot_close_or_open_a_comment():
     """Random strings over the characters that matter: the rendering is printable ASCII with no
     comment delimiter, no trigraph start and no final backslash, and keeps safe text as it is."""
-    from qsynth.codegen.c_export import _comment_safe
+    from qsynth.codegen.header_comment import comment_safe
 
     rng = np.random.default_rng(0)
     alphabet = list("*/?\\ a\n\t\r\x00\x7f\u00e9\u2016") + ["*/", "/*", "??/"]
     for _ in range(3000):
         text = "".join(rng.choice(alphabet, size=int(rng.integers(0, 12))))
-        out = _comment_safe(text)
+        out = comment_safe(text)
         assert all(" " <= c <= "~" for c in out), repr(out)
         assert "*/" not in out and "/*" not in out and "??" not in out and not out.endswith("\\"), (text, out)
     safe = "R = model file /data/R.csv, ||R Q||inf = 0.37"
-    assert _comment_safe(safe) == safe
-    assert _comment_safe("a\\") == "a<U+005C>" and _comment_safe("x */ y") == "x * / y"
+    assert comment_safe(safe) == safe
+    assert comment_safe("a\\") == "a<U+005C>" and comment_safe("x */ y") == "x * / y"
 
 
 @pytest.mark.parametrize("field", ["method", "status", "order"])

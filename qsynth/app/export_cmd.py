@@ -4,15 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from qsynth.codegen.c_export import (
-    DEFAULT_VECTORS,
-    ExportResult,
-    _check_name,
-    _target_directory,
-    export_c,
-)
+from qsynth.codegen.c_export import ExportResult, export_c
+from qsynth.codegen.c_source import check_name
 from qsynth.codegen.design_file import load_design_file, read_controller
 from qsynth.codegen.design_verify import verify_design
+from qsynth.codegen.staging import target_directory
+from qsynth.codegen.vectors import DEFAULT_VECTORS
 
 __all__ = ['reproduce_design', 'export_command']
 
@@ -39,8 +36,8 @@ def export_command(args) -> ExportResult:
     SHA-256 of its bytes."""
     out = Path(args.c)
     n_vectors = DEFAULT_VECTORS if args.vectors is None else args.vectors
-    name = _check_name(args.name)
-    _target_directory(out)
+    name = check_name(args.name)
+    target_directory(out)
     if args.design is not None:
         where = f"design file {str(args.design)!r}"
         d, digest = load_design_file(args.design)

@@ -169,6 +169,32 @@ def test_comment_rendering_cannot_close_or_open_a_comment():
     assert comment_safe("a\\") == "a<U+005C>" and comment_safe("x */ y") == "x * / y"
 
 
+def test_templates_are_package_data_filled_in_one_pass():
+    """Every template shipped in the package is valid and fully filled; a value is inserted as it
+    is (a placeholder inside it stays text); missing, extra or non-text values are refused."""
+    from importlib import resources
+    from string import Template
+
+    from qsynth.codegen.c_template import render, template_text
+
+    shipped = sorted(p.name for p in (resources.files("qsynth.codegen") / "templates").iterdir())
+    assert shipped == ["api.c.in", "api.h.in", "test_driver.c.in"]
+    for name in shipped:
+        t = Template(template_text(name))
+        assert t.is_valid() and t.get_identifiers(), name
+        keys = t.get_identifiers()
+        text = render(name, **{k: f"<{k}>" for k in keys})
+        assert "$" not in text and all(f"<{k}>" in text for k in keys), name
+    out = render("test_driver.c.in", name="${up}", up="X")
+    assert '#include "${up}.h"' in out and "CTRL_NP X_NP" in out
+    with pytest.raises(ExportError, match=r"placeholders \['name', 'up'\], given \['name'\]"):
+        render("test_driver.c.in", name="a")
+    with pytest.raises(ExportError, match="given \\['extra', 'name', 'up'\\]"):
+        render("test_driver.c.in", name="a", up="A", extra="x")
+    with pytest.raises(ExportError, match="takes text only, got up"):
+        render("test_driver.c.in", name="a", up=1)
+
+
 @pytest.mark.parametrize("field", ["method", "status", "order"])
 def test_injection_in_a_checked_field_is_refused(field, design_doc, tmp_path, capsys):
     doc = copy.deepcopy(design_doc)

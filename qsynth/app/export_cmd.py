@@ -11,7 +11,7 @@ from qsynth.codegen.design_verify import verify_design
 from qsynth.codegen.staging import target_directory
 from qsynth.codegen.vectors import DEFAULT_VECTORS
 
-__all__ = ['reproduce_design', 'export_command']
+__all__ = ['reproduce_design', 'design_file_design', 'export_command']
 
 
 def reproduce_design(quick: bool = False):
@@ -28,28 +28,33 @@ def reproduce_design(quick: bool = False):
     return ctrl, jd.design, description
 
 
-def export_command(args) -> ExportResult:
-    """``qsynth export --c DIR [--design design.json] [--name NAME] [--vectors N]``.
+def design_file_design(path):
+    """The controller, the re-verified design and the header's description of a design file.
 
-    A design file is re-verified (:func:`qsynth.codegen.design_verify.verify_design`) before its
-    controller is built; the header names it by its path (made safe for a C comment) and the
-    SHA-256 of its bytes."""
+    The file is re-verified (:func:`qsynth.codegen.design_verify.verify_design`) before its
+    controller is built from the certified Q; the description names the file by its path (made
+    safe for a C comment by the export) and the SHA-256 of its bytes."""
+    where = f"design file {str(path)!r}"
+    d, digest = load_design_file(path)
+    verified = verify_design(d, where)
+    return read_controller(d, where, verified.Q), verified, f"design file {path} (sha256 {digest})"
+
+
+def export_command(args) -> ExportResult:
+    """``qsynth export --c DIR [--design design.json] [--name NAME] [--vectors N] [--quick]``: the
+    design file's controller (:func:`design_file_design`), or without ``--design`` the reproduce
+    job's joint-3 design (:func:`reproduce_design`); the name and the folder are checked first."""
     out = Path(args.c)
     n_vectors = DEFAULT_VECTORS if args.vectors is None else args.vectors
     name = check_name(args.name)
     target_directory(out)
     if args.design is not None:
-        where = f"design file {str(args.design)!r}"
-        d, digest = load_design_file(args.design)
-        verified = verify_design(d, where)
-        ctrl = read_controller(d, where, verified.Q)
-        res = export_c(ctrl, out, name=name, design=verified, n_vectors=n_vectors,
-                       description=f"design file {args.design} (sha256 {digest})")
+        ctrl, design, description = design_file_design(args.design)
         what = f"design {args.design}"
     else:
         ctrl, design, description = reproduce_design(quick=getattr(args, "quick", False))
-        res = export_c(ctrl, out, name=name, design=design, description=description, n_vectors=n_vectors)
         what = "the joint-3 design of qsynth reproduce"
+    res = export_c(ctrl, out, name=name, design=design, description=description, n_vectors=n_vectors)
     print(f"exported      {what}: NX = {res.nx}, {res.n_coeffs} coefficients, Ts = {ctrl.Ts:g} s")
     for f in res.files:
         print(f"wrote         {f}")

@@ -77,7 +77,7 @@ def test_identify_then_design(tmp_path, capsys):
     import control as ct
 
     import qsynth as qs
-    from qsynth.models.identification import multisine
+    from qsynth.models.excitation import multisine
 
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)

@@ -476,7 +476,7 @@ def test_cli_design_on_data_and_a_model_exports_re_verified(tmp_path, capsys, cc
     the data file changed afterwards does not matter (the data are in the design file)."""
     import control as ct
 
-    from qsynth.models.identification import multisine
+    from qsynth.models.excitation import multisine
 
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)

@@ -10,7 +10,9 @@ from qsynth.controller.twodof import TwoDOFController
 from qsynth.core.errors import DataError, DesignError
 from qsynth.factors.continuous import factorize
 from qsynth.core.frequency_data import FrequencyData
-from qsynth.models.identification import estimate_deviation, estimate_deviation_step, fit_rational, multisine, prbs
+from qsynth.models.deviation_estimate import estimate_deviation, estimate_deviation_step
+from qsynth.models.excitation import multisine, prbs
+from qsynth.models.rational_fit import fit_rational
 from qsynth.core.lti import freqresp, is_stable, log_grid
 from qsynth.core.presets import TS, paper_case1
 

@@ -288,7 +288,7 @@ def test_cli_design_reports_objective_dc_and_noise(capsys):
 
 
 def _record(tmp_path):
-    from qsynth.models.identification import multisine
+    from qsynth.models.excitation import multisine
 
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)
@@ -302,7 +302,8 @@ def _record(tmp_path):
 
 
 def test_identify_refuses_a_poor_fit(tmp_path, capsys):
-    from qsynth.models.identification import estimate_deviation, fit_rational
+    from qsynth.models.deviation_estimate import estimate_deviation
+    from qsynth.models.rational_fit import fit_rational
 
     rec, xi, beta, Ts = _record(tmp_path)
     fd = estimate_deviation(xi, beta, Ts)

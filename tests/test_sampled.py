@@ -291,7 +291,8 @@ def robot_identified_r():
     continuous joint-3 plant."""
     from dataclasses import replace
 
-    from qsynth.models.identification import estimate_deviation, multisine_lines
+    from qsynth.models.deviation_estimate import estimate_deviation
+    from qsynth.models.excitation import multisine_lines
     from qsynth.jobs.experiments import OffsetController, RobotSetup
     from qsynth.robot.model import nominal_joint_plant
     from qsynth.robot.params import paper_robot

@@ -468,11 +468,8 @@ def _json_default(x):
 
 
 def identify_command(args) -> dict:
-    from qsynth.models.identification import (
-        estimate_deviation,
-        estimate_deviation_step,
-        fit_rational,
-    )
+    from qsynth.models.deviation_estimate import estimate_deviation, estimate_deviation_step
+    from qsynth.models.rational_fit import fit_rational
 
     xi, beta = read_record(args.record)
     if args.excitation == "step":

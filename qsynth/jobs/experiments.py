@@ -34,13 +34,9 @@ from qsynth.core.plant import JointPlant, PIDGains
 from qsynth.core.presets import TAU, TS, paper_case1
 from qsynth.factors.continuous import factorize
 from qsynth.factors.coprime import CoprimeFactors
-from qsynth.models.identification import (
-    RationalFit,
-    estimate_deviation,
-    estimate_deviation_step,
-    fit_rational,
-    multisine_lines,
-)
+from qsynth.models.deviation_estimate import estimate_deviation, estimate_deviation_step
+from qsynth.models.excitation import multisine_lines
+from qsynth.models.rational_fit import RationalFit, fit_rational
 from qsynth.robot.model import nominal_joint_plant
 from qsynth.robot.params import RobotParams, paper_robot
 from qsynth.robot.sampled_loop import N_SAMPLES, ClosedLoop, SimulationResult

@@ -294,9 +294,7 @@ def _auto_fit(data: FrequencyData, Ts, order: int | None):
     relative error is within FIT_TARGET or within 10 % of the best of those orders. n_max keeps
     the fit's 2n + 1 real unknowns at most half the points, so that it cannot interpolate noise
     (with 20 points a 12-pole fit invents lightly damped poles between them)."""
-    from qsynth.models.identification import (
-        fit_rational,  # identification imports nothing from synth; lazy for import time
-    )
+    from qsynth.models.rational_fit import fit_rational  # lazy for import time
 
     n_pts = int(np.sum(data.coherence > 0.9)) if data.coherence is not None else len(data)
     n_max = int(np.clip((n_pts // 2 - 1) // 2, 1, 12))

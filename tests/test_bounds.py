@@ -67,7 +67,7 @@ def test_chunked_solve_agrees_with_one_solve(monkeypatch):
     points gives what one stacked solve gives."""
     import control as ct
 
-    import qsynth.core.lti as lti
+    import qsynth.core.frequency_response as frequency_response
 
     n = 60
     A = np.diag(np.ones(n - 1), -1)
@@ -78,9 +78,9 @@ def test_chunked_solve_agrees_with_one_solve(monkeypatch):
     C[0, -1] = 1.0
     G = ct.ss(A, B, C, [[0.0]], 1e-5)
     w = np.logspace(0, np.log10(np.pi / 1e-5), 301)
-    whole = lti.freqresp(G, w)
-    monkeypatch.setattr(lti, "_SOLVE_CHUNK_BYTES", 7 * 16 * n * n)  # 7 points a chunk, a short last chunk
-    chunked = lti.freqresp(G, w)
+    whole = frequency_response.freqresp(G, w)
+    monkeypatch.setattr(frequency_response, "_SOLVE_CHUNK_BYTES", 7 * 16 * n * n)  # 7 points a chunk, a short last chunk
+    chunked = frequency_response.freqresp(G, w)
     assert np.array_equal(chunked, whole)
     z = np.exp(1j * w[::50] * 1e-5)
     ref = [complex((C @ np.linalg.solve(zk * np.eye(n) - A, B))[0, 0]) for zk in z]

@@ -64,8 +64,7 @@ from __future__ import annotations
 import math
 import numbers
 
-# The sampling period and its validator are defined in the robot package (a foundation that
-# imports nothing else from qsynth); its timing module imports only the standard library.
+# The sampling period and its validator are defined in qsynth.core.defaults (standard library only).
 from qsynth.core.defaults import DEFAULT_TS
 from qsynth.core.defaults import sampling_period as _sampling_period
 

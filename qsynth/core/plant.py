@@ -85,7 +85,8 @@ class PIDGains:
     """PID gains of ``C_PID = Kp + Ki/s + Kv s/(1 + τ_d s)`` (paper eq. 15).
 
     ``Kv`` is the derivative (velocity) gain and ``tau_d`` [s] its filter time constant.
-    With ``Kv > 0`` a ``tau_d > 0`` is required for U to be unimodular (design.md §1).
+    With ``Kv > 0`` a ``tau_d > 0`` is required for U to be unimodular (with ``tau_d = 0`` C_PID
+    is improper, and so is U⁻¹).
     """
 
     Kp: float

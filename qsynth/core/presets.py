@@ -1,4 +1,4 @@
-"""The paper's plant and gains, as design.md §2 derives them.
+"""The paper's plant and gains, as its printed numbers pin them (each function says how).
 
 All in the paper's own units: per unit of the torque constant (Kt = 1), so the plant is
 P(s) = 1 / ((0.0375 s + 0.158) s).
@@ -17,14 +17,14 @@ TAU = 2e-3
 #: Derivative filter τ_d [s]; not printed; 1 ms, the smallest that keeps U unimodular with
 #: margin at the 400 µs sampling period.
 TAU_D = 1e-3
-#: Sampling period of the paper's controller [s] (§5.2); the one definition is lti.DEFAULT_TS.
+#: Sampling period of the paper's controller [s] (§5.2); the one definition is qsynth.core.defaults.DEFAULT_TS.
 TS = DEFAULT_TS
 
 
 def paper_plant() -> JointPlant:
     """Nominal joint: J/Kt = 0.0375, B/Kt = 0.158.
 
-    Pinned by the two published Q's (design.md §2): case 1's Q_min = 0.250 = B/Kp at low
+    Pinned by the two published Q's: case 1's Q_min = 0.250 = B/Kp at low
     frequency with Kp = 0.632 gives B/Kt = 0.158, and Q3's zero (3.575e-2 s + 1.508e-1)
     is 0.954·(J s + B) with J/B = 0.2373, giving J/Kt = 0.0375.
     """
@@ -40,7 +40,7 @@ def paper_case2() -> tuple[JointPlant, PIDGains]:
     """Case 2 (§5.3, Fig. 10–13): Kp = 0.3016, Ki = 0, Kv = 0.338.
 
     The text prints "K_r = 0.0338"; only Kv = 0.338 fits the published Q3, whose
-    denominator factor (0.338 s + 0.3016) is Kv s + Kp (design.md §2, misprint 1).
+    denominator factor (0.338 s + 0.3016) is Kv s + Kp (a misprint in the text).
     """
     return paper_plant(), PIDGains(Kp=0.3016, Ki=0.0, Kv=0.338, tau_d=TAU_D)
 
@@ -49,7 +49,7 @@ def paper_pid_baseline() -> tuple[JointPlant, PIDGains]:
     """The PID-only comparison of Fig. 8–9: Kp = 0.76, Kv = 0.18, Ki = 0.1.
 
     Printed "Kp = 0.18, Kv = 0.76, Ki = 0.1"; read with Kp and Kv swapped its step response
-    stays within 0.08 of the case-1 2-DOF tracking, as the paper claims (design.md §2,
-    misprint 2).
+    stays within 0.08 of the case-1 2-DOF tracking, as the paper claims (a misprint in the
+    text).
     """
     return paper_plant(), PIDGains(Kp=0.76, Ki=0.1, Kv=0.18, tau_d=TAU_D)

@@ -3,7 +3,7 @@
 With the command held over each period (ZOH), a continuous plant ``ẋ = A x + B u(t − τ)``,
 ``y = C x + D u(t − τ)`` and a delay ``τ = l·Ts + m`` (``l`` whole samples, ``0 ≤ m < Ts``),
 the samples ``y_k = y(k Ts)`` obey (the modified z-transform; Åström & Wittenmark,
-*Computer-Controlled Systems*, ch. 2; design.md §6)::
+*Computer-Controlled Systems*, ch. 2)::
 
     x_{k+1} = Φ x_k + Γ_b v_k + Γ_a v_{k−1},       v_k = u_{k−l}
     y_k     = C x_k + D (v_{k−1} if m > 0 else v_k)

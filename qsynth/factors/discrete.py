@@ -1,4 +1,4 @@
-"""Discrete PID-extended coprime factors of the loop the controller runs (issue 9, design.md §6).
+"""Discrete PID-extended coprime factors of the loop the controller runs.
 
 The controller samples the angle at t_k, computes u_k and applies it from t_{k+1} through a
 zero-order hold (:mod:`qsynth.robot.sampled_loop`). The plant it sees is therefore
@@ -9,7 +9,7 @@ and the PID it runs is the Tustin image of paper eq. (15)'s PID,
 
     C_d(z) = C_PID(s) at s = (2/Ts)(z − 1)/(z + 1),   C_PID = Kp + Ki/s + Kv s/(1 + τ_d s),
 
-which is the law the robot's baseline controller implements today
+which is the law the robot's baseline controller implements
 (``TwoDOFController.from_factors(continuous_factors, Q=None)`` discretizes Y⁻¹ = C_PID by
 Tustin; :class:`qsynth.robot.sampled_loop.DiscretePID` is a separate backward-Euler test fixture).
 Tustin maps the stable zeros of C_PID into the unit disc, so Y = 1/C_d is stable whenever the
@@ -28,7 +28,7 @@ so that D(1) = 0, N carries the computation and plant delays (relative degree �
 unimodular exactly when C_d stabilizes P_d (its zeros are the closed-loop poles). The unit
 k gives D the low-frequency slope of the continuous ``s/(τ s + 1)`` (D ≈ jω as ω → 0, and
 D(−1) = 2/(Ts(1 + p_τ)) ≈ 1/τ at Nyquist), so N, R and Q_min = Y N⁻¹ keep the continuous
-factors' scale: Q_min(z → 1) = Y(1)/N(1) is B/(Kt Kp) for a PD, as in design.md §2. Without k
+factors' scale: Q_min(z → 1) = Y(1)/N(1) is B/(Kt Kp) for a PD, as for the continuous factors. Without k
 the factors are a valid but τ/Ts-rescaled pair (Q_min 1/k ≈ 450 times larger at τ = 2 ms).
 """
 

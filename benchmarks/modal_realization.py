@@ -2,7 +2,7 @@
 modal delta form (issue 13).
 
 Not the library's step: ``benchmarks/float32_designs.py --realization modal`` runs the export with
-these coefficients in place of :func:`qsynth.controller.twodof._lumped_delta`'s (same F, G, H, J layout,
+these coefficients in place of :func:`qsynth.controller.realization.lumped_delta`'s (same F, G, H, J layout,
 same input-output map, other state coordinates), to measure it against issue 13's float32 spec.
 
 The lumped A is balanced (gebal), put in real Schur form with the poles in decreasing distance
@@ -31,9 +31,9 @@ if __name__ == "__main__":  # a module of float32_designs.py; as a script it onl
 import numpy as np
 import scipy.linalg as sl
 
-from qsynth.controller.twodof import _lumped_blocks, _refine_integrator_row
+from qsynth.controller.realization import lumped_blocks, refine_integrator_row
 
-#: Wider than qsynth.controller.twodof.INTEGRATOR_TOL (1e-6).
+#: Wider than qsynth.controller.realization.INTEGRATOR_TOL (1e-6).
 INTEGRATOR_TOL = 1e-4
 
 
@@ -138,7 +138,7 @@ def _modal_transform(T, nfast=0):
 def modal_delta(blocks: dict, nx: int) -> dict:
     """``F, G, H, J`` of the lumped controller [r, q] → [u, ξ, β] in modal coordinates, delta form.
 
-    The lumped ``A, B, C, D`` are read off :func:`_block_step_expr` and balanced by a diagonal
+    The lumped ``A, B, C, D`` are read off :func:`qsynth.controller.blocks.block_step_expr` and balanced by a diagonal
     similarity ``A_b = S⁻¹ A S`` (powers of 2, LAPACK's gebal: the blocks' states can differ in
     scale by orders of magnitude, and the lumped A is then so far from normal that its Schur form
     misplaces the pole at z = 1). The real Schur form ``A_b = Z T Zᵀ`` (upper quasi-triangular T,
@@ -163,12 +163,12 @@ def modal_delta(blocks: dict, nx: int) -> dict:
     ``[0 … 0, λ − 1]`` and ``G_n = yᵀB``, both evaluated in long double.
     """
     if nx == 0:
-        A, B, C, D = _lumped_blocks(blocks, nx)
+        A, B, C, D = lumped_blocks(blocks, nx)
         out = {"F": A, "G": B, "H": C, "J": D}
     else:
-        A, B, C, D = _lumped_blocks(blocks, nx)
+        A, B, C, D = lumped_blocks(blocks, nx)
         L = np.longdouble
-        AL, BL, CL, _ = _lumped_blocks(blocks, nx, L)
+        AL, BL, CL, _ = lumped_blocks(blocks, nx, L)
         Ab, (sbal, _) = sl.matrix_balance(A, permute=False, separate=True)
         T, Z, nfast = _ordered_schur(Ab)
         V, parts = _modal_transform(T, nfast)
@@ -178,7 +178,7 @@ def modal_delta(blocks: dict, nx: int) -> dict:
         P = np.linalg.solve(V, Z.T) / sbal[None, :]
         integrator = abs(T[-1, -1] - 1.0) <= INTEGRATOR_TOL and (nx == 1 or T[-1, -2] == 0.0)
         if integrator:
-            y, dlam = _refine_integrator_row(AL, P[-1], T[-1, -1])
+            y, dlam = refine_integrator_row(AL, P[-1], T[-1, -1])
             P[-1] = np.asarray(y, float)
         # Balance each mode: scale its rows of P so that its rows of G and columns of H match in norm.
         G, H = P @ B, C @ np.linalg.inv(P)

@@ -25,7 +25,7 @@ def block_orders(controller: TwoDOFController) -> dict:
 def coefficient_layout(controller: TwoDOFController) -> dict:
     """``{"F": (offset, rows, cols), …}`` of the flat coefficient vector.
 
-    The matrices of the step's lumped delta realization (:func:`qsynth.controller.twodof._lumped_delta`):
+    The matrices of the step's lumped delta realization (:func:`qsynth.controller.realization.lumped_delta`):
     F (nx×nx), G (nx×2), H (3×nx), J (3×2), each stored column-major (CasADi's convention). The
     layout depends on NX only.
     """

@@ -44,7 +44,7 @@ _LAZY = {
     "estimate_deviation_step": "qsynth.models.deviation_estimate", "fit_rational": "qsynth.models.rational_fit",
     "multisine": "qsynth.models.excitation", "prbs": "qsynth.models.excitation",
     "h2_norm": "qsynth.core.lti", "hinf_norm": "qsynth.core.lti", "log_grid": "qsynth.core.lti",
-    "ClosedLoop": "qsynth.factors.loop", "closed_loop": "qsynth.factors.loop",
+    "LinearLoop": "qsynth.factors.loop", "closed_loop": "qsynth.factors.loop",
     "JointPlant": "qsynth.core.plant", "PIDGains": "qsynth.core.plant",
     "METHODS": "qsynth.synth", "Design": "qsynth.synth", "DesignProblem": "qsynth.synth", "Status": "qsynth.synth",
     "default_weight": "qsynth.synth", "synthesize": "qsynth.synth", "verify": "qsynth.synth",

@@ -30,7 +30,7 @@ def test_r_reconstructs_the_perturbed_plant(case1):
 
 
 def test_r_times_qmin_is_multiplicative_error_through_pid_sensitivity(case1):
-    """With X = 1: R Y N⁻¹ = (P̃/P − 1)/(1 + P̃ C_PID) (design.md §1)."""
+    """With X = 1: R Y N⁻¹ = (P̃/P − 1)/(1 + P̃ C_PID), eq. 6 divided by N/Y with N = P D, X = 1."""
     plant, gains, f = case1
     pp = qs.perturbed_plant(plant, inertia=1.6, damping=1.2, delay=0.6e-3)
     R = qs.deviation(f, pp, omega=W)
@@ -54,6 +54,19 @@ def test_destabilized_perturbed_plant_raises(case1):
     plant, _, f = case1
     with pytest.raises(qs.GainsError, match="does not stabilize the perturbed plant"):
         qs.deviation(f, qs.perturbed_plant(plant, inertia=1.0, delay=0.5), pade_order=3)
+
+
+def test_linear_loop_is_the_interconnection_of_the_blocks(case1):
+    """qs.closed_loop assembles the blocks into a qs.LinearLoop: its r → β channel is R (eq. 6),
+    its poles say whether C0 stabilizes the plant (a 0.5 s delay, Padé 3, it does not)."""
+    plant, _, f = case1
+    pp = qs.perturbed_plant(plant, inertia=1.6, damping=1.2)
+    loop = qs.closed_loop(f, 0.0, pp.tf)
+    assert isinstance(loop, qs.LinearLoop) and not loop.discrete and loop.stable
+    ref = qs.deviation_response(f, freqresp(pp.tf, W), W)
+    assert np.max(np.abs(freqresp(loop.channel("r", "beta"), W) - ref)) / np.max(np.abs(ref)) < 1e-8
+    bad = qs.closed_loop(f, 0.0, qs.perturbed_plant(plant, delay=0.5).rational(3))
+    assert not bad.stable and bad.worst_pole.real > 0 and bad.max_real_pole == bad.worst_pole.real
 
 
 def test_frequency_data_rejects_nan():

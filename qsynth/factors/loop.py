@@ -27,12 +27,15 @@ from qsynth.core.errors import GainsError
 from qsynth.core.lti import STABILITY_TOL, as_ss, is_discrete, ss_inverse
 from qsynth.factors.coprime import CoprimeFactors
 
-__all__ = ["ClosedLoop", "closed_loop"]
+__all__ = ["LinearLoop", "closed_loop", "require_stable_loop"]
 
 
 @dataclass(frozen=True)
-class ClosedLoop:
-    """Closed-loop map [r, d] → [q, u, ξ, β] and its poles."""
+class LinearLoop:
+    """The linear 2-DOF closed loop: its map [r, d] → [q, u, ξ, β] and its poles.
+
+    (The nonlinear robot in the loop is :class:`qsynth.robot.sampled_loop.ClosedLoop`.)
+    """
 
     system: ct.StateSpace
     poles: np.ndarray
@@ -67,7 +70,7 @@ class ClosedLoop:
         return ct.ss(s.A, s.B[:, [i]], s.C[[o], :], s.D[[o]][:, [i]], s.dt)
 
 
-def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
+def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> LinearLoop:
     """Assemble the 2-DOF loop around ``plant`` (default: the nominal plant).
 
     Parameters
@@ -115,10 +118,10 @@ def closed_loop(factors: CoprimeFactors, Q=0.0, plant=None) -> ClosedLoop:
     sys = ct.interconnect(blocks, inplist=["r", "d"], outlist=["q", "u", "xi", "beta"], check_unused=False)
     sys = ct.ss(sys.A, sys.B, sys.C, sys.D, sys.dt)
     poles = np.linalg.eigvals(sys.A) if sys.nstates else np.array([])
-    return ClosedLoop(sys, poles)
+    return LinearLoop(sys, poles)
 
 
-def require_stable_loop(loop: ClosedLoop, what: str) -> ClosedLoop:
+def require_stable_loop(loop: LinearLoop, what: str) -> LinearLoop:
     """Raise :class:`GainsError` when the closed loop has a pole with Re ≥ 0."""
     if not loop.stable:
         p = loop.worst_pole

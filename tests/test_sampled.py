@@ -1,7 +1,8 @@
-"""Sampled-data foundation of issue 9: the exact sampled plant, discrete factors, exact
-discrete R, the controller running them, and R against the simulated robot."""
+"""The sampled-data foundation: the exact sampled plant, discrete factors, exact discrete R, the
+controller running them, and R against the simulated robot."""
 
 import functools
+from fractions import Fraction
 
 import control as ct
 import numpy as np
@@ -122,15 +123,77 @@ def test_discrete_r_is_exact_and_stable(case1_discrete, case):
     assert np.max(np.abs(freqresp(R, w) - ref) / scale) < R_TOL
 
 
+def _solve_exact(M: list) -> list:
+    """The solution of the square system ``M`` (rows of Fractions, the right-hand side last) by
+    Gaussian elimination in exact rational arithmetic."""
+    n = len(M)
+    M = [row[:] for row in M]
+    for k in range(n):
+        p = next(i for i in range(k, n) if M[i][k] != 0)
+        M[k], M[p] = M[p], M[k]
+        for i in range(k + 1, n):
+            if M[i][k] != 0:
+                f = M[i][k] / M[k][k]
+                M[i] = [a - f * b for a, b in zip(M[i], M[k])]
+    x = [Fraction(0)] * n
+    for k in range(n - 1, -1, -1):
+        x[k] = (M[k][n] - sum(M[k][j] * x[j] for j in range(k + 1, n))) / M[k][k]
+    return x
+
+
+def exact_response(G: ct.StateSpace, omega: float) -> complex:
+    """``C (zI − A)⁻¹ B + D`` of the realization's floating-point entries, evaluated exactly (rational
+    arithmetic) at the point ``z = ((1 − t²) + 2jt)/(1 + t²)`` of the unit circle, t = tan(ω Ts/2)
+    rounded to a double (z = e^{jωTs} to rounding; z = 1 exactly at ω = 0)."""
+    A, B, C, D = (np.asarray(M, float) for M in (G.A, G.B, G.C, G.D))
+    n = A.shape[0]
+    t = Fraction(float(np.tan(omega * G.dt / 2)))
+    a, b = (1 - t * t) / (1 + t * t), 2 * t / (1 + t * t)
+    F = [[Fraction(float(v)) for v in row] for row in A]
+    eye = [[Fraction(int(i == j)) for j in range(n)] for i in range(n)]
+    # (zI − A) x = B with x = x_r + j x_i, as the real system of twice the size
+    M = [[a * eye[i][j] - F[i][j] for j in range(n)] + [-b * eye[i][j] for j in range(n)] + [Fraction(float(B[i, 0]))]
+         for i in range(n)]
+    M += [[b * eye[i][j] for j in range(n)] + [a * eye[i][j] - F[i][j] for j in range(n)] + [Fraction(0)] for i in range(n)]
+    x = _solve_exact(M)
+    c = [Fraction(float(v)) for v in C[0]]
+    re = sum(ci * xi for ci, xi in zip(c, x[:n])) + Fraction(float(D[0, 0]))
+    im = sum(ci * xi for ci, xi in zip(c, x[n:]))
+    return complex(float(re), float(im))
+
+
+def rounding_condition(G: ct.StateSpace, omega: float) -> float:
+    """κ(z) = |ℓ|ᵀ|A||x| + |ℓ|ᵀ|B| + |C||x| + |D| at z = e^{jωTs}, x = (zI − A)⁻¹B, ℓᵀ = C (zI − A)⁻¹:
+    to first order, relative errors of at most δ in every entry of A, B, C, D move
+    R(z) = C (zI − A)⁻¹ B + D by at most δ·κ(z)."""
+    A, B, C, D = (np.asarray(M, float) for M in (G.A, G.B, G.C, G.D))
+    zI_A = np.exp(1j * omega * G.dt) * np.eye(A.shape[0]) - A
+    x = np.abs(np.linalg.solve(zI_A, B))
+    l = np.abs(np.linalg.solve(zI_A.T, C.T))
+    return float((l.T @ np.abs(A) @ x + l.T @ np.abs(B) + np.abs(C) @ x)[0, 0] + abs(D[0, 0]))
+
+
 def test_nominal_plant_gives_zero_r(case1_discrete):
+    """D P_d − N = 0 exactly for the nominal plant, so R is zero to the rounding of its realization.
+
+    The realization's entries come from a few floating-point operations each (sampling, the
+    integrator feedback, the β row, the interconnection), so each carries a relative error of a
+    few eps; to first order that moves R(z) by eps·κ(z) per eps of relative error in every entry
+    (:func:`rounding_condition`). The claim is therefore |R(z)| ≤ n·eps·κ(z) (n = 7 states), with R
+    evaluated exactly (:func:`exact_response`) so that the evaluation adds nothing. κ peaks at
+    z = 1 (9e5: closed-loop poles 1.6e-3 from 1, and D(1) = 0 realized as the cancellation k − k,
+    k = 453, on the plant's integrator state); measured |R| ≤ 1.7 eps·κ on the circle and
+    0.05 eps·κ at z = 1, where R = 1.1e-11. ``qs.hinf_norm`` of this zero realization returns the
+    rounding of SLICOT's evaluation at z = 1, which depends on the BLAS kernels (2.2e-9 and 2.7e-10
+    measured on two machines): its orthogonal reductions are normwise backward stable, and normwise
+    the realization's condition at z = 1 is ‖C (I − A)⁻¹‖ ‖A‖ ‖(I − A)⁻¹ B‖ ≈ 2e13, which bounds
+    nothing useful.
+    """
     plant, f = case1_discrete
     R = qs.deviation(f, plant)
-    w = log_grid(1e-2, Ts=TS, n=500)
-    P = freqresp(sample_plant(plant.tf, TS), w)
-    N, D, Y = (freqresp(g, w) for g in (f.N, f.D, f.Y))
-    scale = np.max((np.abs(D * P) + np.abs(N)) / np.abs(Y + P))  # 7.7: the terms that cancel
-    # D P_d − N = 0 exactly; rounding in the realization leaves 3.5e-11 of the scale (measured).
-    assert qs.hinf_norm(R).value < 1e-10 * scale
+    eps = np.finfo(float).eps
+    for w in np.r_[0.0, log_grid(1e-2, Ts=TS, n=40)]:
+        assert abs(exact_response(R, w)) <= R.nstates * eps * rounding_condition(R, w), f"ω = {w:.4g} rad/s"
 
 
 def test_destabilized_sampled_loop_is_named(case1_discrete):
@@ -270,9 +333,9 @@ def test_a_clearly_unstable_sampled_loop_is_not_certified(case1_discrete):
     assert qs.hinf_norm(R * ct.ss(Q)).value > 1.0  # and the small-gain test refuses it
 
 
-# -- R of the design against β/ξ on the simulated robot (issue 9) ----------------------------
+# -- R of the design against β/ξ on the simulated robot --------------------------------------
 
-#: Issue 9: R of the design within 2 % in magnitude and 2° in phase of β/ξ measured on the
+#: R of the design within 2 % in magnitude and 2° in phase of β/ξ measured on the
 #: simulated robot (a linear joint), from 10 rad/s to 0.9 × Nyquist.
 ROBOT_MAG_TOL, ROBOT_PHASE_TOL_DEG = 0.02, 2.0
 #: Multisine period [samples]: 2.5 s, lines every 2.513 rad/s, the 4th at 10.05 rad/s. The
@@ -385,7 +448,7 @@ def test_robot_setup_runs_a_discrete_q_on_the_sampled_factors():
     assert c.inner.method == "exact" and c.inner.factors is f
     out = step_disturbance(setup, {"pid": (None, None), "dob": (Q, None)}, n_samples=1500)
     pid, dob = out["pid"][1], out["dob"][1]
-    # The disturbance observer with Q(1) ≈ Q_min(1) is the DOB's integral action (design.md §6):
+    # The disturbance observer with Q(1) ≈ Q_min(1) is the DOB's integral action:
     # it must beat the plain PID on the step disturbance by a wide margin.
     assert pid.stable and dob.stable and dob.iae < 0.5 * pid.iae
 
@@ -421,7 +484,7 @@ def test_deviation_reads_frequency_data_as_the_sampled_plant(case1_discrete):
 
 
 def test_sampled_identification_gives_the_discrete_r_and_a_z_fit():
-    """identify(..., sampled=True) on the linear joint (issue 4's set-up, quantization on,
+    """identify(..., sampled=True) on the linear joint (gravity and Coulomb friction off, quantization on,
     plus a 3 kg payload: without one the sampled factors match the linear joint exactly, R = 0
     and β is quantization noise): β/ξ is the discrete R of the sampled factors, fit in z."""
     from dataclasses import replace
@@ -439,8 +502,8 @@ def test_sampled_identification_gives_the_discrete_r_and_a_z_fit():
     true = qs.JointPlant(*nominal_joint_plant(setup.params, 3, setup.config))
     truth = freqresp(qs.deviation(setup.sampled_factors(3), true), fd.omega[coherent])
     est = fd.values[coherent]
-    # Issue 4's identification tolerances (5 %, 5°) where coherence > 0.9, now against the
-    # discrete R of the factors the controller runs.
+    # The identification tolerances of tests/test_identification.py (5 %, 5°) where coherence > 0.9,
+    # against the discrete R of the factors the controller runs.
     assert np.max(np.abs(np.abs(est) / np.abs(truth) - 1)) < 0.05
     assert np.max(np.degrees(np.abs(np.angle(est / truth)))) < 5.0
     assert ident.fits[3].model.dt == setup.Ts and qs.lti.is_stable(ident.fits[3].model)

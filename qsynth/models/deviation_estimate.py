@@ -44,7 +44,7 @@ __all__ = ["estimate_deviation", "estimate_deviation_step"]
 
 
 # ---------------------------------------------------------------------------- the records
-def _record(name: str, x) -> np.ndarray:
+def _checked_record(name: str, x) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
@@ -70,8 +70,8 @@ def _is_real(v) -> bool:
     return True
 
 
-def _pair(xi, beta, Ts):
-    x, y = _record("xi", xi), _record("beta", beta)
+def _checked_pair(xi, beta, Ts):
+    x, y = _checked_record("xi", xi), _checked_record("beta", beta)
     if x.size != y.size:
         raise DataError(f"records xi and beta must have equal lengths, got {x.size} and {y.size}")
     return x, y, sampling_period(Ts, DataError)
@@ -180,7 +180,7 @@ def estimate_deviation(
         Records not 1-D, of unequal length, with a NaN/inf (index named), shorter than
         ``nperseg``, ``Ts ≤ 0``, or ξ identically zero (no excitation).
     """
-    x, y, Ts = _pair(xi, beta, Ts)
+    x, y, Ts = _checked_pair(xi, beta, Ts)
     if differentiate:
         x, y = np.diff(x), np.diff(y)
     n = x.size
@@ -222,7 +222,7 @@ def estimate_deviation_step(xi, beta, Ts: float, *, min_pulse: float = 1e-8, lab
     DataError
         Bad records as in :func:`estimate_deviation`, or ξ constant.
     """
-    x, y, Ts = _pair(xi, beta, Ts)
+    x, y, Ts = _checked_pair(xi, beta, Ts)
     if x.size < 4:
         raise DataError(f"records have {x.size} samples; a step estimate needs at least 4")
     if x.size // 2 > FREQUENCY_POINTS_MAX:

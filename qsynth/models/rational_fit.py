@@ -85,7 +85,7 @@ def _basis(s: np.ndarray, poles: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _realform(poles: np.ndarray):
+def _basis_realization(poles: np.ndarray):
     """(A, b) of the basis above: ``Φ(s) = (s I − A)⁻¹ b`` column by column."""
     blocks, bs = [], []
     for a in poles:
@@ -105,9 +105,9 @@ def _realform(poles: np.ndarray):
     return A, np.concatenate(bs)
 
 
-def _canonical_z(eigs: np.ndarray) -> np.ndarray:
+def _stable_poles_z(eigs: np.ndarray) -> np.ndarray:
     """Stable discrete poles (reflected into the unit disc, p → 1/p̄), one entry per real pole
-    or pair; the z-domain counterpart of :func:`_canonical`."""
+    or pair; the z-domain counterpart of :func:`_stable_poles`."""
     eigs = np.asarray(eigs, dtype=complex)
     out = np.where(np.abs(eigs) > 1.0, 1.0 / np.conj(eigs), eigs)
     out = np.where(np.abs(out) >= 1.0 - 1e-9, out * (1.0 - 1e-9) / np.maximum(np.abs(out), 1e-300), out)
@@ -117,7 +117,7 @@ def _canonical_z(eigs: np.ndarray) -> np.ndarray:
     return np.array([complex(r, 0.0) for r in real] + list(cplx), dtype=complex)
 
 
-def _canonical(eigs: np.ndarray) -> np.ndarray:
+def _stable_poles(eigs: np.ndarray) -> np.ndarray:
     """Stable poles (flipped into the left half-plane), one entry per real pole or pair."""
     eigs = np.asarray(eigs, dtype=complex)
     tol = 1e-9 * max(1.0, float(np.max(np.abs(eigs))))
@@ -138,9 +138,9 @@ def _lstsq(M: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return sol / scale
 
 
-def _model(poles: np.ndarray, c: np.ndarray, d: float, dt=0) -> ct.StateSpace:
+def _partial_fractions_model(poles: np.ndarray, c: np.ndarray, d: float, dt=0) -> ct.StateSpace:
     """State space of ``d + Σ`` partial fractions, each real pole or pair as a real block."""
-    A, b = _realform(poles)
+    A, b = _basis_realization(poles)
     # Φ(s) = (sI − A)⁻¹ b column-wise is the basis of _basis (b = 2 on the first state of a pair),
     # so Ĝ(s) = c·Φ(s) + d is realized by block-diagonal (A, b) and C = c (a fit of a known
     # system recovers it through this realization: tests/test_identification.py).
@@ -220,7 +220,7 @@ def _starting_poles(w: np.ndarray, order: int, Ts) -> np.ndarray:
     return poles
 
 
-def _relocate_poles(s, G, wt, poles, order: int, strictly_proper: bool, n_iter: int, canonical):
+def _relocate_poles(s, G, wt, poles, order: int, strictly_proper: bool, n_iter: int, stable_poles):
     """Vector fitting's pole relocation from ``poles``: (the settled poles, iterations run)."""
     it = 0
     for it in range(1, int(n_iter) + 1):
@@ -231,10 +231,10 @@ def _relocate_poles(s, G, wt, poles, order: int, strictly_proper: bool, n_iter: 
         if not np.all(np.isfinite(sol)):
             raise DesignError(f"vector fitting of order {order} failed: non-finite least-squares solution at iteration {it}")
         c_sigma = sol[-order:]
-        A, b = _realform(poles)
+        A, b = _basis_realization(poles)
         # The zeros of σ are the new poles; a pair may split into two real poles or merge
         # back, so the structure of ``poles`` is rebuilt each time.
-        new = canonical(np.linalg.eigvals(A - np.outer(b, c_sigma)))
+        new = stable_poles(np.linalg.eigvals(A - np.outer(b, c_sigma)))
         if not np.all(np.isfinite(new)):
             raise DesignError(f"vector fitting of order {order} failed: non-finite poles at iteration {it}")
         settled = new.size == poles.size and np.allclose(np.sort_complex(new), np.sort_complex(poles), rtol=1e-10, atol=0)
@@ -334,7 +334,7 @@ def fit_rational(
     if relative:
         wt = wt / np.maximum(np.abs(G), 1e-12 * np.max(np.abs(G)))
     s = 1j * w if Ts is None else np.exp(1j * w * Ts)
-    canonical = _canonical if Ts is None else _canonical_z
-    poles, it = _relocate_poles(s, G, wt, _starting_poles(w, order, Ts), order, strictly_proper, n_iter, canonical)
+    stable_poles = _stable_poles if Ts is None else _stable_poles_z
+    poles, it = _relocate_poles(s, G, wt, _starting_poles(w, order, Ts), order, strictly_proper, n_iter, stable_poles)
     c, d = _residues(s, G, wt, poles, order, strictly_proper)
-    return _fit_record(_model(poles, c, d, 0 if Ts is None else Ts), w, G, order, it, max_rel_error)
+    return _fit_record(_partial_fractions_model(poles, c, d, 0 if Ts is None else Ts), w, G, order, it, max_rel_error)

@@ -82,7 +82,6 @@ def exact_block(name: str, sys: ct.StateSpace) -> DiscreteBlock:
     return DiscreteBlock(name, A, B.reshape(-1, 1), C.reshape(1, -1), D, "exact", sys)
 
 
-
 def block_matrices(blocks: dict, nx: int) -> dict:
     """Selection/embedding matrices and block matrices for :func:`block_step_expr`."""
     M = {}

@@ -49,7 +49,6 @@ def _solve_ld(M, b):
     return x
 
 
-
 #: Inverse iterations (long double) that refine the left eigenvector of the pole nearest z = 1, and
 #: the shift from that pole's double estimate (a pole at exactly 1 would make the shifted matrix singular).
 _REFINE_ITERATIONS = 10
@@ -76,7 +75,6 @@ def lumped_blocks(blocks: dict, nx: int, dtype=float) -> tuple:
         B[:, j] = np.ravel(xn)
         D[:, j] = [u[0, 0], xi[0, 0], beta[0, 0]]
     return A, B, C, D
-
 
 
 #: Relative regularization of the Gramians in :func:`lumped_delta`: a mode that (nearly) cancels

@@ -115,7 +115,6 @@ def _as_q(Q) -> ct.StateSpace:
     return require_stable(Qs, "free parameter Q")
 
 
-
 def _step_expr(z, r, q, M):
     """One sample of the controller, matrix products and sums only (numpy or CasADi).
 

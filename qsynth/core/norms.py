@@ -39,7 +39,6 @@ class HinfNorm:
         return float(self.value)
 
 
-
 def hinf_norm(sys, tol: float = 1e-10) -> HinfNorm:
     """Exact ‖G‖∞ of a stable system by the Hamiltonian method (paper eq. 10).
 

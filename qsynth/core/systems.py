@@ -106,7 +106,6 @@ def require_finite(sys, name: str = "the system") -> ct.StateSpace:
     return G
 
 
-
 def _poles(G: ct.StateSpace) -> np.ndarray:
     return np.linalg.eigvals(G.A) if G.nstates else np.array([], dtype=complex)
 
@@ -174,7 +173,6 @@ def require_proper(sys, name: str = "system", strict: bool = False) -> None:
     if rd < 0 or (strict and rd == 0):
         need = "strictly proper (relative degree ≥ 1)" if strict else "proper (relative degree ≥ 0)"
         raise ImproperError(f"{name} has relative degree {rd}; it must be {need}")
-
 
 
 def ss_inverse(sys, name: str = "system") -> ct.StateSpace:

@@ -217,12 +217,8 @@ _STATOR_30NM_MASS, _STATOR_30NM_J = 4.0, 0.015  # stator axial inertia ~ its m r
 _ROTOR_100NM_J = 0.080
 
 
-def paper_robot(payload_mass: float = 0.0) -> RobotParams:
-    """The Table-1 arm with the chosen masses (module docstring) and ``payload_mass`` kg.
-
-    The drives are calibrated with no payload at :data:`NOMINAL_CONFIG`; a payload makes the
-    robot heavier than the design plant, as a real payload would.
-    """
+def _paper_joints() -> tuple[JointParams, JointParams, JointParams]:
+    """Ratings (Table 1) and chosen friction of the three joints."""
     j1 = JointParams(
         length=0.40,  # Table 1: column height 40 cm
         tau_max=100.0,  # Table 1
@@ -252,7 +248,11 @@ def paper_robot(payload_mass: float = 0.0) -> RobotParams:
     )
     j2 = JointParams(length=0.225, **j23)  # Table 1: 22.5 cm
     j3 = JointParams(length=0.24, **j23)  # Table 1: 24 cm
+    return j1, j2, j3
 
+
+def _paper_links(j2: JointParams, j3: JointParams) -> tuple[tuple[Component, ...], ...]:
+    """The rigid components of links 1, 2 and 3 (masses chosen, module docstring)."""
     link1 = (
         # Rotor of motor 1, turning with q1 about the vertical axis (its axis is z here,
         # so its axial inertia goes in Izz).
@@ -290,6 +290,17 @@ def paper_robot(payload_mass: float = 0.0) -> RobotParams:
         # reject, at about a quarter of the PID's stiffness Kt·Kp = 0.88 Nm/rad.
         _disc("counterweight 3", 0.8, 0.001, x=-0.15),
     )
+    return link1, link2, link3
+
+
+def paper_robot(payload_mass: float = 0.0) -> RobotParams:
+    """The Table-1 arm with the chosen masses (module docstring) and ``payload_mass`` kg.
+
+    The drives are calibrated with no payload at :data:`NOMINAL_CONFIG`; a payload makes the
+    robot heavier than the design plant, as a real payload would.
+    """
+    j1, j2, j3 = _paper_joints()
+    link1, link2, link3 = _paper_links(j2, j3)
     return RobotParams(
         joints=(j1, j2, j3),
         link1=link1,

@@ -18,6 +18,8 @@ from qsynth.robot import (
     quantize,
     robot_model,
 )
+from qsynth.robot.dynamics import arm_ode, link_lagrangian
+from qsynth.robot.model import _lagrangian
 
 #: Paper's per-unit nominal plant (design.md §2).
 J_OVER_KT = 0.0375
@@ -194,3 +196,58 @@ def test_bad_input_is_named():
         robot.with_payload(-1.0)
     with pytest.raises(ValueError, match="v_eps"):
         dataclasses.replace(robot, v_eps=0.0)
+
+
+# --- the link-frame form the closed-loop graph runs (qsynth.robot.dynamics) -----------------------------
+
+
+def _energy_parts(q, qd, T, V):
+    M = ca.hessian(T, qd)[0]
+    c = ca.jtimes(ca.gradient(T, qd), q, qd) - ca.gradient(T, q)
+    return [T, V, M, c, ca.gradient(V, q)]
+
+
+def test_link_frame_lagrangian_is_the_world_frame_one(robot):
+    """T, V, M, c and g of the two derivations agree to round-off, with the payload a symbol."""
+    m = ca.SX.sym("m")
+    q, qd, T, V = link_lagrangian(robot, m)
+    s = _lagrangian(robot, m)
+    link = ca.Function("link", [q, qd, m], _energy_parts(q, qd, T, V))
+    world = ca.Function("world", [s.q, s.qd, m], [s.T, s.V, s.M, s.c, s.g])
+    rng = np.random.default_rng(0)
+    pairs = []
+    for _ in range(200):
+        args = (rng.uniform(-math.pi, math.pi, 3), 3 * rng.standard_normal(3), rng.uniform(0.0, 3.0))
+        pairs.append([(np.array(a), np.array(b)) for a, b in zip(link(*args), world(*args))])
+    for i, name in enumerate(("T", "V", "M", "c", "g")):
+        scale = max(np.max(np.abs(p[i][1])) for p in pairs)
+        assert scale > 0.1, name  # not a comparison of zeros
+        assert max(np.max(np.abs(p[i][0] - p[i][1])) for p in pairs) <= ROUNDOFF * scale, name
+
+
+@pytest.mark.parametrize("locked", [(), (1,), (1, 2)])
+def test_arm_ode_is_the_model_ode_with_payload_and_friction_as_inputs(robot, locked):
+    payload, friction = 1.3, 0.6
+    scaled = dataclasses.replace(robot.with_payload(payload), joints=tuple(
+        dataclasses.replace(j, coulomb=friction * j.coulomb, b_over_kt=friction * j.b_over_kt) for j in robot.joints))
+    f = arm_ode(robot, locked)
+    rng = np.random.default_rng(1)
+    for fr, ref in ((1.0, robot_model(robot.with_payload(payload)).ode(locked)),
+                    (friction, robot_model(scaled).ode(locked)),
+                    (0.0, robot_model(robot.with_payload(payload)).ode(locked, friction=False))):
+        for _ in range(50):
+            x = np.r_[rng.uniform(-math.pi, math.pi, 3), rng.standard_normal(3)]
+            x[[j + 2 for j in locked]] = 0.0
+            tm, td = 10 * rng.standard_normal(3), rng.standard_normal(3)
+            want = np.array(ref(x, tm, td))
+            assert np.max(np.abs(np.array(f(x, tm, td, payload, fr)) - want)) <= ROUNDOFF * np.max(np.abs(want))
+    world = robot_model(robot).ode(locked)
+    world = ca.Function("world", world.sx_in(), world.call(world.sx_in()), {"cse": True})
+    assert f.n_instructions() < world.n_instructions() / 4  # the point of the link frames
+
+
+def test_arm_ode_does_not_depend_on_the_turn_about_the_vertical(robot):
+    f = arm_ode(robot)
+    x = np.array([0.0, 0.4, -1.1, 0.3, -0.7, 1.2])
+    y = [np.array(f(np.r_[q1, x[1:]], [1.0, -2.0, 0.5], [0.1, 0.0, -0.3], 0.8, 1.1)) for q1 in (0.0, 1.0, -2.5)]
+    assert np.array_equal(y[0], y[1]) and np.array_equal(y[0], y[2])

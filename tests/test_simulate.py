@@ -1,4 +1,5 @@
-"""The sampled-data closed loop: one CasADi graph against its Python and solve_ivp references."""
+"""The sampled-data closed loop: one CasADi graph against its Python and solve_ivp references; the
+controllers' steps with their coefficients as inputs; the stability bounds."""
 
 import dataclasses
 import math
@@ -7,14 +8,19 @@ import numpy as np
 import pytest
 
 from qsynth.robot import (
-    ClosedLoop,
     DiscretePID,
+    ParametricController,
+    RobotLoop,
     SimulationError,
+    StabilityBounds,
+    joint_step,
     paper_robot,
     quantize,
     robot_model,
     simulate,
 )
+from qsynth.robot.bounds import first_violation, violation
+from qsynth.robot.loop_graph import have_compiler
 
 #: Issue 4: graph vs solve_ivp on a 5 s run, quantization off [rad].
 IVP_AGREEMENT = 1e-6
@@ -46,7 +52,7 @@ def robot():
 
 @pytest.fixture(scope="module")
 def runs_unquantized(robot):
-    loop = ClosedLoop(robot, _pids(), quantize=False)
+    loop = RobotLoop(robot, _pids(), quantize=False)
     r, td = _scenario(loop.n_samples)
     return {m: loop.run(r, td, X_DOWN, method=m) for m in ("graph", "loop", "solve_ivp")}
 
@@ -70,7 +76,7 @@ def test_graph_matches_python_loop(runs_unquantized):
 
 
 def test_graph_matches_python_loop_with_quantization(robot):
-    loop = ClosedLoop(robot, _pids(), n_samples=2500, quantize=True)
+    loop = RobotLoop(robot, _pids(), n_samples=2500, quantize=True)
     r, td = _scenario(loop.n_samples)
     g = loop.run(r, td, X_DOWN)
     lp = loop.run(r, td, X_DOWN, method="loop")
@@ -94,7 +100,7 @@ def test_timing_one_sample_delay_and_zoh(runs_unquantized, robot):
 def test_unstable_loop_detected_with_its_time(robot):
     """Positive feedback (negative gains) on joint 3: it runs away and is flagged."""
     bad = {2: DiscretePID(Kp=0.76, Ki=0.1, Kv=0.18), 3: DiscretePID(Kp=-5.0, Kv=-0.05)}
-    loop = ClosedLoop(robot, bad, n_samples=12_500)
+    loop = RobotLoop(robot, bad, n_samples=12_500)
     r = {2: -math.pi / 2, 3: 0.01}
     g = loop.run(r, None, X_DOWN)
     lp = loop.run(r, None, X_DOWN, method="loop")
@@ -115,7 +121,7 @@ def test_diverging_unsaturated_loop_never_crashes(robot):
     """A violently unstable discrete loop without saturation overflows to inf/NaN inside the
     graph; the result is flagged, truncated and finite."""
     wild = {3: DiscretePID(Kp=1e4, Kv=1e3)}
-    loop = ClosedLoop(robot, wild, n_samples=12_500, saturate=False)
+    loop = RobotLoop(robot, wild, n_samples=12_500, saturate=False)
     g = loop.run({3: 0.1}, None, X_DOWN)
     assert not g.stable and g.unstable_at < 0.5
     for name in ("q", "qd", "u", "torque"):
@@ -131,10 +137,10 @@ def test_result_is_immutable(runs_unquantized):
 
 
 def test_graph_is_compiled_once_per_structure(robot):
-    a = ClosedLoop(robot, _pids(), n_samples=100, jit=False)
-    b = ClosedLoop(robot, _pids(), n_samples=100, jit=False)  # new, equal controllers
+    a = RobotLoop(robot, _pids(), n_samples=100, jit=False)
+    b = RobotLoop(robot, _pids(), n_samples=100, jit=False)  # new, equal controllers
     assert a._graph is b._graph
-    c = ClosedLoop(robot, _pids(), n_samples=100, saturate=False, jit=False)
+    c = RobotLoop(robot, _pids(), n_samples=100, saturate=False, jit=False)
     assert c._graph is not a._graph
 
 
@@ -157,7 +163,7 @@ def test_two_dof_controller_in_the_graph(robot):
     gains = qs.PIDGains(Kp=0.632, Ki=0.0, Kv=0.144, tau_d=1e-3)
     factors = qs.factorize(plant, gains, tau=2e-3, tau_d=1e-3)
     c = ctl.TwoDOFController.from_factors(factors, Q=0.0)
-    loop = ClosedLoop(robot, {3: c}, n_samples=2500, quantize=False)
+    loop = RobotLoop(robot, {3: c}, n_samples=2500, quantize=False)
     x0 = np.zeros(6)
     x0[1] = -math.pi / 2  # link 2 hanging down, link 3 aligned: joint 3 starts at q3 = 0
     g = loop.run({3: 0.1}, None, x0)
@@ -180,17 +186,114 @@ def test_two_dof_controller_in_the_graph(robot):
     ],
 )
 def test_bad_run_input_is_named(robot, kwargs, match):
-    loop = ClosedLoop(robot, {3: DiscretePID(Kp=1.0)}, n_samples=100, jit=False)
+    loop = RobotLoop(robot, {3: DiscretePID(Kp=1.0)}, n_samples=100, jit=False)
     with pytest.raises(SimulationError, match=match):
         loop.run(**kwargs)
 
 
 def test_bad_structure_is_named(robot):
     with pytest.raises(SimulationError, match="joint 0"):
-        ClosedLoop(robot, {0: DiscretePID(Kp=1.0)})
+        RobotLoop(robot, {0: DiscretePID(Kp=1.0)})
     with pytest.raises(SimulationError, match="sampling periods"):
-        ClosedLoop(robot, {2: DiscretePID(Kp=1.0), 3: DiscretePID(Kp=1.0, Ts=1e-3)})
+        RobotLoop(robot, {2: DiscretePID(Kp=1.0), 3: DiscretePID(Kp=1.0, Ts=1e-3)})
     with pytest.raises(SimulationError, match="n_samples"):
-        ClosedLoop(robot, {3: DiscretePID(Kp=1.0)}, n_samples=0)
+        RobotLoop(robot, {3: DiscretePID(Kp=1.0)}, n_samples=0)
     with pytest.raises(SimulationError, match="Ts"):
         DiscretePID(Kp=1.0, Ts=-1.0)
+
+
+# --- the controllers' steps with their coefficients as inputs ------------------------------------------
+
+
+def _two_dof(robot, Q):
+    import qsynth as qs
+    from qsynth.controller import twodof as ctl
+    from qsynth.robot import nominal_joint_plant
+
+    kt, J, B = nominal_joint_plant(robot, 3)
+    plant = qs.JointPlant(Kt=1.0, J=J / kt, B=B / kt)
+    gains = qs.PIDGains(Kp=0.632, Ki=0.0, Kv=0.144, tau_d=1e-3)
+    return ctl.TwoDOFController.from_factors(qs.factorize(plant, gains, tau=2e-3, tau_d=1e-3), Q=Q)
+
+
+def test_a_lifted_controller_computes_what_its_function_computes(robot):
+    """joint_step moves the numbers of casadi_function into p: the same operations, the same results."""
+    import control as ct
+
+    rng = np.random.default_rng(0)
+    for c in (DiscretePID(Kp=0.76, Ki=0.1, Kv=0.18), _two_dof(robot, ct.tf([0.25], [0.01, 1.0]))):
+        step, f = joint_step(c), c.casadi_function()
+        assert step.coefficients.size > 3 and step.offset == 0.0
+        for _ in range(100):
+            x, r, q = rng.standard_normal(c.nx), rng.standard_normal(), rng.standard_normal()
+            for a, b in zip(step.function(x, r, q, step.coefficients), f(x, r, q)):
+                assert np.array_equal(np.array(a), np.array(b))
+    a, b = joint_step(DiscretePID(Kp=0.76, Ki=0.1, Kv=0.18)), joint_step(DiscretePID(Kp=1.5, Ki=0.3, Kv=0.2))
+    assert a.key == b.key and not np.array_equal(a.coefficients, b.coefficients)
+
+
+def test_controllers_of_one_structure_share_the_compiled_graph(robot):
+    other = {2: DiscretePID(Kp=1.5, Ki=0.2, Kv=0.3), 3: DiscretePID(Kp=0.5, Ki=0.05, Kv=0.1)}
+    a = RobotLoop(robot, _pids(), n_samples=800, jit=False)
+    b = RobotLoop(robot, other, n_samples=800, jit=False)
+    c = RobotLoop(robot.with_payload(2.0), other, n_samples=800, jit=False)  # the payload is an input too
+    assert a._graph is b._graph is c._graph
+    r, td = _scenario(800)
+    runs = [loop.run(r, td, X_DOWN) for loop in (a, b, c)]
+    assert np.max(np.abs(runs[0].q - runs[1].q)) > 1e-3 and np.max(np.abs(runs[1].q - runs[2].q)) > 1e-4
+    for loop, g in zip((a, b, c), runs):
+        assert np.max(np.abs(g.q - loop.run(r, td, X_DOWN, method="loop").q)) <= LOOP_AGREEMENT
+
+
+def test_a_parametric_step_runs_like_the_controller_it_comes_from(robot):
+    """The controller package's step with the coefficients as an input runs, bit for bit, as the
+    controller's own function (both reading angles from 0.3 rad); designs of one size share one graph."""
+    import control as ct
+
+    from qsynth.controller.coefficients import coefficient_vector, parametric_step
+    from qsynth.jobs.experiments import OffsetController
+
+    designs = [_two_dof(robot, ct.tf([0.25], [0.01, 1.0])), _two_dof(robot, ct.tf([0.4], [0.003, 1.0]))]
+    x0 = np.r_[0.0, -math.pi / 2, 0.3, 0.0, 0.0, 0.0]
+    loops = []
+    for c in designs:
+        pc = ParametricController(parametric_step(c), coefficient_vector(c), c.Ts, offset=0.3)
+        plain = RobotLoop(robot, {3: OffsetController(c, 0.3)}, n_samples=1500, jit=False).run({3: 0.4}, None, x0)
+        loops.append(RobotLoop(robot, {3: pc}, n_samples=1500, jit=False))
+        run = loops[-1].run({3: 0.4}, None, x0)
+        assert plain.stable and run.stable and np.ptp(run.q[:, 2]) > 0.05
+        for name in ("q", "qd", "u", "xi", "beta"):
+            assert np.array_equal(getattr(run, name), getattr(plain, name)), name
+    assert loops[0]._graph is loops[1]._graph
+
+
+@pytest.mark.skipif(not have_compiler(), reason="no C compiler for the just-in-time compilation")
+def test_the_compiled_graph_rounds_as_the_virtual_machine(robot):
+    r, td = _scenario(300)
+    runs = [RobotLoop(robot, _pids(), n_samples=300, jit=jit).run(r, td, X_DOWN) for jit in (True, False)]
+    for name in ("q", "qd", "u", "torque"):
+        assert np.array_equal(getattr(runs[0], name), getattr(runs[1], name)), name
+
+
+# --- the stability bounds ----------------------------------------------------------------------------------
+
+
+def test_the_bounds_over_a_trajectory_are_the_bounds_of_each_sample(robot):
+    bounds = StabilityBounds()
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = 30
+        q = rng.uniform(-1, 1, (n, 3))
+        qd = rng.uniform(-1, 1, (n, 3))
+        rows = np.hstack([q, qd, rng.standard_normal((n, 2))])
+        k = rng.integers(0, n)
+        kind = rng.integers(0, 4)
+        if kind == 0:
+            rows[k, rng.integers(3, 8)] = np.nan
+        elif kind == 1:
+            q[k, rng.integers(0, 3)] += 2 * bounds.angle
+        elif kind == 2:
+            qd[k, rng.integers(0, 3)] = 3 * max(robot.speed_max)
+        want = next((i for i in range(n) if violation(bounds, robot.speed_max, q[i], qd[i], rows[i], 0.0)), n)
+        assert first_violation(bounds, robot.speed_max, q, qd, rows, 0.0) == want
+        assert (want < n) == (kind < 3)

@@ -3,11 +3,17 @@
 - :mod:`.params`: every physical number (:class:`RobotParams`, :func:`paper_robot`).
 - :mod:`.model`: Lagrangian dynamics in CasADi (:class:`RobotModel`), derived drive
   constants and the nominal per-joint plant (:func:`nominal_joint_plant`).
-- :mod:`.sampled_loop`: the sampled-data closed loop as one CasADi graph (:class:`ClosedLoop`,
-  :func:`simulate`) with Python-loop and solve_ivp references.
-- :mod:`.batch`: the same closed loop with the robot's uncertain parameters (payload,
-  friction, plant delay, working configuration) as inputs of one compiled graph, mapped over
-  many runs (:class:`BatchLoop`; the Monte-Carlo campaign of :mod:`qsynth.jobs.campaign`).
+- :mod:`.dynamics`: the same Lagrangian in link frames with the payload and the friction scale as
+  symbols, the equations of motion the closed-loop graph runs.
+- :mod:`.controllers`: the per-joint controller contract, :class:`DiscretePID`,
+  :class:`ParametricController`, and the step the graph runs with the coefficients as an input.
+- :mod:`.loop_graph`: the one builder of the sampled-data closed loop, compiled once per structure
+  with the controllers' coefficients, the robot's uncertain numbers, the references, the
+  disturbance and the initial state as its inputs.
+- :mod:`.sampled_loop`: one run with every signal (:class:`RobotLoop`, :func:`simulate`) and the
+  Python-loop and solve_ivp references.
+- :mod:`.batch`: many runs with the payload, friction, plant delay and pose of each as inputs
+  (:class:`BatchLoop`; the Monte-Carlo campaign of :mod:`qsynth.jobs.campaign`).
 
 The package imports nothing from qsynth outside ``qsynth.robot`` but ``qsynth.core``
 (tests/test_layers.py checks it). The paper's experiments on this robot, which need the
@@ -24,8 +30,10 @@ _LAZY = {
     "RobotParams": ".params", "paper_robot": ".params",
     "ModelError": ".model", "RobotModel": ".model", "drive_constants": ".model",
     "nominal_joint_plant": ".model", "quantize": ".model", "robot_model": ".model",
-    "N_SAMPLES": ".sampled_loop", "TS": ".sampled_loop", "ClosedLoop": ".sampled_loop", "DiscretePID": ".sampled_loop",
-    "SimulationError": ".sampled_loop", "SimulationResult": ".sampled_loop", "StabilityBounds": ".sampled_loop",
+    "DiscretePID": ".controllers", "ParametricController": ".controllers", "JointStep": ".controllers",
+    "joint_step": ".controllers", "StabilityBounds": ".bounds",
+    "N_SAMPLES": ".sampled_loop", "TS": ".sampled_loop", "RobotLoop": ".sampled_loop",
+    "ClosedLoop": ".sampled_loop", "SimulationError": ".sampled_loop", "SimulationResult": ".sampled_loop",
     "simulate": ".sampled_loop",
     "BatchLoop": ".batch", "BatchRuns": ".batch", "linearized_joint": ".batch",
     "DEFAULT_TS": "qsynth.core.defaults", "sampling_period": "qsynth.core.defaults",

@@ -73,7 +73,7 @@ def test_step_disturbance_2dof_beats_pid(robot_designs):
     pid, two = out["pid"][1], out["2dof"][1]
     assert pid.stable and two.stable
     ratio = two.ratio_to(pid)
-    assert ratio["iae"] < 0.2 and ratio["peak"] < 0.5
+    assert ratio.iae < 0.2 and ratio.peak < 0.5
 
 
 def test_violation_case_goes_unstable_and_step_2c_restores_it():

@@ -10,7 +10,8 @@ import pytest
 
 from qsynth.core.frequency_data import FrequencyData
 from qsynth.app.plots import disturbance_plot, gain_panels, gain_plot, identification_plot, log_axis, violation_plot
-from qsynth.jobs.experiments import oscillation, settled_metrics
+from qsynth.jobs.diagnoses import oscillation
+from qsynth.jobs.responses import settled_metrics
 
 
 def _labels(fig):
@@ -116,9 +117,9 @@ def test_oscillation_measures_frequency_and_amplitude():
     t = np.arange(0, 5, 4e-4)
     y = 0.3 + 4e-4 * np.sin(2 * np.pi * 230.5 * t + 0.3)
     o = oscillation(t, y, 2.5)
-    assert o["freq_hz"] == pytest.approx(230.5, rel=2e-3)
-    assert o["half_ptp"] == pytest.approx(4e-4, rel=2e-2)
-    assert o["rms_amplitude"] == pytest.approx(4e-4, rel=2e-2)
+    assert o.freq_hz == pytest.approx(230.5, rel=2e-3)
+    assert o.half_ptp == pytest.approx(4e-4, rel=2e-2)
+    assert o.rms_amplitude == pytest.approx(4e-4, rel=2e-2)
 
 
 def test_disturbance_plot_marks_onset_and_every_design():

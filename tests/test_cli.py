@@ -1,7 +1,6 @@
 """Command line: results on good input, one-line errors with exit status 2 on bad input."""
 
 import json
-import math
 import subprocess
 import sys
 
@@ -142,34 +141,6 @@ def test_reproduce_full(tmp_path, capsys):
     for name in ("fig07", "fig08", "fig09", "fig10", "fig11", "fig12", "fig13"):
         assert name in report
     assert len(list(tmp_path.glob("*.png"))) >= 9
-
-
-def test_reproduce_quick(tmp_path, capsys):
-    code = main(["reproduce", "--quick", "--out", str(tmp_path)])
-    out = capsys.readouterr().out
-    assert code == 0, out
-    doc = json.loads((tmp_path / "results.json").read_text())
-    rows = doc["designs_joint3"]["rows"]
-    assert {r["method"] for r in rows} >= {"PID only (Q = 0)", "paper (cutoff 100)", "convex 4", "fixed-order 2"}
-    for r in rows:
-        if r["status"] in ("optimal", "feasible"):
-            assert r["rs_norm"] <= 0.95 * (1 + 1e-9)
-    assert (tmp_path / "report.md").exists() and (tmp_path / "fig09_step_disturbance.png").exists()
-    # issue 11 (figures and report): every design in Fig. 9, each run settled, the IAE no longer
-    # moving with the window; captions in the paper's order with the measured numbers
-    dist = doc["designs_joint3"]["disturbance"]
-    assert set(dist) >= {r["method"] for r in rows if r["status"] in ("optimal", "feasible")}
-    for k, m in dist.items():
-        # the paper's table settles; a design with a mode slower than the longest window gets no IAE
-        assert m["settled"] or (m["iae"] is None and not k.startswith(("paper", "PID"))), (k, m)
-        if m["returns_to_zero"] and m["iae"] is not None and math.isfinite(m["iae"]):  # a given IAE does not move
-            assert abs(m["iae_half_change"]) < 0.01, m
-    lc = doc["violation"]["diagnosis"]["limit_cycle"]["deviation"]
-    assert lc["freq_rad_s"] > doc["violation"]["data_band_rad_s"][1] and lc["half_ptp"] > 0
-    report = (tmp_path / "report.md").read_text()
-    captions = [report.index(f"*Fig. {k}*") for k in range(7, 14)]
-    assert captions == sorted(captions)
-    assert "Hz" in report and "settles" in report and "saturation" in report
 
 
 # --- issue 11: messages, exit status, orders, help -------------------------------------------

@@ -592,9 +592,9 @@ def _warning_sentence(caught) -> str | None:
 def _run(args) -> int:
     _check_args(args)
     if args.command == "reproduce":
-        from qsynth.jobs.reproduce import run
+        from qsynth.app.report import reproduce_command
 
-        run(args.out, quick=args.quick)
+        reproduce_command(args.out, quick=args.quick)
         return EXIT_OK
     if args.command == "design":
         from qsynth.app.commands import design_command

@@ -1,0 +1,138 @@
+"""The reproduce job's joint-3 step (§5.3): every synthesizer on the identified R, each design
+verified on the fit and on the data, run on the robot (step disturbance until settled, step
+command), and the gains of Fig. 7 read on the design grid."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from qsynth.core.lti import freqresp
+from qsynth.core.presets import paper_pid_baseline
+from qsynth.jobs.identification_runs import IdentificationResult
+from qsynth.jobs.reproduce_records import BASELINE, GainCurves, GainPeak, Joint3Designs, Joint3Row, StepCommand
+from qsynth.jobs.responses import DIST_WINDOWS, settled_disturbance, step_command
+from qsynth.jobs.robot_setup import RobotSetup
+from qsynth.models.deviation_model import deviation_model
+from qsynth.synth import DesignProblem, synthesize
+from qsynth.synth.compare import order_table
+
+__all__ = ["CONVEX_ORDERS", "FIXED_ORDERS", "DIST_CONVEX", "DIST_FIXED", "QUICK_CONVEX", "QUICK_FIXED",
+           "PAPER_CUTOFF", "DIST_TORQUE", "DIST_ONSET", "COMMAND_STEP", "COMMAND_ONSET", "joint3_designs", "step_command_record"]
+
+CONVEX_ORDERS = (2, 4, 8, 16)
+#: Orders of the designs on the disturbance path (objective "input-disturbance", dc "observer").
+DIST_CONVEX, DIST_FIXED = 16, 4
+FIXED_ORDERS = (2, 4)
+QUICK_CONVEX, QUICK_FIXED = (4,), (2,)
+#: Filter corner [rad/s] of the paper-algorithm design of joint 3 that the report runs against
+#: the PID (Fig. 7–9) and that ``qsynth export`` writes: the paper's case-1 Q_filter.
+PAPER_CUTOFF = 100.0
+#: Step disturbance of Fig. 9: torque [Nm] on joint 3 and its onset [s].
+DIST_TORQUE, DIST_ONSET = 0.5, 0.1
+#: Step command of Fig. 8: its size [rad] on joint 3 and its time [s].
+COMMAND_STEP, COMMAND_ONSET = 0.5, 0.1
+
+
+def _designs(problem: DesignProblem, f3, ident: IdentificationResult, quick: bool, say: Callable) -> list[tuple]:
+    """(label, design, output objective) of every design: the order table on the fit, then the
+    disturbance path on the fit and certified on the data."""
+    convex, fixed = (QUICK_CONVEX, QUICK_FIXED) if quick else (CONVEX_ORDERS, FIXED_ORDERS)
+    say(f"3/5 designs for joint 3 on the fitted R: paper, convex {convex}, fixed-order {fixed}")
+    out = [(r["method"] if r["order"] in ("-", 0) else f"{r['method']} {r['order']}", r["design"], True)
+           for r in order_table(problem, convex_orders=convex, fixed_orders=fixed, paper_cutoffs=(PAPER_CUTOFF, None))]
+    n_convex, n_fixed = (QUICK_CONVEX[-1], QUICK_FIXED[-1]) if quick else (DIST_CONVEX, DIST_FIXED)
+    # the disturbance path (Fig. 9 measures it): ‖W_d P S‖₂ with the DOB's integral action
+    # Q(1) = Q_min(1), as the paper's Q has it
+    dist_problem = DesignProblem(f3, ident.fits[3].model, objective="input-disturbance", dc="observer")
+    say(f"3/5 designs for joint 3 on the disturbance path (‖W_d P S‖₂, dc = observer): convex "
+        f"{n_convex}, fixed-order {n_fixed}")
+    # the same, certified on the data (with the fit, the coherence radius and the assumed |R| above
+    # the data's band) instead of on the fit alone; like the paper's algorithm these designs carry
+    # no noise bound, so the bound on ‖RQ‖ is the only one
+    data_dist_problem = DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model),
+                                      objective="input-disturbance", dc="observer", noise_factor=None)
+    for label, prob in (("disturbance", dist_problem), ("dist., data cert.", data_dist_problem)):
+        for method, n in (("convex", n_convex), ("fixed-order", n_fixed)):
+            out.append((f"{method} · {label} {n}", synthesize(prob, method, order=n), False))
+    return out
+
+
+def _robot_q(d):
+    """The Q a design runs with on the robot (None: Q = 0, the PID alone)."""
+    return d.Q if d.order or abs(d.Q.D[0, 0]) > 0 else None
+
+
+def _row(label: str, d, output: bool, problem: DesignProblem, data_problem: DesignProblem, pointwise: float,
+         dist: dict, commands: dict, paper_label: str) -> Joint3Row:
+    base = dist[BASELINE][1]
+    m = dist[label][1] if label in dist else None
+    c = commands[label][1] if label in commands else None
+    return Joint3Row(
+        label=label, design=d, robot_q=_robot_q(d) if label in dist else None,
+        # ÷ the pointwise bound of the output objective only: the disturbance path's is ~0 (Q_min meets it)
+        ratio_to_pointwise=d.objective_grid / pointwise if pointwise > 0 and output else None,
+        noise_ratio=d.noise_gain / d.noise_gain_nominal,
+        rs_norm_fit_exact=problem.rs_verified(d.Q).value, rs_norm_data=data_problem.rs_verified(d.Q).value,
+        disturbance=m, command=c,
+        iae_ratio=None if m is None or not np.isfinite(m.iae) else m.iae / base.iae,
+        peak_ratio=None if m is None else m.peak / base.peak,
+        iae_transient_ratio=None if m is None else m.iae_transient / base.iae_transient,
+        command_iae_ratio=None if c is None else c.iae / commands[paper_label][1].iae)
+
+
+def _curves(problem: DesignProblem, f3) -> GainCurves:
+    w = problem.omega
+    # Q_min = Y N⁻¹ on the grid (factors that carry their own response, e.g. sampled ones, give it)
+    qmin_w = f3.q_min_response(w) if hasattr(f3, "q_min_response") else freqresp(f3.Y_over_N, w)
+    return GainCurves(w, problem.R_response(w), qmin_w)
+
+
+def _peaks(rows, curves: GainCurves, band) -> tuple[GainPeak, ...]:
+    """Fig. 7's numbers: where |RQ| is largest on the grid, and |Q / Q_min| at its low end."""
+    w, lo, hi = curves.omega, band[0], band[1]
+    out = []
+    for r in rows:
+        g = np.abs(curves.R * freqresp(r.design.Q, w))
+        wp = float(w[int(np.argmax(g))])
+        dc = complex(freqresp(r.design.Q, w[:1])[0] / curves.q_min[0])
+        out.append(GainPeak(r.label, float(g.max()), wp, bool(lo <= wp <= hi), abs(dc), float(w[0])))
+    return tuple(out)
+
+
+def joint3_designs(setup: RobotSetup, ident: IdentificationResult, quick: bool, say: Callable) -> Joint3Designs:
+    """Design joint 3 at Ts on the identified R with every synthesizer, verify each on the fit
+    and on the data, and run each accepted design on the robot (step disturbance until settled,
+    step command)."""
+    f3 = setup.sampled_factors(3)  # joint 3 at Ts = 400 µs: R fitted in z, Q designed in z
+    problem = DesignProblem(f3, ident.fits[3].model)
+    # every Q's certificate on the data: the H1 data with their coherence radius and the identified fit
+    data_problem = DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model))
+    designs = _designs(problem, f3, ident, quick, say)
+    pointwise = problem.pointwise_bound()
+    say("4/5 robot: step command (Fig. 8) and step disturbance (Fig. 9) for every design, each run until settled")
+    _, baseline_gains = paper_pid_baseline()
+    runs = {BASELINE: (None, baseline_gains)}
+    runs.update({label: (_robot_q(d), None) for label, d, _ in designs if d.accepted})
+    dist = settled_disturbance(setup, runs, torque=DIST_TORQUE, t_step=DIST_ONSET)
+    paper_label = f"paper (cutoff {PAPER_CUTOFF:g})"
+    # the step command of Fig. 8 for every design: tracking kept?
+    commands = step_command(setup, runs, amplitude=COMMAND_STEP, t_step=COMMAND_ONSET)
+    rows = tuple(_row(label, d, output, problem, data_problem, pointwise, dist, commands, paper_label)
+                 for label, d, output in designs)
+    curves = _curves(problem, f3)
+    shown = [r for r in rows if r.robot_q is not None]
+    return Joint3Designs(
+        problem=problem, data_problem=data_problem, pointwise=pointwise, noise_frequency=0.5 * np.pi / f3.Ts,
+        noise_gain_pid=float(designs[0][1].noise_gain_nominal), baseline_gains=baseline_gains, torque=DIST_TORQUE,
+        onset=DIST_ONSET, windows=DIST_WINDOWS, cutoff=PAPER_CUTOFF, paper_label=paper_label, rows=rows,
+        disturbance=dist, commands=commands, curves=curves, peaks=_peaks(shown, curves, ident.fits[3].band))
+
+
+def step_command_record(designs: Joint3Designs) -> StepCommand:
+    """Fig. 8 from the designs' command runs: the PID baseline against the paper design."""
+    pid, two = designs.commands[BASELINE], designs.commands[designs.paper_label]
+    return StepCommand(COMMAND_STEP, COMMAND_ONSET, pid, two,
+                       float(np.max(np.abs(pid[0].q[:, 2] - two[0].q[:, 2]))))
+

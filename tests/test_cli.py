@@ -315,12 +315,12 @@ def test_violated_design_exits_1(capsys):
 
 def test_unstable_with_the_true_plant_exits_1(capsys, monkeypatch):
     """The exit status follows the printed verdict (the closed-loop check is stubbed to fail)."""
-    import qsynth.app.commands as commands
+    import qsynth.app.design_cmd as design_cmd
 
     class Unstable:
         stable = False
 
-    monkeypatch.setattr(commands, "closed_loop", lambda *a, **k: Unstable())
+    monkeypatch.setattr(design_cmd, "closed_loop", lambda *a, **k: Unstable())
     code, out, err = run(["design", "--cutoff", "100"], capsys)
     assert code == 1
     assert "UNSTABLE" in out and "NOT a usable design" in out
@@ -329,16 +329,16 @@ def test_unstable_with_the_true_plant_exits_1(capsys, monkeypatch):
 def test_library_warnings_become_one_sentence(capsys, monkeypatch):
     import warnings
 
-    import qsynth.app.commands as commands
+    import qsynth.app.design_cmd as design_cmd
 
-    real = commands.synthesize
+    real = design_cmd.synthesize
 
     def noisy(*a, **k):
         warnings.warn("Badly conditioned filter coefficients", RuntimeWarning)
         warnings.warn("second", RuntimeWarning)
         return real(*a, **k)
 
-    monkeypatch.setattr(commands, "synthesize", noisy)
+    monkeypatch.setattr(design_cmd, "synthesize", noisy)
     code, out, err = run(["design", "--cutoff", "100"], capsys)
     assert code == 0
     lines = err.strip().splitlines()
@@ -489,12 +489,65 @@ def test_malformed_model_file(text, needle, tmp_path, capsys):
 
 
 def test_library_reprs_are_made_readable(capsys, monkeypatch):
-    """A message from a library that prints a system or a numpy scalar by repr."""
-    import qsynth.app.commands as commands
+    """A named error whose message quotes a library's system or numpy scalar by repr."""
+    import qsynth.app.design_cmd as design_cmd
+    from qsynth.core.errors import DataError
 
-    def fail(args):
-        raise ValueError("<TransferFunction>: sys[29] has gain np.float64(nan) at np.float64(1.5)\nsecond line")
+    def fail(opts):
+        raise DataError("<TransferFunction>: sys[29] has gain np.float64(nan) at np.float64(1.5)\nsecond line")
 
-    monkeypatch.setattr(commands, "design_command", fail)
+    monkeypatch.setattr(design_cmd, "design_command", fail)
     code, _, err = run(["design"], capsys)
     assert one_line_error(code, err) == "qsynth: error: a transfer function has gain nan at 1.5"
+
+
+INTERNAL = "(please report; QSYNTH_TRACEBACK=1 shows the traceback)"
+
+
+@pytest.mark.parametrize("exc,line", [
+    (ValueError("a library's own check failed"), "qsynth: internal error: ValueError: a library's own check failed"),
+    (KeyError("Kp"), "qsynth: internal error: KeyError: 'Kp'"),
+    (ZeroDivisionError(), "qsynth: internal error: ZeroDivisionError"),
+])
+def test_a_library_bug_is_an_internal_error_not_bad_input(exc, line, capsys, monkeypatch):
+    """A builtin error that no qsynth check named is a bug: exit 1 and one line that says so."""
+    import qsynth.app.design_cmd as design_cmd
+
+    def fail(opts):
+        raise exc
+
+    monkeypatch.delenv("QSYNTH_TRACEBACK", raising=False)
+    monkeypatch.setattr(design_cmd, "design_command", fail)
+    code, out, err = run(["design"], capsys)
+    assert code == 1 and out == ""
+    assert err.strip().splitlines() == [f"{line} {INTERNAL}"]
+    assert "Traceback" not in err
+
+
+def test_the_traceback_of_an_internal_error_on_request(capsys, monkeypatch):
+    import qsynth.app.identify_cmd as identify_cmd
+
+    def fail(opts):
+        raise KeyError("beta")
+
+    monkeypatch.setenv("QSYNTH_TRACEBACK", "1")
+    monkeypatch.setattr(identify_cmd, "identify_command", fail)
+    with pytest.raises(KeyError, match="beta"):
+        main(["identify", __file__])
+
+
+def test_named_errors_keep_their_exit_status(capsys, monkeypatch):
+    """Input errors (any QsynthError but a solver failure) exit 2, a solver failure 1; a traceback is
+    shown for neither, whatever QSYNTH_TRACEBACK says."""
+    import qsynth.app.design_cmd as design_cmd
+    from qsynth.core.errors import DesignError, SolverFailure, WorkerLost
+
+    monkeypatch.setenv("QSYNTH_TRACEBACK", "1")
+    for exc, code in ((DesignError("margin = 2 must lie in [0, 1)"), 2), (SolverFailure("IPOPT stopped"), 1),
+                      (WorkerLost("workers died"), 1), (FileNotFoundError(2, "No such file", "x.csv"), 2)):
+        def fail(opts, exc=exc):
+            raise exc
+
+        monkeypatch.setattr(design_cmd, "design_command", fail)
+        got, _, err = run(["design"], capsys)
+        assert got == code and one_line_error(got, err, code).startswith("qsynth: error: "), (exc, err)

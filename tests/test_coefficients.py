@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.app.commands import discrete_coefficients, discrete_zpk, second_order_sections, sos_response
+from qsynth.codegen.q_forms import discrete_coefficients, discrete_zpk, second_order_sections, sos_response
 from qsynth.core.errors import DataError
 
 TS = 400e-6
@@ -29,7 +29,7 @@ def _check(Qd, tol=1e-9):
     got = sos_response(sos, w)
     rel = np.max(np.abs(got - ref) / np.abs(ref))
     assert rel < tol, rel
-    rows = np.array(sos["sos"])
+    rows = np.array(sos.sections)
     assert rows.shape == (int(np.ceil(Qd.nstates / 2)), 6)
     assert np.all(rows[:, 3] == 1.0)
     # each section normalized: its peak gain on the unit circle is 1
@@ -67,10 +67,10 @@ def test_sections_of_a_designed_convex_q_of_order_16():
     Qd = ct.sample_system(d.Q, TS, method="tustin")
     _check(Qd)
     c = discrete_coefficients(d.Q, TS)
-    assert c["sos"]["sos"] == second_order_sections(Qd)["sos"]
+    assert c.sos.sections == second_order_sections(Qd).sections
     # the direct form of the same Q is the one that loses digits
-    assert c["direct_form_rel_error"] > 1e3 * np.max(
-        np.abs(sos_response(c["sos"], _grid()) - _response(Qd, _grid()))) / np.max(np.abs(_response(Qd, _grid())))
+    assert c.direct_form_rel_error > 1e3 * np.max(
+        np.abs(sos_response(c.sos, _grid()) - _response(Qd, _grid()))) / np.max(np.abs(_response(Qd, _grid())))
 
 
 def test_zpk_gain_of_a_biproper_and_a_strictly_proper_q():
@@ -84,7 +84,7 @@ def test_zpk_gain_of_a_biproper_and_a_strictly_proper_q():
 
 def test_zero_and_static_q():
     zero = second_order_sections(ct.ss([], [], [], [[0.0]], TS))
-    assert zero["gain"] == 0.0
+    assert zero.gain == 0.0
     static = second_order_sections(ct.ss([], [], [], [[0.7]], TS))
     assert sos_response(static, np.array([1.0, 100.0])) == pytest.approx([0.7, 0.7])
 
@@ -104,8 +104,8 @@ def _zpk_response(z, p, k, w, Ts):
 
 
 def _direct_response(c, w):
-    zi = np.exp(-1j * w * c["Ts"])
-    return np.polyval(np.asarray(c["b"])[::-1], zi) / np.polyval(np.asarray(c["a"])[::-1], zi)
+    zi = np.exp(-1j * w * c.Ts)
+    return np.polyval(np.asarray(c.b)[::-1], zi) / np.polyval(np.asarray(c.a)[::-1], zi)
 
 
 def _gain_of(zpk_text):
@@ -114,23 +114,23 @@ def _gain_of(zpk_text):
 
 def _every_form(Qd, sos_tol=1e-9, zpk_tol=1e-7, w=None, clustered=False):
     """Sections, direct form and zeros/poles/gain of Qd (as ``qsynth design`` prints and writes them)
-    against Q's own state-space response; returns the coefficient dict."""
+    against Q's own state-space response; returns the coefficients."""
     w = _grid() if w is None else w
     ref = _response(Qd, w)
     c = discrete_coefficients(Qd, Qd.dt)
     scale = np.max(np.abs(ref))
-    sos_err = np.max(np.abs(sos_response(c["sos"], w) - ref)) / scale
+    sos_err = np.max(np.abs(sos_response(c.sos, w) - ref)) / scale
     if not clustered:
-        assert sos_err < sos_tol and c["sos_rel_error"] < 1e-6, (sos_err, c["sos_rel_error"])
+        assert sos_err < sos_tol and c.sos_rel_error < 1e-6, (sos_err, c.sos_rel_error)
     else:  # poles clustered at z = 1: the sections are off, and say so
-        assert c["sos_rel_error"] > 1e-6 and sos_err > 1e-7, (sos_err, c["sos_rel_error"])
+        assert c.sos_rel_error > 1e-6 and sos_err > 1e-7, (sos_err, c.sos_rel_error)
     z, p, k = discrete_zpk(Qd)
     zpk_err = np.max(np.abs(_zpk_response(z, p, k, w, Qd.dt) - ref)) / scale
     assert zpk_err < zpk_tol, zpk_err
     assert _gain_of(qs.lti.zpk_string(Qd)) == pytest.approx(k, rel=1e-3)
     direct_err = np.max(np.abs(_direct_response(c, w) - ref)) / scale
     # the direct form is Q where it claims to be, and says so where it is not
-    if c["direct_form_rel_error"] <= 1e-6:
+    if c.direct_form_rel_error <= 1e-6:
         assert direct_err < 1e-5, direct_err
     return c
 
@@ -145,17 +145,17 @@ def test_strictly_proper_q_sections_are_q_not_z_times_q(num, den):
     Qd = ct.ss(ct.tf(num, den, TS))
     c = _every_form(Qd)
     r = len(den) - len(num)
-    leading = [row[0] for row in c["sos"]["sos"]]
+    leading = [row[0] for row in c.sos.sections]
     # the cascade carries the relative degree: b0 = 0 in as many places as z⁻¹ factors are needed
-    assert sum(1 for row in c["sos"]["sos"] for x in row[:3] if x == 0.0) >= r
+    assert sum(1 for row in c.sos.sections for x in row[:3] if x == 0.0) >= r
     assert 0.0 in leading
-    assert c["b"][:r] == [0.0] * r
+    assert c.b[:r] == (0.0,) * r
 
 
 def test_biproper_q_every_form():
     Qd = ct.ss(ct.tf([2.0, -1.0, 0.3], [1.0, -0.5, 0.06], TS))
     c = _every_form(Qd)
-    assert c["b"][0] != 0.0
+    assert c.b[0] != 0.0
 
 
 def test_pole_at_z_equal_one():
@@ -175,7 +175,7 @@ def test_poles_within_1e_5_of_z_equal_one():
     d = qs.synthesize(qs.DesignProblem(fd, R, margin=0.999), "convex")
     assert np.max(np.abs(np.linalg.eigvals(d.Q.A))) > 1 - 1e-5
     c = _every_form(d.Q, zpk_tol=1e-8, clustered=True)
-    assert c["direct_form_rel_error"] > 1e-6
+    assert c.direct_form_rel_error > 1e-6
 
 
 def test_paper_design_in_z_at_a_slow_period():
@@ -201,7 +201,7 @@ def test_high_order_convex_q(convex32):
     d = convex32
     assert d.order >= 24 and d.Q.dt == TS
     c = _every_form(d.Q, sos_tol=1e-7, zpk_tol=1e-5)
-    assert len(c["sos"]["sos"]) == (d.order + 1) // 2
+    assert len(c.sos.sections) == (d.order + 1) // 2
 
 
 def test_high_order_strictly_proper_q(convex32):

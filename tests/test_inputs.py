@@ -224,14 +224,14 @@ def _contents(folder):
 
 
 def test_refused_identify_writes_and_changes_nothing(record, tmp_path, capsys, monkeypatch):
-    import qsynth.app.commands as commands
+    import qsynth.app.identify_cmd as identify_cmd
 
     out = tmp_path / "out"
     code, _, err = _run(["identify", str(record), "--out", str(out)], capsys)
     assert code == 0, err
     old = _contents(out)
     assert set(old) == {"R.csv", "R_model.json"}
-    monkeypatch.setattr(commands, "FIT_ERROR_MAX", 0.0)  # every fit is now refused
+    monkeypatch.setattr(identify_cmd, "FIT_ERROR_MAX", 0.0)  # every fit is now refused
     code, _, err = _run(["identify", str(record), "--out", str(out), "--nperseg", "1024"], capsys)
     assert code == 2 and "nothing was written" in err
     assert _contents(out) == old  # neither file changed, no temporary file left

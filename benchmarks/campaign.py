@@ -1,4 +1,4 @@
-"""Per-sample cost of the campaign (qsynth/campaign.py): Function.map batching and the certificate.
+"""Per-sample cost of the campaign (qsynth/jobs/campaign_worker.py): Function.map batching and the certificate.
 
 Times 32 closed-loop runs of the campaign's length (4000 samples, 1.6 s) on one compiled
 BatchLoop graph mapped over 1, 4, 16 and 32 runs (best of 3), and the sample's R with its exact
@@ -26,7 +26,8 @@ if __name__ == "__main__":
 import time  # noqa: E402
 
 import qsynth as qs  # noqa: E402
-from qsynth.jobs.campaign import CampaignSettings, _inputs, _rs, draw_samples, sample_deviation  # noqa: E402
+from qsynth.jobs.campaign_samples import CampaignSettings, draw_samples, sample_deviation  # noqa: E402
+from qsynth.jobs.campaign_worker import run_inputs, sample_rs_norm  # noqa: E402
 from qsynth.controller.twodof import TwoDOFController  # noqa: E402
 from qsynth.robot import BatchLoop  # noqa: E402
 
@@ -39,7 +40,7 @@ def main() -> None:
              3: TwoDOFController.from_factors(setup.sampled_factors(3), d.Q)}
     n = st.n_samples(setup.Ts)
     samples = list(draw_samples(16, 1))
-    P, R, TD, _ = _inputs(setup, samples, st, n)  # 32 runs: disturbance and command of 16 samples
+    P, R, TD, _ = run_inputs(setup, samples, st, n)  # 32 runs: disturbance and command of 16 samples
     for B in (1, 4, 16, 32):
         t = time.perf_counter()
         loop = BatchLoop(setup.params, inner, n, batch=B)
@@ -54,7 +55,7 @@ def main() -> None:
         print(f"batch {B}: build {build:.2f} s, 32 runs of {n} samples in {best:.3f} s ({best / 32 * 1e3:.2f} ms/run)")
     t = time.perf_counter()
     for s in samples:
-        _rs(setup, s, d.Q)
+        sample_rs_norm(setup, s, d.Q)
     print(f"R + exact hinf: {(time.perf_counter() - t) / len(samples) * 1e3:.1f} ms/sample")
 
 

@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 
 import qsynth as qs
-from qsynth.jobs.campaign import CampaignError, CampaignRanges, CampaignRecord, CampaignSettings, Sample, _Context, _q_matrices, draw_samples, evaluate_chunk, read_csv, run_campaign, run_parameters, sample_deviation, write_csv
+from qsynth.core.errors import CampaignError
+from qsynth.jobs.campaign import run_campaign
+from qsynth.jobs.campaign_record import CampaignRecord, run_parameters
+from qsynth.jobs.campaign_rows import read_csv, write_csv
+from qsynth.jobs.campaign_samples import CampaignRanges, CampaignSettings, Sample, draw_samples, sample_deviation
+from qsynth.jobs.campaign_worker import WorkerContext, evaluate_chunk, q_matrices
 from qsynth.app.cli import main
 from qsynth.jobs.engines import DaskEngine, EngineError, ProcessEngine, SerialEngine
 from qsynth.robot import ClosedLoop, linearized_joint
@@ -92,7 +97,7 @@ def test_the_nominal_sample_metrics_match_closed_loop(setup):
     problem = qs.DesignProblem(setup.sampled_factors(3), sample_deviation(setup, NOMINAL))
     d = qs.synthesize(problem, "paper")
     settings = CampaignSettings(chunk=1)
-    rows, env = evaluate_chunk((_Context(_q_matrices(d.Q), settings), [NOMINAL]))
+    rows, env = evaluate_chunk((WorkerContext(q_matrices(d.Q), settings), [NOMINAL]))
     row = rows[0]
     n = settings.n_samples(setup.Ts)
     k0 = int(round(settings.t_step / setup.Ts))
@@ -261,7 +266,7 @@ def test_the_tool_removed_breaks_the_certificate_of_the_nominal_design(setup):
     d = qs.synthesize(problem, "paper")
     light = Sample(0, -math.pi / 2, 0.0, 0.0, 1.0, 300e-6)
     heavy = Sample(1, -math.pi / 2, 0.0, 3.0, 1.0, 300e-6)
-    rows, _ = evaluate_chunk((_Context(_q_matrices(d.Q), CampaignSettings(chunk=3)), [NOMINAL, light, heavy]))
+    rows, _ = evaluate_chunk((WorkerContext(q_matrices(d.Q), CampaignSettings(chunk=3)), [NOMINAL, light, heavy]))
     assert rows[0].rs_norm < 1 and rows[2].rs_norm < 1
     assert rows[1].rs_norm > 1
     assert rows[1].j_ratio < 0.5 < 1.0 < rows[2].j_ratio
@@ -337,7 +342,7 @@ def test_redesign_adds_the_worst_sample_and_does_not_get_worse():
 
 def test_corner_models_certify_every_corner_and_are_the_first_design_set():
     ranges = CampaignRanges()
-    from qsynth.jobs.campaign import corner_samples
+    from qsynth.jobs.campaign_samples import corner_samples
 
     corners = corner_samples(ranges)
     assert {(c.payload, c.q3) for c in corners} == {(m, q) for m in ranges.payload for q in ranges.q3}

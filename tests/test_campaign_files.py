@@ -8,9 +8,14 @@ import threading
 
 import pytest
 
+from qsynth.core.errors import CampaignError
 from qsynth.jobs import campaign as cp
 from qsynth.jobs import campaign_files as files
-from qsynth.jobs.campaign import COLUMNS, CampaignError, CampaignRecord, CampaignSettings, Row, _cells, _row_from_cells, run_campaign, run_parameters
+from qsynth.jobs.campaign import run_campaign
+from qsynth.jobs.campaign_record import CampaignRecord, run_parameters
+from qsynth.jobs.campaign_rows import COLUMNS, Row, cells, row_from_cells
+from qsynth.jobs.campaign_samples import CampaignRanges, CampaignSettings
+from qsynth.jobs.campaign_worker import sample_rs_norm
 from qsynth.jobs.engines import HeldSignals, SerialEngine
 
 
@@ -26,21 +31,21 @@ def test_row_cells_round_trip_exactly():
     rows = [_row(0), _row(1, rs_norm=math.inf, rs_peak_rad_s=math.nan, stable=False, cmd_stable=False,
                          note='the PID does not stabilize "this" plant, at all')]
     for r in rows:
-        back = _row_from_cells(_cells(r))
-        assert _cells(back) == _cells(r)
-    assert _row_from_cells(_cells(rows[1])).stable is False
-    assert math.isinf(_row_from_cells(_cells(rows[1])).rs_norm)
+        back = row_from_cells(cells(r))
+        assert cells(back) == cells(r)
+    assert row_from_cells(cells(rows[1])).stable is False
+    assert math.isinf(row_from_cells(cells(rows[1])).rs_norm)
 
 
 def test_a_row_file_keeps_complete_rows_and_a_reader_drops_a_cut_line(tmp_path):
     path = tmp_path / files.CSV
     f = files.RowFile(path, COLUMNS)
-    f.append([_cells(_row(3)), _cells(_row(1))])
-    f.append([_cells(_row(2))])
+    f.append([cells(_row(3)), cells(_row(1))])
+    f.append([cells(_row(2))])
     f.close()
     assert [int(r[0]) for r in files.read_rows(path, COLUMNS)] == [3, 1, 2]
     text = path.read_text(encoding="utf-8")
-    path.write_text(text + ",".join(_cells(_row(7)))[:40], encoding="utf-8")  # a write cut short by a crash
+    path.write_text(text + ",".join(cells(_row(7)))[:40], encoding="utf-8")  # a write cut short by a crash
     assert [int(r[0]) for r in files.read_rows(path, COLUMNS)] == [3, 1, 2]
     again = files.RowFile(path, COLUMNS, files.read_rows(path, COLUMNS))
     again.close()
@@ -115,7 +120,7 @@ def _cheap_chunk(task):
     Q = ctx.q()
     rows = []
     for s in samples:
-        rs, w, note = cp._rs(setup, s, Q)
+        rs, w, note = sample_rs_norm(setup, s, Q)
         rows.append(Row(s.index, s.q2, s.q3, s.payload, s.friction, s.delay, 1.0, 0.0, rs, w, True, True, True,
                         s.payload * 1e-3, s.friction * 1e-3, s.delay, 0.0, note))
     return rows, {}
@@ -138,7 +143,7 @@ class _StopAfter(SerialEngine):
 
 
 def _run(out, engine, n=8, redesign=True, resume=False, seed=0):
-    params = run_parameters(n, seed, ranges=cp.CampaignRanges(), settings=SETTINGS, method="paper", options={},
+    params = run_parameters(n, seed, ranges=CampaignRanges(), settings=SETTINGS, method="paper", options={},
                             redesign=redesign, models="nominal")
     record = (CampaignRecord.resume if resume else CampaignRecord.start)(out, params)
     try:

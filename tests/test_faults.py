@@ -136,7 +136,8 @@ class Run:
 def _complete_rows(path: Path, n: int = N, seed: int = 0) -> list[list[str]]:
     """The rows of a partial campaign.csv, checked: the header once, complete rows of whole tasks,
     each the row of its sample of the draw."""
-    from qsynth.jobs.campaign import _cell, draw_samples
+    from qsynth.jobs.campaign_rows import cell
+    from qsynth.jobs.campaign_samples import draw_samples
 
     text = path.read_bytes().decode("utf-8")
     assert text.endswith("\r\n"), "the file ends inside a row"
@@ -152,7 +153,7 @@ def _complete_rows(path: Path, n: int = N, seed: int = 0) -> list[list[str]]:
     draw = draw_samples(n, seed)
     for r in body:
         s = draw[int(r[0])]
-        assert r[1:6] == [_cell(v) for v in (s.q2, s.q3, s.payload, s.friction, s.delay)]
+        assert r[1:6] == [cell(v) for v in (s.q2, s.q3, s.payload, s.friction, s.delay)]
     return body
 
 
@@ -186,7 +187,8 @@ def test_the_used_out_check_imports_no_numerics(tmp_path):
 
 
 def test_resume_with_other_options_is_refused(tmp_path, capsys):
-    from qsynth.jobs.campaign import CampaignRanges, CampaignRecord, CampaignSettings, run_parameters
+    from qsynth.jobs.campaign_record import CampaignRecord, run_parameters
+    from qsynth.jobs.campaign_samples import CampaignRanges, CampaignSettings
 
     CampaignRecord.start(tmp_path, run_parameters(4, 0, ranges=CampaignRanges(), settings=CampaignSettings(),
                                                   method="paper", options={}, redesign=False, models="nominal"))

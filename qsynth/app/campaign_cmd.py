@@ -8,22 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from qsynth.app.options import CampaignOptions
 from qsynth.jobs import campaign_files as files
-from qsynth.jobs.campaign import (
-    CampaignRanges,
-    CampaignRecord,
-    CampaignResult,
-    CampaignRound,
-    CampaignSettings,
-    _Context,
-    _inputs,
-    _q_matrices,
-    _worker_state,
-    result_dict,
-    run_campaign,
-    run_parameters,
-    sample_deviation,
-)
+from qsynth.jobs.campaign import run_campaign
+from qsynth.jobs.campaign_record import CampaignRecord, run_parameters
+from qsynth.jobs.campaign_results import CampaignResult, CampaignRound, result_dict
+from qsynth.jobs.campaign_samples import CampaignRanges, CampaignSettings, sample_deviation
+from qsynth.jobs.campaign_worker import WorkerContext, q_matrices, run_inputs, worker_state
 
 __all__ = ['plot_worst', 'campaign_command']
 
@@ -42,9 +33,9 @@ def plot_worst(path, result: CampaignResult, k: int = 5, rnd: CampaignRound | No
     rnd = result.final if rnd is None else rnd
     order = sorted(rnd.rows, key=lambda r: (-(r.rs_norm if math.isfinite(r.rs_norm) else 1e300), r.index))[:k]
     picked = [result.samples[r.index] for r in order]
-    ctx = _Context(_q_matrices(rnd.design.Q), result.settings)
-    setup, loop, Q = _worker_state(ctx)
-    runs = [loop.run(*_inputs(setup, [s], ctx.settings, loop.n_samples)[:3]) for s in picked]
+    ctx = WorkerContext(q_matrices(rnd.design.Q), result.settings)
+    setup, loop, Q = worker_state(ctx)
+    runs = [loop.run(*run_inputs(setup, [s], ctx.settings, loop.n_samples)[:3]) for s in picked]
     t = np.arange(loop.n_samples) * setup.Ts
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
     w = log_grid(1.0, Ts=setup.Ts, n=600)
@@ -82,7 +73,7 @@ def plot_worst(path, result: CampaignResult, k: int = 5, rnd: CampaignRound | No
     return path
 
 
-def campaign_command(args, engine) -> CampaignResult:
+def campaign_command(opts: CampaignOptions, engine) -> CampaignResult:
     """Run ``qsynth campaign`` (options parsed and checked by :mod:`qsynth.app.cli`) on ``engine``.
 
     Without ``--resume`` the run starts afresh (``--force`` first removes an earlier campaign's
@@ -91,16 +82,15 @@ def campaign_command(args, engine) -> CampaignResult:
     import json
 
     ranges, settings = CampaignRanges(), CampaignSettings()
-    options = {k: v for k, v in (("order", args.order), ("cutoff", args.cutoff)) if v is not None}
-    models = getattr(args, "models", "nominal")
-    resume, force = bool(getattr(args, "resume", False)), bool(getattr(args, "force", False))
-    params = run_parameters(args.n, args.seed, ranges=ranges, settings=settings, method=args.method,
-                            options=options, redesign=args.redesign, models=models)
-    out = Path(args.out)
+    options = opts.synth_options
+    models, resume, force = opts.models, opts.resume, opts.force
+    params = run_parameters(opts.n, opts.seed, ranges=ranges, settings=settings, method=opts.method,
+                            options=options, redesign=opts.redesign, models=models)
+    out = Path(opts.out)
     files.check_out(out, resume=resume, force=force)
-    print(f"campaign      {args.n} samples, seed {args.seed}, engine {engine.name} ({engine.workers} workers), "
-          f"design {args.method}{' ' + str(options) if options else ''} for the {models} "
-          f"model set{', --redesign' if args.redesign else ''}{', resumed' if resume else ''}")
+    print(f"campaign      {opts.n} samples, seed {opts.seed}, engine {engine.name} ({engine.workers} workers), "
+          f"design {opts.method}{' ' + str(options) if options else ''} for the {models} "
+          f"model set{', --redesign' if opts.redesign else ''}{', resumed' if resume else ''}")
     print(f"ranges        {ranges.describe()}")
     print(f"runs          step disturbance {settings.torque:g} Nm and step command {settings.amplitude:g} rad on "
           f"joint 3 at {settings.t_step:g} s, metrics over the {settings.window:g} s after the step; "
@@ -114,7 +104,7 @@ def campaign_command(args, engine) -> CampaignResult:
             print(f"cleared       {len(removed)} file(s) of the earlier campaign in {out}: "
                   f"{', '.join(p.name for p in removed)}")
         record = CampaignRecord.start(out, params)
-    print(f"rows          appended to {out / ('campaign_roundK.csv' if args.redesign else files.CSV)} "
+    print(f"rows          appended to {out / ('campaign_roundK.csv' if opts.redesign else files.CSV)} "
           "as tasks finish; ordered by sample index when the run ends (--resume continues a stopped run)",
           flush=True)
 
@@ -122,8 +112,8 @@ def campaign_command(args, engine) -> CampaignResult:
         print(f"qsynth: note: {line}", file=sys.stderr, flush=True)
 
     try:
-        res = run_campaign(args.n, args.seed, ranges=ranges, settings=settings, method=args.method, options=options,
-                           redesign=args.redesign, engine=engine, progress=lambda line: print(line, flush=True),
+        res = run_campaign(opts.n, opts.seed, ranges=ranges, settings=settings, method=opts.method, options=options,
+                           redesign=opts.redesign, engine=engine, progress=lambda line: print(line, flush=True),
                            models=models, record=record, notify=note)
     finally:
         record.close()

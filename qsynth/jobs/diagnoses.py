@@ -12,7 +12,7 @@ import numpy as np
 from qsynth.jobs.responses import controllers_for, settled_metrics
 from qsynth.jobs.robot_setup import JOINTS, RobotSetup
 from qsynth.jobs.violation_cases import ViolationResult
-from qsynth.models.identification import estimate_deviation_step
+from qsynth.models.deviation_estimate import estimate_deviation_step
 from qsynth.robot.params import RobotParams
 from qsynth.robot.sampled_loop import N_SAMPLES, ClosedLoop, SimulationResult
 

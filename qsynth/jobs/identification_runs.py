@@ -12,13 +12,9 @@ import numpy as np
 from qsynth.core.errors import DataError, SimulationError
 from qsynth.core.frequency_data import FrequencyData
 from qsynth.jobs.robot_setup import JOINTS, RobotSetup
-from qsynth.models.identification import (
-    RationalFit,
-    estimate_deviation,
-    estimate_deviation_step,
-    fit_rational,
-    multisine_lines,
-)
+from qsynth.models.deviation_estimate import estimate_deviation, estimate_deviation_step
+from qsynth.models.excitation import multisine_lines
+from qsynth.models.rational_fit import RationalFit, fit_rational
 from qsynth.robot.sampled_loop import N_SAMPLES, SimulationResult
 
 __all__ = ["ID_PERIOD", "IdentificationResult", "identify"]

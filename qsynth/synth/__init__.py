@@ -30,6 +30,7 @@ METHODS = {
     "paper": ("qsynth.synth.paper", "synthesize_paper"),
     "convex": ("qsynth.synth.convex", "synthesize_convex"),
     "fixed-order": ("qsynth.synth.fixed_order", "synthesize_fixed_order"),
+    "hinf": ("qsynth.synth.hinf", "synthesize_hinf"),
 }
 
 

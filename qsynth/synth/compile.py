@@ -10,6 +10,7 @@ What it resolves (the defaults in :mod:`qsynth.core.defaults`):
   top of frequency data above it) or to π/Ts (discrete);
 * the weights W, W_d (default ω_w/(s + ω_w); on a discrete problem their Tustin images);
 * the DC condition (``dc="auto"``: Q(0) = 0 when the nominal controller integrates);
+* the settling constraint (``settle="pid"``: no pole of Q slower than the nominal loop's slowest mode);
 * the noise bound |Q| ≤ ρ above its corner (from ``noise_factor``), and the objective terms.
 """
 
@@ -24,7 +25,8 @@ from qsynth.models.deviation_model import deviation_model
 from qsynth.synth.axis import Axis
 from qsynth.synth.compiled import CompiledProblem
 from qsynth.synth.loop_maps import dc_gain, default_weight, integrates
-from qsynth.synth.spec import ProblemSpec
+from qsynth.synth.modes import nominal_time_constant
+from qsynth.synth.spec import SETTLE_PID, ProblemSpec
 
 __all__ = ["compile_problem", "noise_rho", "noise_q_bound"]
 
@@ -40,12 +42,14 @@ def compile_problem(spec: ProblemSpec) -> CompiledProblem:
     weights = spec.objective_weights()
     a, b = objective_terms(spec.factors, omega, weight, wd, weights)
     q_hf_bound, q_hf_frequency = _noise_bound(spec, omega, models)
+    tau0 = nominal_time_constant(spec.factors)
+    settle = None if spec.settle is None else (tau0 if spec.settle == SETTLE_PID else float(spec.settle))
     return CompiledProblem(
         spec=spec, factors=spec.factors, Ts=Ts, omega=_frozen(omega), weight=weight, disturbance_weight=wd,
         objective=_objective(spec), objective_weights=weights, models=models, margin=float(spec.margin), rolloff=bool(spec.rolloff),
         dc_mode=dc_mode, dc_target=_dc_target(spec.factors, dc_mode), noise_factor=spec.noise_factor,
         q_hf_bound=q_hf_bound, q_hf_frequency=q_hf_frequency, extra_omega=spec.extra_frequencies(),
-        terms=(_frozen(a), _frozen(b)))
+        terms=(_frozen(a), _frozen(b)), settle_time=settle, nominal_time_constant=tau0)
 
 
 def _objective(spec: ProblemSpec):

@@ -22,6 +22,7 @@ from qsynth.core.lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete
 from qsynth.models.deviation_model import DeviationModel, ModelCheck
 from qsynth.synth.axis import Axis
 from qsynth.synth.loop_maps import disturbance_sensitivity
+from qsynth.synth.modes import pole_radius
 
 __all__ = ["CompiledProblem", "RSNorm"]
 
@@ -59,6 +60,8 @@ class CompiledProblem:
     q_hf_frequency: float | None
     extra_omega: tuple = ()  #: constraint-only frequencies (refinement)
     terms: tuple = field(default=(), repr=False)  #: objective terms (a, b) on omega, read-only
+    settle_time: float | None = None  #: no pole of Q slower than this [s] (None: no constraint)
+    nominal_time_constant: float = 0.0  #: slowest mode of the nominal (Q = 0) loop [s]
 
     # -- what the problem is ------------------------------------------------------------
     @property
@@ -72,6 +75,13 @@ class CompiledProblem:
             return tuple(self.spec.R)
         m = self.models[0]
         return m.model if m.data is None and not isinstance(self.spec.R, DeviationModel) else self.spec.R
+
+    @property
+    def pole_radius(self) -> float | None:
+        """ρ = e^{−Ts/settle}: every z-pole of Q in |z| ≤ ρ (discrete problems with a settling constraint)."""
+        if self.settle_time is None or self.Ts is None:
+            return None
+        return pole_radius(self.settle_time, self.Ts)
 
     @property
     def bound(self) -> float:

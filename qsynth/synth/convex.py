@@ -44,6 +44,7 @@ import numpy as np
 from qsynth.core.errors import DesignError
 from qsynth.synth.basis import Basis, Section, gobf_basis, make_basis
 from qsynth.synth.design import Design, make_design
+from qsynth.synth.modes import prototype_floor
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import ConvexSteps
 from qsynth.synth.refine import (
@@ -249,7 +250,9 @@ def synthesize_convex(
         See :mod:`qsynth.synth.basis`; Laguerre is the default.
     pole : float, optional
         Laguerre pole a [rad/s] (default :func:`default_pole`). With a DC condition
-        (``problem.dc_target``) the first section's pole is :func:`dc_pole` instead.
+        (``problem.dc_target``) the first section's pole is :func:`dc_pole` instead. With a
+        settling constraint (``problem.settle_time``) no basis pole is slower than it allows
+        (:func:`qsynth.synth.modes.prototype_floor`), so every Q of the span meets it.
     band : (float, float), optional
         Pole band of the "poles" basis (default 10 ω_lo … ω_hi/10).
     solver : str
@@ -279,10 +282,12 @@ def synthesize_convex(
     a = default_pole(problem) if pole is None else float(pole)
     bnd = (10 * w[0], w[-1] / 10) if band is None else band
     ax = problem.axis  # poles of the prototype basis at the prototype frequencies (problem.Axis)
-    B = make_basis(basis, int(order), float(ax.warp(a)), tuple(float(v) for v in ax.warp(np.asarray(bnd, float))))
+    floor = prototype_floor(problem.settle_time, problem.Ts)  # settling: no basis pole slower than this
+    B = make_basis(basis, int(order), max(float(ax.warp(a)), floor),
+                   tuple(max(float(v), floor) for v in ax.warp(np.asarray(bnd, float))))
     if problem.dc_target is not None and int(order) >= 1:
         # the DC condition: a first section at the low corner of Q_min − q₀ (see dc_pole)
-        B = gobf_basis([Section(float(ax.warp(dc_pole(problem, a))))] + list(B.sections[: int(order) - 1]),
+        B = gobf_basis([Section(max(float(ax.warp(dc_pole(problem, a))), floor))] + list(B.sections[: int(order) - 1]),
                        f"dc+{B.name}")
     problem = problem.with_extra_frequencies(guard_frequencies(problem))
     prog = ConvexProgram(problem, B, n_slots=POINTS_PER_REFINEMENT * max_refinements, solver=solver, solver_options=solver_options)

@@ -88,6 +88,7 @@ from qsynth.core.limits import ORDER_RANGES
 from qsynth.core.lti import as_ss, freqresp
 from qsynth.synth.basis import Section, gobf_basis
 from qsynth.synth.design import Design, make_design
+from qsynth.synth.modes import prototype_floor
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import NO_REFINEMENT, FixedOrderSteps, StartRecord
 from qsynth.synth.refine import (
@@ -140,6 +141,28 @@ def _cmul(ar, ai, br, bi):
     return ar * br - ai * bi, ar * bi + ai * br
 
 
+def settle_shift(settle_time: float | None, Ts: float | None, top: float) -> float:
+    """σ of the settling constraint in the prototype: every pole of Q with Re s < −σ.
+
+    Continuous: σ = 1/settle. Discrete: a z-pole inside |z| ≤ ρ = e^{−Ts/settle} is a prototype
+    pole inside the disc with centre −R₀ = −(2/Ts)(1 + ρ²)/(1 − ρ²) through −σ₀ = −(2/Ts) tanh(Ts/(2·settle)).
+    A pole of modulus m with Re s = −x lies in it iff x ≥ σ₀ + (m² − σ₀²)/(2R₀). With the damping
+    floor (x ≥ ζ_min m) and the ceiling m ≤ top ≤ R₀ ζ_min, x ≥ σ = σ₀ + (σ₀/ζ_min)²/R₀ suffices,
+    so the half-plane Re s < −σ that the shift makes by construction lies inside the disc.
+    """
+    if settle_time is None:
+        return 0.0
+    if Ts is None:
+        return 1.0 / float(settle_time)
+    s0 = prototype_floor(settle_time, Ts)
+    rho = np.exp(-Ts / settle_time)
+    R0 = (2.0 / Ts) * (1 + rho * rho) / (1 - rho * rho)
+    if top > R0 * MIN_DAMPING:
+        raise DesignError(f"the settling time {settle_time:g} s is too short for Ts = {Ts:g} s: the pole ceiling "
+                          f"{top:.4g} rad/s exceeds the disc it allows")
+    return float(s0 + (s0 / MIN_DAMPING) ** 2 / R0)
+
+
 class _Structure:
     """The CasADi NLP of one shape (order, roll-off, grid sizes, |Q| bound or not): every number
     of the problem enters as a parameter, so one IPOPT instance serves every problem of that
@@ -151,15 +174,16 @@ class _Structure:
     """
 
     def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, has_hf: bool, ipopt_options: dict,
-                 has_dc: bool = False):
+                 has_dc: bool = False, has_settle: bool = False):
         self.has_dc = bool(has_dc)
+        self.has_settle = bool(has_settle)
         self.n = int(order)
         self.rolloff = bool(rolloff)
         self.nq, self.nr = self.n // 2, self.n % 2
         self.n_log = 2 * self.nq + self.nr
         self.nx = self.n_log + self.n + (0 if self.rolloff else 1)
         self.n_obj, self.n_con, self.has_hf = int(n_obj), int(n_con), bool(has_hf)
-        self.np = 5 * self.n_obj + 3 * self.n_con + 2 + (1 if self.has_dc else 0)
+        self.np = 5 * self.n_obj + 3 * self.n_con + 2 + (1 if self.has_dc else 0) + (1 if self.has_settle else 0)
         x = ca.SX.sym("x", self.nx)
         p = ca.SX.sym("p", self.np)
         k = 0
@@ -174,6 +198,7 @@ class _Structure:
         wc, rc, hc = (take(self.n_con) for _ in range(3))
         js, top = take(1), take(1)
         q_dc = take(1) if self.has_dc else None
+        self._sigma = take(1) if self.has_settle else None
         qr, qi = self.q_expr(x, wo)
         res = ca.vertcat(ar - (br * qr - bi * qi), ai - (br * qi + bi * qr)) / js
         f = ca.sumsqr(res)
@@ -187,25 +212,45 @@ class _Structure:
         g_amp = ar_**2 + ai_**2
         self.n_amp = int(g_amp.shape[0])
         log_zmin = float(np.log(2 * MIN_DAMPING))
-        g_lin, g_top = [], []
-        for j in range(self.nq):  # damping floor (linear in α, β) and the pole ceiling
+        g_lin, g_top, g_box = [], [], []
+        for j in range(self.nq):  # damping floor (linear in α, β without a shift) and the pole ceiling
             al, be = x[2 * j], x[2 * j + 1]
-            g_lin.append(al - be / 2 - log_zmin)
-            g_top.append(ca.exp(al) / top - ca.exp(be) / top**2)
+            a1, a0 = self.quadratic(x, j)
+            g_lin.append(al - be / 2 - log_zmin if not self.has_settle else ca.log(a1) - ca.log(a0) / 2 - log_zmin)
+            g_top.append(a1 / top - a0 / top**2)
+            if self.has_settle:  # the box bounds the shifted coefficients: bound a1, a0 themselves
+                g_box += [a1 / (2 * top), a0 / top**2]
         g_dc = []
         if self.has_dc:  # Re Q(j0) − q₀ = 0 (the DC condition)
             dr, _ = self.q_expr(x, ca.DM([0.0]))
             g_dc.append(dr - q_dc)
-        g = ca.vertcat(g_amp, *g_lin, *g_top, *g_dc)
+        g = ca.vertcat(g_amp, *g_lin, *g_top, *g_box, *g_dc)
         self.ng = int(g.shape[0])
-        nd = len(g_dc)
-        self.lbg = np.concatenate([np.full(self.n_amp, -np.inf), np.zeros(self.nq), np.full(self.nq, -np.inf), np.zeros(nd)])
-        self.ubg = np.concatenate([np.ones(self.n_amp), np.full(self.nq, np.inf), np.ones(self.nq), np.zeros(nd)])
+        nd, nb = len(g_dc), len(g_box)
+        self.lbg = np.concatenate([np.full(self.n_amp, -np.inf), np.zeros(self.nq), np.full(self.nq, -np.inf),
+                                   np.full(nb, -np.inf), np.zeros(nd)])
+        self.ubg = np.concatenate([np.ones(self.n_amp), np.full(self.nq, np.inf), np.ones(self.nq), np.ones(nb),
+                                   np.zeros(nd)])
 
         opts = {**IPOPT_DEFAULTS, **(ipopt_options or {}), "max_iter": ITER_CHUNK}
         self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p},
                                 {"print_time": False, "error_on_fail": False, "ipopt": opts})
         self.objective = ca.Function("J", [x, p], [f])
+
+    def quadratic(self, x, j):
+        """(a1, a0) of the j-th quadratic factor s² + a1 s + a0 from the head of ``x``: e^α, e^β, or
+        with the settling shift σ, a1 = e^α + 2σ, a0 = e^β + σ e^α + σ² (the roots of
+        (s − σ)-shifted Hurwitz polynomial: every root has Re s < −σ, by construction)."""
+        al, be = ca.exp(x[2 * j]), ca.exp(x[2 * j + 1])
+        if not self.has_settle:
+            return al, be
+        sg = self._sigma
+        return al + 2 * sg, be + sg * al + sg * sg
+
+    def real_pole(self, x, j):
+        """The j-th real pole magnitude: e^θ, or e^θ + σ with the settling shift."""
+        pp = ca.exp(x[2 * self.nq + j])
+        return pp if not self.has_settle else pp + self._sigma
 
     def q_expr(self, x, w):
         """(Re Q(jω), Im Q(jω)) for a CasADi vector ω, with the sections of basis.py."""
@@ -214,8 +259,8 @@ class _Structure:
         qr, qi = 0.0, 0.0
         k = self.n_log
         i = 0
-        for _ in range(self.nq):
-            a1, a0 = ca.exp(x[i]), ca.exp(x[i + 1])
+        for j in range(self.nq):
+            a1, a0 = self.quadratic(x, j)
             i += 2
             dr, di = a0 - w2, a1 * w  # den(jω)
             m = dr * dr + di * di
@@ -228,8 +273,8 @@ class _Structure:
             k += 2
             apr, api = (dr * dr - di * di) / m, -2 * dr * di / m  # conj(den)/den
             chr_, chi = _cmul(chr_, chi, apr, api)
-        for _ in range(self.nr):
-            pp = ca.exp(x[i])
+        for j in range(self.nr):
+            pp = self.real_pole(x, j)
             i += 1
             m = pp * pp + w2
             gr, gi = pp * pp / m, -pp * w / m  # p/(jω + p) = σ √(2p)/(jω + p), σ = √(p/2)
@@ -247,12 +292,13 @@ _STRUCTURES: dict = {}
 _MAX_STRUCTURES = 24
 
 
-def _structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options, has_dc: bool = False) -> _Structure:
+def _structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options, has_dc: bool = False,
+               has_settle: bool = False) -> _Structure:
     key = (int(order), bool(rolloff), int(n_obj), int(n_con), bool(has_hf),
-           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc))
+           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc), bool(has_settle))
     s = _STRUCTURES.pop(key, None)
     if s is None:
-        s = _Structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {}, has_dc)
+        s = _Structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {}, has_dc, has_settle)
     _STRUCTURES[key] = s
     while len(_STRUCTURES) > _MAX_STRUCTURES:
         _STRUCTURES.pop(next(iter(_STRUCTURES)))
@@ -293,8 +339,9 @@ class FixedOrderNLP:
         self.wc = problem.constraint_omega
         self.has_hf = problem.q_hf_bound is not None
         self.dc_target = problem.dc_target
+        self.sigma = settle_shift(problem.settle_time, problem.Ts, self.top)
         self.st = _structure(self.n, self.rolloff, w.size, self.wc.size + self.n_slots, self.has_hf, ipopt_options,
-                             self.dc_target is not None)
+                             self.dc_target is not None, self.sigma > 0)
         self.nq, self.nr, self.n_log, self.nx = self.st.nq, self.st.nr, self.st.n_log, self.st.nx
         lo, hi = np.log(self.bottom), np.log(self.top)
         log_zmin = float(np.log(2 * MIN_DAMPING))
@@ -320,9 +367,14 @@ class FixedOrderNLP:
 
     # -- parameterization ---------------------------------------------------------------
     def sections(self, x) -> list:
+        """The cascade sections of the head of ``x`` (the same map as :meth:`_Structure.quadratic`)."""
         x = np.asarray(x, float)
-        secs = [Section(float(np.exp(x[2 * j])), float(np.exp(x[2 * j + 1]))) for j in range(self.nq)]
-        secs += [Section(float(np.exp(x[2 * self.nq + j]))) for j in range(self.nr)]
+        sg = self.sigma
+        secs = []
+        for j in range(self.nq):
+            al, be = float(np.exp(x[2 * j])), float(np.exp(x[2 * j + 1]))
+            secs.append(Section(al + 2 * sg, be + sg * al + sg * sg))
+        secs += [Section(float(np.exp(x[2 * self.nq + j])) + sg) for j in range(self.nr)]
         return secs
 
     def scales(self, x) -> np.ndarray:
@@ -425,22 +477,28 @@ class FixedOrderNLP:
         """Decision-vector head for ``poles`` (n of them, conjugate-closed), moved strictly
         inside the feasible pole set (box, ceiling, damping floor)."""
         p = np.asarray(poles, complex)
+        sg = self.sigma
         lo, hi = self.bottom * 1.001, self.top * 0.999
         cplx, real = [], []
         for z in p:
+            if sg > 0 and -z.real < sg * 1.001:  # the settling shift: move a slow pole left of −σ
+                z = complex(-sg * 1.001 - 1e-3 * abs(z), z.imag)
             if z.imag > 1e-9 * abs(z):
                 wn = float(np.clip(abs(z), lo, hi))
                 zeta = float(np.clip(-z.real / abs(z), MIN_DAMPING * 1.01, 0.999))
                 cplx.append((wn, zeta))
             elif abs(z.imag) <= 1e-9 * abs(z):
-                real.append(float(np.clip(abs(z.real), lo, hi)))
+                real.append(float(np.clip(abs(z.real), max(lo, sg * 1.001), hi)))
         real.sort()
         quads = [(2 * zeta * wn, wn * wn) for wn, zeta in sorted(cplx)]
         single = [real.pop()] if self.nr else []  # the fastest real pole stands alone
         while len(real) >= 2:
             p1, p2 = real.pop(0), real.pop(0)
             quads.append((p1 + p2, p1 * p2))
-        head = [v for a1, a0 in quads for v in (np.log(a1), np.log(a0))] + [np.log(s) for s in single]
+        # the head: logs of the (shifted) coefficients, a1 − 2σ and a0 − σ a1 + σ² (both > 0)
+        head = [v for a1, a0 in quads for v in (np.log(max(a1 - 2 * sg, 1e-300)),
+                                                 np.log(max(a0 - sg * a1 + sg * sg, 1e-300)))]
+        head += [np.log(max(s - sg, 1e-300)) for s in single]
         return np.clip(np.array(head, float), self.lbx[: self.n_log] + 1e-9, self.ubx[: self.n_log] - 1e-9)
 
     # -- starts ---------------------------------------------------------------------------
@@ -488,7 +546,8 @@ class FixedOrderNLP:
             hb = pb.hf_mask(self.wc).astype(float) / q_hf
             if extra.size:
                 hs[: extra.size] = pb.hf_mask(extra).astype(float) / q_hf
-        tail = [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else [])
+        tail = [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else []) + (
+            [self.sigma] if self.sigma > 0 else [])
         return np.concatenate([self._p_obj, self.axis.warp(self.wc), self.axis.warp(ws), self._rc_base / bound,
                                rs / bound, hb, hs, tail])
 

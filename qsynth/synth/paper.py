@@ -13,9 +13,10 @@ cancels them and Q keeps the low order of the paper's Q3 — and to multiples of
 Q_min has too few such zeros.
 
 The default corner (``cutoff=None``) is the highest ω_c for which g = 1 keeps
-‖R Q‖∞ ≤ bound. When no corner in the search band does (the condition already fails at low
-frequency), step 2c is needed and the corner is the one that, with its closed-form gain,
-gives the smallest weighted sensitivity on the grid.
+‖R Q‖∞ ≤ bound and, where the problem bounds |Q| above a noise corner, sup |Q| there within that
+bound (``noise_bound=True``: step 2d's filter cuts the high-frequency gain). When no corner in the
+search band does (the condition already fails at low frequency), step 2c is needed and the
+corner is the one that, with its closed-form gain, gives the smallest objective on the grid.
 
 Integral action (the problem's DC condition, :attr:`DesignProblem.dc_target`): with Ki > 0,
 Y = 1/C_PID has a zero at s = 0, so Q_min = Y N⁻¹ has one too and Q = g Q_min Q_filter has
@@ -35,6 +36,7 @@ import numpy as np
 
 from qsynth.core.errors import DesignError
 from qsynth.core.lti import freqresp, relative_degree
+from qsynth.synth.certificate import hf_peak
 from qsynth.synth.design import Design, make_design
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.loop_maps import dc_gain
@@ -144,6 +146,93 @@ def _extra_poles_discrete(qmin: ct.TransferFunction, cutoff: float, count: int, 
     return tuple(sorted(poles))
 
 
+class _Paper:
+    """The quantities of one run of the algorithm: Q_min, the filter's order and extra poles, and
+    the checks of a candidate Q = g Q_min Q_filter(ω_c)."""
+
+    def __init__(self, problem: DesignProblem, filter_order, extra_poles, noise_bound: bool):
+        self.problem = problem
+        f = problem.factors
+        self.Ts = getattr(f, "Ts", None)
+        self.qmin = f.Y_over_N if self.Ts is None else qmin_discrete(f)
+        need = max(1, 1 - relative_degree(self.qmin))
+        self.order = need if filter_order is None else int(filter_order)
+        if self.order < need:
+            raise DesignError(f"filter order {self.order} is too low: Q_min has relative degree "
+                              f"{relative_degree(self.qmin)}, so a strictly proper Q needs order ≥ {need}")
+        self.extra_poles = extra_poles
+        self.noise = bool(noise_bound) and problem.q_hf_bound is not None
+
+    def extras(self, wc):
+        if self.extra_poles is not None:
+            return tuple(self.extra_poles)
+        if self.Ts is not None:
+            return _extra_poles_discrete(self.qmin, wc, self.order - 1, self.Ts)
+        return _extra_poles(self.qmin, wc, self.order - 1)
+
+    def q(self, g, wc):
+        return _q(self.qmin, g, wc, self.extras(wc))
+
+    def rs(self, g, wc) -> float:
+        return self.problem.rs_verified(self.q(g, wc)).value
+
+    def hf(self, g, wc) -> float:
+        """sup |Q| above the noise corner (0 when the noise bound is not asked for)."""
+        return hf_peak(self.problem, self.q(g, wc))[0] if self.noise else 0.0
+
+    def unit_gain_ok(self, wc, target: float) -> bool:
+        """g = 1 meets ‖RQ‖∞ ≤ target·bound and, when asked, the noise bound (target relative)."""
+        pb = self.problem
+        if self.rs(1.0, wc) > target * pb.bound:
+            return False
+        return not self.noise or self.hf(1.0, wc) <= target * pb.q_hf_bound
+
+    def gain(self, wc) -> float:
+        """Step 2c in closed form: both ‖R g Q‖∞ and sup |g Q| are g times their value at g = 1."""
+        pb = self.problem
+        g = min(1.0, pb.bound / self.rs(1.0, wc))
+        if self.noise:
+            g = min(g, pb.q_hf_bound / max(self.hf(1.0, wc), 1e-300))
+        return g
+
+
+def _search_band(run: _Paper, search_band) -> tuple[float, float]:
+    if search_band is not None:
+        return search_band
+    pb = run.problem
+    finite = [p for p in run.extras(pb.omega[0]) if np.isfinite(p)] or [pb.omega[-1]]
+    lo, hi = 10 * pb.omega[0], 0.5 * min(finite)
+    if run.Ts is not None:
+        hi = min(hi, 0.5 * np.pi / run.Ts)
+    return lo, hi
+
+
+def _default_cutoff(run: _Paper, search_band) -> tuple[float, str]:
+    """The highest corner at which g = 1 meets the bounds (bisection in log ω); where none does,
+    the corner whose closed-form gain gives the smallest objective on the grid."""
+    lo, hi = _search_band(run, search_band)
+    cands = np.logspace(np.log10(lo), np.log10(hi), 40)
+    target = 1 - 1e-7  # slack for the minimal realization of the final Q
+    ok = [run.unit_gain_ok(wc, target) for wc in cands]
+    what = "‖RQ‖∞ ≤ bound" + (" and |Q| ≤ the noise bound" if run.noise else "")
+    if any(ok):
+        k = max(i for i, v in enumerate(ok) if v)
+        a, b = cands[k], cands[min(k + 1, len(cands) - 1)]
+        if b > a:
+            for _ in range(30):  # bisection in log ω for the highest feasible corner
+                m = np.sqrt(a * b)
+                a, b = (m, b) if run.unit_gain_ok(m, target) else (a, m)
+        if k == len(cands) - 1:
+            return float(a), f"top of the search band ({hi:.4g} rad/s, half the smallest extra pole): {what} there at g = 1"
+        return float(a), f"highest corner with {what} at g = 1"
+    best = None
+    for wc in cands:
+        J = run.problem.objective_grid(run.gain(wc) * ct.ss(run.q(1.0, wc)))
+        if best is None or J < best[0]:
+            best = (J, wc)
+    return float(best[1]), f"2c needed at every corner: corner of least objective with its gain ({what})"
+
+
 def synthesize_paper(
     problem: DesignProblem,
     cutoff: float | None = None,
@@ -151,6 +240,7 @@ def synthesize_paper(
     filter_order: int | None = None,
     extra_poles=None,
     search_band: tuple[float, float] | None = None,
+    noise_bound: bool = True,
 ) -> Design:
     """Design Q by the paper's algorithm (section 4).
 
@@ -170,94 +260,52 @@ def synthesize_paper(
     search_band : (float, float), optional
         Band searched for the default corner (default: 10× the grid start up to half the
         smallest extra pole).
+    noise_bound : bool
+        Where the problem bounds |Q| above a noise corner, the default corner and the gain of
+        step 2c meet that bound too (step 2d: the filter cuts the high-frequency gain). A given
+        ``cutoff`` or ``gain`` is used as given, and the certificate says whether it holds.
     """
     started = time.perf_counter()
-    f = problem.factors
-    Ts = getattr(f, "Ts", None)
-    qmin = f.Y_over_N if Ts is None else qmin_discrete(f)
-    need = max(1, 1 - relative_degree(qmin))
-    order = need if filter_order is None else int(filter_order)
-    if order < need:
-        raise DesignError(f"filter order {order} is too low: Q_min has relative degree {relative_degree(qmin)}, "
-                          f"so a strictly proper Q needs order ≥ {need}")
     if cutoff is not None and not (np.isfinite(cutoff) and cutoff > 0):
         raise DesignError(f"filter cutoff = {cutoff!r} rad/s must be positive")
     if gain is not None and not (np.isfinite(gain) and gain > 0):
         raise DesignError(f"gain factor = {gain!r} must be positive")
-    w = problem.constraint_omega
-    rq_min = np.abs(problem.R_response(w) * freqresp(qmin, w))  # |R Q_min| on the grid (2b)
-    bound = problem.bound
-
-    def extras(wc):
-        if extra_poles is not None:
-            return tuple(extra_poles)
-        if Ts is not None:
-            return _extra_poles_discrete(qmin, wc, order - 1, Ts)
-        return _extra_poles(qmin, wc, order - 1)
-
-    def rs(g, wc):
-        return problem.rs_verified(_q(qmin, g, wc, extras(wc))).value
-
-    steps: dict = {"filter_order": order}
+    run = _Paper(problem, filter_order, extra_poles, noise_bound)
+    steps: dict = {"filter_order": run.order}
     if cutoff is None:
-        if search_band is not None:
-            lo, hi = search_band
-        else:
-            finite = [p for p in extras(problem.omega[0]) if np.isfinite(p)] or [problem.omega[-1]]
-            lo, hi = 10 * problem.omega[0], 0.5 * min(finite)
-            if Ts is not None:
-                hi = min(hi, 0.5 * np.pi / Ts)
-        cands = np.logspace(np.log10(lo), np.log10(hi), 40)
-        target = bound * (1 - 1e-7)  # slack for the minimal realization of the final Q
-        ok = [rs(1.0, wc) <= target for wc in cands]
-        if any(ok):
-            k = max(i for i, v in enumerate(ok) if v)
-            a, b = cands[k], cands[min(k + 1, len(cands) - 1)]
-            if b > a:
-                for _ in range(30):  # bisection in log ω for the highest feasible corner
-                    m = np.sqrt(a * b)
-                    a, b = (m, b) if rs(1.0, m) <= target else (a, m)
-            cutoff = float(a)
-            if k == len(cands) - 1:
-                steps["cutoff_rule"] = f"top of the search band ({hi:.4g} rad/s, half the smallest extra pole): ‖RQ‖∞ ≤ bound there at g = 1"
-            else:
-                steps["cutoff_rule"] = "highest corner with ‖RQ‖∞ ≤ bound at g = 1"
-        else:
-            # 2c is needed at every corner: choose the corner whose closed-form gain gives the
-            # smallest weighted sensitivity.
-            best = None
-            for wc in cands:
-                Q1 = _q(qmin, 1.0, wc, extras(wc))
-                g = bound / problem.rs_verified(Q1).value
-                J = problem.objective_grid(g * ct.ss(Q1))
-                if best is None or J < best[0]:
-                    best = (J, wc)
-            cutoff = float(best[1])
-            steps["cutoff_rule"] = "2c needed at every corner: corner of least ‖WS‖₂ with its gain"
+        cutoff, steps["cutoff_rule"] = _default_cutoff(run, search_band)
     else:
         steps["cutoff_rule"] = "given"
-    ex = extras(cutoff)
+    return _finish(run, float(cutoff), gain, steps, started)
+
+
+def _finish(run: _Paper, cutoff: float, gain, steps: dict, started: float) -> Design:
+    """Steps 2b–2e at the chosen corner, and the Design."""
+    problem = run.problem
+    w = problem.constraint_omega
+    rq_min = np.abs(problem.R_response(w) * freqresp(run.qmin, w))  # |R Q_min| on the grid (2b)
+    ex = run.extras(cutoff)
     band = w <= cutoff
-    rs_band = float(rq_min[band].max()) if band.any() else 0.0
-    steps.update(cutoff=float(cutoff), extra_poles=ex, rs_qmin_band=rs_band)
-    Q1 = _q(qmin, 1.0, cutoff, ex)
-    rs1 = problem.rs_verified(Q1).value
-    steps.update(rs_unit_gain=float(rs1), step_2b_ok=bool(rs1 <= bound))
+    steps.update(cutoff=cutoff, extra_poles=ex, rs_qmin_band=float(rq_min[band].max()) if band.any() else 0.0)
+    rs1 = run.rs(1.0, cutoff)
+    steps.update(rs_unit_gain=float(rs1), step_2b_ok=bool(rs1 <= problem.bound))
     if gain is None:
         # 2b/2c on Q_min·Q_filter, whose ‖R Q‖∞ is exact (Q_min alone is improper and has no
-        # H∞ norm); ‖R g Q‖∞ = g ‖R Q‖∞, so the gain that meets the bound is closed-form.
-        g = 1.0 if rs1 <= bound else bound / rs1 * (1 - 1e-7)
-        steps["gain_rule"] = "1 (2b holds)" if rs1 <= bound else "2c: bound / ‖R Q_min Q_filter‖∞"
+        # H∞ norm); ‖R g Q‖∞ = g ‖R Q‖∞ and sup |g Q| = g sup |Q|, so the gain is closed-form.
+        g = run.gain(cutoff)
+        g = 1.0 if g >= 1.0 else g * (1 - 1e-7)
+        steps["gain_rule"] = "1 (2b holds)" if g == 1.0 else (
+            "2c: bound / ‖R Q_min Q_filter‖∞" + (", or the noise bound / sup |Q_min Q_filter|" if run.noise else ""))
     else:
         g = float(gain)
         steps["gain_rule"] = "given"
-    Q = ct.ss(_q(qmin, g, cutoff, ex))
+    Q = ct.ss(_q(run.qmin, g, cutoff, ex))
     t = problem.dc_target
     if t is not None and abs(dc_gain(Q) - t) <= DC_ROUNDING * max(1.0, abs(t)):
         Q = problem.impose_dc(Q)
     steps["gain"] = float(g)
-    steps = PaperSteps(**{**steps, "extra_poles": tuple(float(p) for p in ex)})
+    rec = PaperSteps(**{**steps, "extra_poles": tuple(float(p) for p in ex)})
     if g < TRIVIAL_GAIN:
-        return make_design(problem, ct.ss(Q), "paper", Status.TRIVIAL, started, steps,
+        return make_design(problem, ct.ss(Q), "paper", Status.TRIVIAL, started, rec,
                            f"R is so large that only Q ≈ 0 fits: the gain of Q_min had to fall to {g:.3g}")
-    return make_design(problem, ct.ss(Q), "paper", Status.FEASIBLE, started, steps)
+    return make_design(problem, ct.ss(Q), "paper", Status.FEASIBLE, started, rec)

@@ -119,6 +119,10 @@ class DesignProblem:
     unresolved_factor : float
         At a peak the data do not resolve, |R| is taken as this factor times what the data and
         the fit show there (default :data:`~qsynth.models.deviation_model.UNRESOLVED_FACTOR`).
+    settle : float, "pid" or None
+        No pole of Q slower than this time constant [s] (every z-pole in |z| ≤ e^{−Ts/settle}):
+        ``"pid"`` for the nominal loop's own slowest mode, None (default) for no constraint
+        (:mod:`qsynth.synth.modes`).
 
     A problem is immutable: ``problem.spec`` holds the options as given
     (:class:`~qsynth.synth.spec.ProblemSpec`), ``problem.compiled`` what they resolve to
@@ -134,11 +138,12 @@ class DesignProblem:
                  q_hf_bound: float | None = None, q_hf_frequency: float | None = None, extra_omega=(),
                  objective="output", disturbance_weight=None, dc: str = "auto",
                  noise_factor: float | None = DEFAULT_NOISE_FACTOR, r_outside: float | None = None,
-                 unresolved_factor: float = UNRESOLVED_FACTOR):
+                 unresolved_factor: float = UNRESOLVED_FACTOR, settle=None):
         spec = ProblemSpec(factors, R, omega=omega, weight=weight, margin=margin, rolloff=rolloff,
                            q_hf_bound=q_hf_bound, q_hf_frequency=q_hf_frequency, extra_omega=extra_omega,
                            objective=objective, disturbance_weight=disturbance_weight, dc=dc,
-                           noise_factor=noise_factor, r_outside=r_outside, unresolved_factor=unresolved_factor)
+                           noise_factor=noise_factor, r_outside=r_outside, unresolved_factor=unresolved_factor,
+                           settle=settle)
         object.__setattr__(self, "spec", spec)
         object.__setattr__(self, "compiled", compile_problem(spec))
 

@@ -51,6 +51,8 @@ class RefinementStep(_Record):
     kept_start : bool
         The solver's point was worse than the feasible-scaled start of this step (or failed),
         and the start was kept (fixed-order only).
+    hf_peak, hf_peak_frequency : float or None
+        sup |Q| above the noise corner, exact, and where (None: no noise bound).
     """
 
     iteration: int
@@ -59,6 +61,8 @@ class RefinementStep(_Record):
     rs_verified: float
     peak_frequency: float
     kept_start: bool = False
+    hf_peak: float | None = None
+    hf_peak_frequency: float | None = None
 
 
 @dataclass(frozen=True)

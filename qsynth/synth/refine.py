@@ -6,8 +6,9 @@ cutting-plane method on the semi-infinite constraint of eq. (12):
 
 1. solve on the current constraint grid;
 2. verify ``‖R Q‖∞`` with :meth:`DesignProblem.rs_verified` (Hamiltonian method for a
-   rational R, R's data 10× denser otherwise);
-3. if it exceeds the bound, add the peak frequency, two neighbours a third of the local
+   rational R, R's data 10× denser otherwise), and, where the problem bounds |Q| above a noise
+   corner, sup |Q| over that whole band (exact, :func:`qsynth.synth.certificate.hf_peak`);
+3. if either exceeds its bound, add the peak frequency, two neighbours a third of the local
    grid spacing away, and the largest local maxima of |RQ| above the bound on a 10× denser
    grid (:meth:`DesignProblem.with_extra_frequencies`), and solve again.
 
@@ -15,9 +16,9 @@ For a rational R the constraint also holds on guard frequencies beyond the desig
 (:func:`guard_frequencies`), because the exact norm looks at every frequency.
 
 Two exits do not re-solve. A violation below ``polish_tol`` (relative) comes from solver
-tolerances, not from the grid, and Q is scaled by ``g = bound/‖RQ‖∞ < 1``; this is exact
-because ``‖R g Q‖∞ = g ‖R Q‖∞``. At the iteration limit the same scaling makes the last Q
-feasible and the result says so (``converged = False``).
+tolerances, not from the grid, and Q is scaled by ``g = min(bound/‖RQ‖∞, q_hf/sup|Q|) < 1``;
+this is exact because both are homogeneous in Q. At the iteration limit the same scaling makes
+the last Q feasible and the result says so (``converged = False``).
 """
 
 from __future__ import annotations
@@ -163,6 +164,20 @@ def verify(problem: DesignProblem, Q) -> RSNorm:
     return a if a.value >= b.value else RSNorm(b.value, b.peak_frequency, b.exact, max(a.grid_value, b.grid_value))
 
 
+def hf_verified(problem: DesignProblem, Q) -> tuple[float | None, float | None]:
+    """sup |Q| above the noise corner, exact, and where (None, None: no noise bound)."""
+    from qsynth.synth.certificate import hf_peak
+
+    return hf_peak(problem, Q)
+
+
+def _ratio(problem: DesignProblem, Q) -> float:
+    """max(‖RQ‖∞/bound, sup_band |Q|/q_hf): ≤ 1 when Q meets both bounds."""
+    r = verify(problem, Q).value / problem.bound
+    hf, _ = hf_verified(problem, Q)
+    return r if hf is None else max(r, hf / problem.q_hf_bound)
+
+
 def refine(
     problem: DesignProblem,
     solve: Callable[[DesignProblem], tuple],
@@ -190,58 +205,74 @@ def refine(
         if not info.get("ok", True) or Q is None:
             return RefinementResult(Q, prob, rs, tuple(history), max(it - 1, 0) if it else 0, False, 1.0, info, True)
         rs = verify(prob, Q)
+        hf, hf_w = hf_verified(prob, Q)
         history.append(RefinementStep(it, int(prob.constraint_omega.size), float(rs.grid_value), float(rs.value),
-                                      float(rs.peak_frequency), bool(info.get("kept_start", False))))
-        if rs.value <= bound:
+                                      float(rs.peak_frequency), bool(info.get("kept_start", False)), hf, hf_w))
+        ratio = max(rs.value / bound, 0.0 if hf is None else hf / prob.q_hf_bound)
+        if ratio <= 1.0:
             return RefinementResult(Q, prob, rs, tuple(history), it, True, 1.0, info)
-        if rs.value <= bound * (1 + polish_tol):
-            Qs, g = _scale_to_bound(prob, Q, rs.value, bound)
+        if ratio <= 1 + polish_tol:
+            Qs, g = _scale_to_bound(prob, Q, ratio)
             return RefinementResult(Qs, prob, rs, tuple(history), it, True, g, info)
-        if it == max_refinements or not np.isfinite(rs.peak_frequency):
+        if it == max_refinements:
             break
-        new = _new_points(prob, rs.peak_frequency) + _local_peaks(prob, Q, bound)
+        new = _violations(prob, Q, rs, hf, hf_w)
+        if not new:
+            break
         prob = prob.with_extra_frequencies(new)
-    if np.isfinite(rs.value) and rs.value > 0:
-        Qs, g = _scale_to_bound(prob, Q, rs.value, bound)
+    ratio = _ratio(prob, Q)
+    if np.isfinite(ratio) and ratio > 0:
+        Qs, g = _scale_to_bound(prob, Q, ratio)
     else:
         Qs, g = scale_q(Q, 0.0), 0.0
     return RefinementResult(Qs, prob, rs, tuple(history), len(history) - 1, False, g, info)
 
 
-def _scale_to_bound(problem: DesignProblem, Q, rs_value: float, bound: float, tries: int = 5):
-    """Scale Q by g = bound/‖RQ‖∞ and re-verify the scaled Q (both realizations): the exact
-    norm of a stiff realization can move by more than the safety factor between Q and g·Q,
-    so the scaling is repeated until the verified value is inside the bound.
+def _violations(prob: DesignProblem, Q, rs: RSNorm, hf, hf_w) -> list[float]:
+    """Constraint frequencies to add: around the verified ‖RQ‖∞ peak and the local maxima of |RQ|
+    above the bound, and around the peak of |Q| above the noise bound."""
+    new = []
+    if rs.value > prob.bound and np.isfinite(rs.peak_frequency):
+        new += _new_points(prob, rs.peak_frequency) + _local_peaks(prob, Q, prob.bound)
+    if hf is not None and hf > prob.q_hf_bound and hf_w is not None and np.isfinite(hf_w):
+        new += [p for p in _new_points(prob, hf_w) if prob.hf_mask(np.array([p]))[0]]
+    return new
+
+
+def _scale_to_bound(problem: DesignProblem, Q, ratio: float, tries: int = 5):
+    """Scale Q by g = 1/ratio (ratio = max(‖RQ‖∞/bound, sup|Q|/q_hf)) and re-verify the scaled Q
+    (both realizations): the exact norm of a stiff realization can move by more than the safety
+    factor between Q and g·Q, so the scaling is repeated until the verified value is inside.
 
     With a non-zero DC condition (dc = "observer": Q(0) = Q_min(0)) g·Q would break it, so the
-    scaled Q is ``impose_dc(g·Q)`` = g·Q + (1 − g)·q₀·K with K fixed: affine in g, so its norm is
-    convex in g and the largest g that verifies is found by bisection.
+    scaled Q is ``impose_dc(g·Q)`` = g·Q + (1 − g)·q₀·K with K fixed: affine in g, so both norms
+    are convex in g and the largest g that verifies is found by bisection.
     """
     t = problem.dc_target
     if t is not None and t != 0.0:
-        return _dc_scale_to_bound(problem, Q, bound)
-    g = bound * (1 - SCALE_SAFETY) / rs_value
+        return _dc_scale_to_bound(problem, Q)
+    g = (1 - SCALE_SAFETY) / ratio
     for _ in range(tries):
         Qs = scale_q(Q, g)
-        v = verify(problem, Qs).value
-        if v <= bound:
+        v = _ratio(problem, Qs)
+        if v <= 1.0:
             return Qs, g
-        g *= bound * (1 - SCALE_SAFETY) / v
+        g *= (1 - SCALE_SAFETY) / v
     return scale_q(Q, g), g
 
 
-def _dc_scale_to_bound(problem: DesignProblem, Q, bound: float, steps: int = 40):
+def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 40):
     def at(g):
         Qg = problem.impose_dc(scale_q(Q, g))
-        return Qg, verify(problem, Qg).value
+        return Qg, _ratio(problem, Qg)
 
     Q0, v0 = at(0.0)
-    if not v0 <= bound:  # even the DC part alone breaks the bound: the smallest norm on the line
+    if not v0 <= 1.0:  # even the DC part alone breaks a bound: the smallest ratio on the line
         return Q0, 0.0
     lo, hi = 0.0, 1.0
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
-        if at(mid)[1] <= bound * (1 - SCALE_SAFETY):
+        if at(mid)[1] <= 1.0 - SCALE_SAFETY:
             lo = mid
         else:
             hi = mid

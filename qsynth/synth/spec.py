@@ -20,12 +20,14 @@ from qsynth.core.limits import FREQUENCY_POINTS_MAX, MODELS_MAX
 from qsynth.factors.coprime import CoprimeFactors
 from qsynth.models.deviation_model import UNRESOLVED_FACTOR, DeviationModel
 
-__all__ = ["ProblemSpec", "OBJECTIVES", "DC_MODES", "is_number", "frequencies"]
+__all__ = ["ProblemSpec", "OBJECTIVES", "DC_MODES", "SETTLE_PID", "is_number", "frequencies"]
 
 #: Objective names (``("sum", α)`` combines the first two).
 OBJECTIVES = ("output", "input-disturbance", "sum")
 #: DC conditions on Q ("auto": keep the nominal controller's integral action).
 DC_MODES = ("auto", "zero", "observer", "free")
+#: ``settle=`` value that asks for no mode of Q slower than the nominal (Q = 0) loop's slowest.
+SETTLE_PID = "pid"
 
 
 def is_number(x) -> bool:
@@ -68,6 +70,7 @@ class ProblemSpec:
     noise_factor: float | None = DEFAULT_NOISE_FACTOR
     r_outside: float | None = None
     unresolved_factor: float = UNRESOLVED_FACTOR
+    settle: object = None
 
     def __post_init__(self):
         if not isinstance(self.factors, CoprimeFactors):
@@ -96,6 +99,10 @@ class ProblemSpec:
         r = self.r_outside
         if r is not None and not (is_number(r) and r >= 0):
             raise DesignError(f"r_outside = {r!r} (assumed |R| outside the data's band) must be non-negative")
+        t = self.settle
+        if not (t is None or t == SETTLE_PID or (is_number(t) and t > 0)):
+            raise DesignError(f"settle = {t!r} must be a positive time constant in seconds, {SETTLE_PID!r} (no mode "
+                              "slower than the nominal loop's slowest) or None (no settling constraint)")
 
     @property
     def Ts(self) -> float | None:

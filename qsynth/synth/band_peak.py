@@ -1,0 +1,102 @@
+"""sup |G| over a frequency band, exactly: the level-set method on the Hamiltonian.
+
+For a stable continuous G = (A, B, C, D) and a level γ ≠ |D|, the frequencies where
+|G(jω)| = γ are the imaginary eigenvalues jω of
+
+    H(γ) = [[A + B R⁻¹ D C,     B R⁻¹ Bᵀ          ],
+            [−Cᵀ (1 + D R⁻¹ D) C, −(A + B R⁻¹ D C)ᵀ]],   R = γ² − D²
+
+(Boyd, Balakrishnan & Kabamba 1989). So the set where |G| > γ is a union of intervals between
+those crossings, and sup over a band [a, b] is found by the Bruinsma–Steinbuch iteration restricted
+to the band: from the largest value seen, take the crossings of a level just above it, evaluate
+|G| at the middle of every interval that lies in the band, and repeat until no interval rises
+above the level. python-control's ``norm(sys, p="inf")`` (SLICOT AB13DD) gives the peak over the
+whole axis only, so this is written here; it is checked against a dense grid in the tests.
+
+A discrete G is handled through its continuous prototype (the exact bilinear change of variable,
+:class:`~qsynth.synth.axis.Axis`): G(e^{jωTs}) = G′(jω′), ω′ = (2/Ts) tan(ωTs/2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from qsynth.core.lti import as_ss, freqresp, is_discrete, timebase
+from qsynth.synth.axis import Axis
+
+__all__ = ["band_peak", "BAND_RTOL"]
+
+#: Relative accuracy of the band peak (the iteration stops when a level this far above the
+#: largest value seen has no crossing interval in the band).
+BAND_RTOL = 1e-9
+#: Largest number of level-set iterations (each at least doubles the accuracy; 30 is ample).
+MAX_ITER = 30
+
+
+def _crossings(A, B, C, D: float, gamma: float) -> np.ndarray:
+    """Frequencies ω ≥ 0 where |G(jω)| = γ (imaginary eigenvalues of H(γ))."""
+    r = gamma * gamma - D * D
+    if r == 0.0:
+        r = np.finfo(float).eps * gamma * gamma
+    Ar = A + np.outer(B[:, 0], C[0]) * (D / r)
+    n = A.shape[0]
+    H = np.block([[Ar, np.outer(B[:, 0], B[:, 0]) / r],
+                  [-np.outer(C[0], C[0]) * (1.0 + D * D / r), -Ar.T]])
+    ev = np.linalg.eigvals(H)
+    scale = max(1.0, float(np.max(np.abs(ev))) if ev.size else 1.0)
+    on_axis = ev[np.abs(ev.real) <= 1e-8 * scale]
+    w = np.sort(np.abs(on_axis.imag))
+    return w[: 2 * n]
+
+
+def band_peak(G, lo: float, hi: float) -> tuple[float, float]:
+    """(sup |G(jω)|, where) over ω ∈ [lo, hi] rad/s of a stable LTI G (discrete: its unit circle
+    frequencies, hi ≤ π/Ts), to :data:`BAND_RTOL` relative."""
+    Gs = as_ss(G)
+    lo, hi = float(lo), float(hi)
+    if Gs.nstates == 0:
+        return abs(float(Gs.D[0, 0])), lo
+    if is_discrete(Gs):
+        ax = Axis(timebase(Gs))
+        Gp = ax.to_prototype(Gs)
+        wp = ax.warp(np.array([lo, hi]))
+        v, wpk = _peak(Gp, float(wp[0]), float(wp[1]))
+        return v, float(ax.unwarp(wpk))
+    return _peak(Gs, lo, hi)
+
+
+def _peak(G, lo: float, hi: float) -> tuple[float, float]:
+    A, B, C = (np.asarray(M, float) for M in (G.A, G.B, G.C))
+    D = float(G.D[0, 0])
+    grid = np.geomspace(max(lo, 1e-300), max(hi, lo * (1 + 1e-12)), 64) if lo > 0 else np.linspace(lo, hi, 64)
+    vals = np.abs(freqresp(G, grid))
+    k = int(np.argmax(vals))
+    best, where = float(vals[k]), float(grid[k])
+    bracket = (float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)]))
+    for _ in range(MAX_ITER):
+        level = best * (1 + 2 * BAND_RTOL)
+        cuts = np.unique(np.clip(np.concatenate([[lo], _crossings(A, B, C, D, level), [hi]]), lo, hi))
+        if cuts.size < 2:
+            break
+        mids = 0.5 * (cuts[:-1] + cuts[1:])
+        mv = np.abs(freqresp(G, mids))
+        j = int(np.argmax(mv))
+        if mv[j] <= level:
+            break
+        best, where, bracket = float(mv[j]), float(mids[j]), (float(cuts[j]), float(cuts[j + 1]))
+    return _polish(G, best, where, bracket)
+
+
+def _polish(G, best: float, where: float, bracket: tuple) -> tuple[float, float]:
+    """The local maximum of |G| in ``bracket`` (Brent's method), where the level set's last
+    interval left it: the crossings of a sharp peak are computed to eigenvalue accuracy only."""
+    from scipy.optimize import minimize_scalar
+
+    a, b = bracket
+    if not b > a:
+        return best, where
+    res = minimize_scalar(lambda w: -abs(complex(freqresp(G, [w])[0])), bounds=(a, b), method="bounded",
+                          options={"xatol": 1e-12 * max(abs(b), 1.0)})
+    if res.success and -res.fun > best:
+        return float(-res.fun), float(res.x)
+    return best, where

@@ -1,0 +1,97 @@
+"""Closed-loop modes and the settling constraint on Q.
+
+With stable factors and a stable Q the nominal loop's closed-loop maps are affine in Q with
+stable coefficients (S = S₀ − N Q U⁻¹ D, P S = N Y U⁻¹ − N N Q U⁻¹), so their poles are those of
+the Q = 0 loop (the PID's, in U⁻¹) together with Q's own and the factors' (up to cancellations). A
+requirement "no mode slower than τ" is then a requirement on Q alone: every pole of Q in the disc
+|z| ≤ ρ = e^{−Ts/τ} (discrete), or with Re s ≤ −1/τ (continuous). A slow tail of small amplitude
+is a pole–zero dipole of Q near z = 1; the constraint removes its room.
+
+The time constant of a pole is τ = −Ts/ln|z| (discrete) or −1/Re s (continuous).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from qsynth.core.lti import as_ss, is_discrete, minreal, timebase
+
+__all__ = ["time_constant", "slowest_time_constant", "nominal_time_constant", "closed_loop_time_constant",
+           "pole_radius", "poles_within", "prototype_floor", "POLE_TOL"]
+
+#: Relative slack of "every pole of Q inside the settling region" (rounding of the eigenvalues).
+POLE_TOL = 1e-9
+
+
+def _poles(G) -> np.ndarray:
+    G = as_ss(G)
+    return np.linalg.eigvals(np.asarray(G.A, float)) if G.nstates else np.array([], complex)
+
+
+def time_constant(pole: complex, Ts: float | None) -> float:
+    """τ of one pole [s] (inf for a pole on the stability boundary or beyond)."""
+    if Ts is None:
+        return float(np.inf) if pole.real >= 0 else float(-1.0 / pole.real)
+    r = abs(pole)
+    if r >= 1.0:
+        return float(np.inf)
+    if r == 0.0:
+        return 0.0
+    return float(-Ts / np.log(r))
+
+
+def slowest_time_constant(G) -> float:
+    """The largest τ of the poles of ``G`` [s] (0 for a static system)."""
+    Gs = as_ss(G)
+    if Gs.nstates == 0:
+        return 0.0
+    dt = timebase(Gs) if is_discrete(Gs) else None
+    return max(time_constant(z, dt) for z in _poles(Gs))
+
+
+def nominal_time_constant(factors) -> float:
+    """The slowest time constant of the nominal (Q = 0) loop [s]: the poles of a minimal U⁻¹."""
+    Ui = as_ss(factors.Uinv)
+    Um = minreal(Ui, tol=1e-9) if Ui.nstates else Ui
+    return slowest_time_constant(Um)
+
+
+def closed_loop_time_constant(factors, Q) -> float:
+    """The slowest time constant of the nominal loop with Q [s]: the poles of a minimal
+    realization of the maps it shapes, [S; P S] = [(Y − N Q) U⁻¹ D; N (Y − N Q) U⁻¹]."""
+    import control as ct
+
+    Qs = as_ss(Q)
+    e = factors.Y - factors.N * Qs
+    S = e * factors.Uinv * factors.D
+    PS = factors.N * e * factors.Uinv
+    G = ct.ss(np.block([[S.A, np.zeros((S.nstates, PS.nstates))], [np.zeros((PS.nstates, S.nstates)), PS.A]]),
+              np.vstack([S.B, PS.B]), np.block([[S.C, np.zeros((1, PS.nstates))], [np.zeros((1, S.nstates)), PS.C]]),
+              np.vstack([S.D, PS.D]), S.dt)
+    Gm = ct.minreal(G, tol=1e-8, verbose=False) if G.nstates else G
+    p = np.linalg.eigvals(np.asarray(Gm.A, float)) if Gm.nstates else np.array([], complex)
+    Ts = getattr(factors, "Ts", None)
+    return max((time_constant(z, Ts) for z in p), default=0.0)
+
+
+def pole_radius(settle_time: float, Ts: float) -> float:
+    """ρ = e^{−Ts/τ}: a discrete pole inside |z| ≤ ρ has a time constant of at most τ."""
+    return float(np.exp(-Ts / settle_time))
+
+
+def prototype_floor(settle_time: float | None, Ts: float | None) -> float:
+    """Smallest magnitude of a real prototype pole −a whose mode has a time constant of at most
+    ``settle_time``: 1/τ in continuous time; on the unit circle the pole maps to
+    z = (1 − aTs/2)/(1 + aTs/2), and z ≤ ρ = e^{−Ts/τ} ⇔ a ≥ (2/Ts) tanh(Ts/(2τ)). 0 without a
+    settling constraint."""
+    if settle_time is None:
+        return 0.0
+    if Ts is None:
+        return 1.0 / settle_time
+    return float(2.0 / Ts * np.tanh(Ts / (2.0 * settle_time)))
+
+
+def poles_within(Q, settle_time: float) -> tuple[bool, float]:
+    """(every pole of Q has τ ≤ settle_time, Q's slowest τ)."""
+    tq = slowest_time_constant(Q)
+    return bool(tq <= settle_time * (1 + POLE_TOL)), tq

@@ -24,11 +24,12 @@ from qsynth.core.lti import as_ss, freqresp, is_discrete, is_stable, log_grid, q
 from qsynth.models.deviation_model import deviation_model
 from qsynth.synth.axis import Axis
 from qsynth.synth.compiled import CompiledProblem
+from qsynth.synth.loop_maps import noise_q_bound
 from qsynth.synth.loop_maps import dc_gain, default_weight, integrates
 from qsynth.synth.modes import nominal_time_constant
 from qsynth.synth.spec import SETTLE_PID, ProblemSpec
 
-__all__ = ["compile_problem", "noise_rho", "noise_q_bound"]
+__all__ = ["compile_problem"]
 
 
 def compile_problem(spec: ProblemSpec) -> CompiledProblem:
@@ -155,32 +156,3 @@ def _noise_bound(spec: ProblemSpec, omega: np.ndarray, models: tuple) -> tuple[f
     return noise_q_bound(spec.factors, spec.Ts, float(k), w0, float(omega[-1])), w0
 
 
-def noise_rho(factors, k: float, omega) -> np.ndarray:
-    """ρ_k(ω) = (k − 1)|X||Y| / (|Y||D| + k|X||N|): by the triangle inequality |Q| ≤ ρ_k gives
-    |C_Q| ≤ k |C0|, C_Q = (X + D Q)/(Y − N Q) the equivalent feedback controller."""
-    f = factors
-    w = np.asarray(omega, float)
-    X, Y, N, D = (np.abs(freqresp(g, w)) for g in (f.X, f.Y, f.N, f.D))
-    return (k - 1) * X * Y / np.maximum(Y * D + k * X * N, 1e-300)
-
-
-def noise_q_bound(factors, Ts, k: float, w0: float, grid_top: float) -> float:
-    """min of ρ_k over ω ≥ w0: up to π/Ts on the unit circle; in continuous time up to 10⁴ × the
-    grid's top and at ω = ∞ (the D matrices)."""
-    f = factors
-    if Ts is not None:  # the unit circle ends at Nyquist; no limit ω → ∞ beyond it
-        ny = np.pi / Ts
-        w = np.logspace(np.log10(min(w0, ny)), np.log10(ny), 400)
-        rho = float(np.min(noise_rho(f, k, w)))
-    else:
-        top = max(grid_top, w0)
-        w = np.logspace(np.log10(w0), np.log10(top) + 4, 400)
-        rho = float(np.min(noise_rho(f, k, w)))
-        X, Y, N, D = (abs(float(as_ss(g).D[0, 0])) for g in (f.X, f.Y, f.N, f.D))
-        den = Y * D + k * X * N
-        if den > 0:
-            rho = min(rho, (k - 1) * X * Y / den)
-    if not (np.isfinite(rho) and rho > 0):
-        raise DesignError(f"the noise bound |C_Q| ≤ {k:g}|C0| above {w0:.4g} rad/s leaves no room for Q "
-                          f"(|Q| ≤ {rho:.3g}); choose a higher corner or noise_factor=None")
-    return rho

@@ -21,7 +21,7 @@ import numpy as np
 from qsynth.core.lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete
 from qsynth.models.deviation_model import DeviationModel, ModelCheck
 from qsynth.synth.axis import Axis
-from qsynth.synth.loop_maps import disturbance_sensitivity
+from qsynth.synth.loop_maps import disturbance_sensitivity, noise_rho
 from qsynth.synth.modes import pole_radius
 
 __all__ = ["CompiledProblem", "RSNorm"]
@@ -155,9 +155,7 @@ class CompiledProblem:
         return replace(self, extra_omega=new)
 
     def noise_rho(self, k: float, omega) -> np.ndarray:
-        """ρ_k(ω): |Q| ≤ ρ_k gives |C_Q| ≤ k |C0| (:func:`qsynth.synth.compile.noise_rho`)."""
-        from qsynth.synth.compile import noise_rho
-
+        """ρ_k(ω): |Q| ≤ ρ_k gives |C_Q| ≤ k |C0| (:func:`qsynth.synth.loop_maps.noise_rho`)."""
         return noise_rho(self.factors, k, omega)
 
     # -- the DC condition -----------------------------------------------------------------

@@ -18,7 +18,7 @@ from qsynth.core.errors import DesignError
 from qsynth.core.lti import as_ss, freqresp, is_discrete, log_grid
 from qsynth.factors.coprime import CoprimeFactors
 
-__all__ = ["dc_gain", "integrates", "disturbance_sensitivity", "noise_gain", "default_weight", "INTEGRATOR_TOL"]
+__all__ = ["dc_gain", "integrates", "disturbance_sensitivity", "noise_gain", "default_weight", "INTEGRATOR_TOL", "noise_rho", "noise_q_bound"]
 
 #: |Y(0)| below this fraction of max |Y| on the default band counts as Y(0) = 0 (general factors).
 INTEGRATOR_TOL = 1e-9
@@ -76,3 +76,32 @@ def default_weight(corner: float = DEFAULT_WEIGHT_CORNER) -> ct.StateSpace:
     return ct.ss(ct.tf([corner], [1.0, corner]))
 
 
+def noise_rho(factors, k: float, omega) -> np.ndarray:
+    """ρ_k(ω) = (k − 1)|X||Y| / (|Y||D| + k|X||N|): by the triangle inequality |Q| ≤ ρ_k gives
+    |C_Q| ≤ k |C0|, C_Q = (X + D Q)/(Y − N Q) the equivalent feedback controller."""
+    f = factors
+    w = np.asarray(omega, float)
+    X, Y, N, D = (np.abs(freqresp(g, w)) for g in (f.X, f.Y, f.N, f.D))
+    return (k - 1) * X * Y / np.maximum(Y * D + k * X * N, 1e-300)
+
+
+def noise_q_bound(factors, Ts, k: float, w0: float, grid_top: float) -> float:
+    """min of ρ_k over ω ≥ w0: up to π/Ts on the unit circle; in continuous time up to 10⁴ × the
+    grid's top and at ω = ∞ (the D matrices)."""
+    f = factors
+    if Ts is not None:  # the unit circle ends at Nyquist; no limit ω → ∞ beyond it
+        ny = np.pi / Ts
+        w = np.logspace(np.log10(min(w0, ny)), np.log10(ny), 400)
+        rho = float(np.min(noise_rho(f, k, w)))
+    else:
+        top = max(grid_top, w0)
+        w = np.logspace(np.log10(w0), np.log10(top) + 4, 400)
+        rho = float(np.min(noise_rho(f, k, w)))
+        X, Y, N, D = (abs(float(as_ss(g).D[0, 0])) for g in (f.X, f.Y, f.N, f.D))
+        den = Y * D + k * X * N
+        if den > 0:
+            rho = min(rho, (k - 1) * X * Y / den)
+    if not (np.isfinite(rho) and rho > 0):
+        raise DesignError(f"the noise bound |C_Q| ≤ {k:g}|C0| above {w0:.4g} rad/s leaves no room for Q "
+                          f"(|Q| ≤ {rho:.3g}); choose a higher corner or noise_factor=None")
+    return rho

@@ -94,7 +94,7 @@ def test_the_sample_r_is_the_sampled_loop_of_the_linearized_joint(setup):
 
 def test_the_nominal_sample_metrics_match_closed_loop(setup):
     """The campaign's row of the nominal robot against the same step disturbance on ClosedLoop."""
-    problem = qs.DesignProblem(setup.sampled_factors(3), sample_deviation(setup, NOMINAL))
+    problem = qs.DesignProblem(setup.sampled_factors(3), sample_deviation(setup, NOMINAL), noise_factor=None)
     d = qs.synthesize(problem, "paper")
     settings = CampaignSettings(chunk=1)
     rows, env = evaluate_chunk((WorkerContext(q_matrices(d.Q), settings), [NOMINAL]))
@@ -262,7 +262,7 @@ def test_the_tool_removed_breaks_the_certificate_of_the_nominal_design(setup):
     """The paper's Q designed for the nominal robot (commissioned with its 1.5 kg tool) on the robot
     without the tool: ‖RQ‖∞ exceeds 1 (the paper's violation case); the nominal robot and a
     heavier one stay certified."""
-    problem = qs.DesignProblem(setup.sampled_factors(3), sample_deviation(setup, NOMINAL))
+    problem = qs.DesignProblem(setup.sampled_factors(3), sample_deviation(setup, NOMINAL), noise_factor=None)
     d = qs.synthesize(problem, "paper")
     light = Sample(0, -math.pi / 2, 0.0, 0.0, 1.0, 300e-6)
     heavy = Sample(1, -math.pi / 2, 0.0, 3.0, 1.0, 300e-6)

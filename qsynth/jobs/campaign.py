@@ -67,7 +67,9 @@ __all__ = ["run_campaign", "CampaignRanges", "CampaignSettings", "CampaignResult
 def _design(setup: RobotSetup, models: list, method: str, options: dict) -> Design:
     factors = setup.sampled_factors(JOINT)
     try:
-        problem = DesignProblem(factors, models[0] if len(models) == 1 else list(models))
+        # the paper's problem: robust stability and the objective, no noise bound (the campaign
+        # studies the paper's violation case)
+        problem = DesignProblem(factors, models[0] if len(models) == 1 else list(models), noise_factor=None)
     except (TypeError, DesignError) as exc:
         if len(models) > 1:
             raise CampaignError(f"a design against {len(models)} models needs multi-model DesignProblem(factors, "

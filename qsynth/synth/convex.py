@@ -65,6 +65,11 @@ RANK_TOL = 1e-12
 SCALE_FLOOR = 1e-5
 #: The solve uses ``bound·(1 − SOLVE_TIGHTEN)`` so solver tolerance does not end above the bound.
 SOLVE_TIGHTEN = 1e-6
+#: The noise bound is imposed on the grid as ``q_hf_bound·(1 − HF_GRID_MARGIN)``: where |Q| lies
+#: flat against it over a band it bulges between grid points by about 1e-3 (0.1 % measured on the
+#: robot's joint 3), which refinement alone removes only slowly; this margin lets the exact sup|Q|
+#: end inside the bound.
+HF_GRID_MARGIN = 2e-3
 
 
 def default_pole(problem: DesignProblem) -> float:
@@ -207,7 +212,7 @@ class ConvexProgram:
         self._set_slots(sorted(set(extra_omega) - self.base_extra))
         self.bound.value = self.problem.bound * (1 - SOLVE_TIGHTEN) if bound is None else float(bound)
         if self.has_hf:
-            self.hf_bound.value = float(self.problem.q_hf_bound) * (1 - SOLVE_TIGHTEN)
+            self.hf_bound.value = float(self.problem.q_hf_bound) * (1 - HF_GRID_MARGIN)
         t0 = time.perf_counter()
         self.solves += 1
         try:

@@ -213,7 +213,10 @@ def refine(
             return RefinementResult(Q, prob, rs, tuple(history), it, True, 1.0, info)
         if ratio <= 1 + polish_tol:
             Qs, g = _scale_to_bound(prob, Q, ratio)
-            return RefinementResult(Qs, prob, rs, tuple(history), it, True, g, info)
+            if g > 0 and _ratio(prob, Qs) <= 1.0:
+                return RefinementResult(Qs, prob, rs, tuple(history), it, True, g, info)
+            # the scaling cannot meet both bounds (with a DC condition its fixed DC part may
+            # break the noise bound alone): refine the grid instead
         if it == max_refinements:
             break
         new = _violations(prob, Q, rs, hf, hf_w)

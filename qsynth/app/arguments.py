@@ -113,6 +113,21 @@ def objective(text):
         f"objective must be 'output', 'input-disturbance' or 'sum:ALPHA' with ALPHA ≥ 0, got {text!r}")
 
 
+def settle_time(text):
+    """``pid``, ``off`` or a positive time constant in seconds (the design problem's ``settle``)."""
+    if text.lower() == "pid":
+        return "pid"
+    if text.lower() in ("off", "none"):
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"settle must be 'pid', 'off' or a positive number of seconds, got {text!r}")
+    return v
+
+
 def noise_factor(text):
     if text.lower() in ("off", "none"):
         return None

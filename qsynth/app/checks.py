@@ -119,10 +119,12 @@ def _check_design(args) -> None:
             "--B 0 (a frictionless joint) is not supported: the PID factorization (paper eq. 15) needs B > 0 "
             "for N = Kt/(J s + B) to be stable, and the general factorization of the double integrator "
             "Kt/(J s²) fails its Bezout check numerically; give a small damping instead, e.g. --B 1e-3")
-    if args.method == "paper":
+    if args.method in ("paper", "hinf"):
         if args.order is not None:
-            raise UsageError("--order applies to the convex and fixed-order methods; the paper's algorithm "
-                             "picks its own")
+            who = "the paper's algorithm" if args.method == "paper" else "the H∞ method"
+            raise UsageError(f"--order applies to the convex and fixed-order methods; {who} picks its own")
+        if args.method == "hinf" and (args.cutoff is not None or args.gain is not None):
+            raise UsageError("--cutoff/--gain apply to the paper's method, not 'hinf'")
     else:
         if args.cutoff is not None or args.gain is not None:
             raise UsageError(f"--cutoff/--gain apply to the paper's method, not '{args.method}'")

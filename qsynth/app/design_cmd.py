@@ -122,8 +122,8 @@ def run_design(opts: DesignOptions) -> DesignResult:
     nominal = plant if opts.plant_tf else plant.tf
     discrete = not opts.continuous
     source = deviation_source(opts, f, nominal, discrete)
-    problem = DesignProblem(f, source.R, margin=opts.margin, objective=opts.objective, dc=opts.dc,
-                            noise_factor=opts.noise_factor, q_hf_frequency=opts.noise_corner)
+    problem = DesignProblem(f, source.R, margin=opts.margin, objective=opts.objective, dc=opts.dc_mode,
+                            settle=opts.settle, noise_factor=opts.noise_factor, q_hf_frequency=opts.noise_corner)
     d = synthesize(problem, opts.method, **opts.synth_options)
     loop_stable = None
     if source.true_plant is not None and d.accepted:

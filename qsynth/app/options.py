@@ -41,7 +41,8 @@ class DesignOptions:
     plant (``inertia``, ``damping``: None for the defaults 1.6, 1.2; ``delay`` [s], ``pade``);
     the synthesizer ``method`` with ``order`` / ``cutoff`` / ``gain`` (None: the method's
     default), ``margin``, ``ts``, ``continuous``, ``objective`` ("output", "input-disturbance" or
-    ("sum", alpha)), ``dc``, ``noise_factor`` (None: no bound), ``noise_corner``; the output
+    ("sum", alpha)), ``dc`` (None: observer when ``ki`` = 0, else auto), ``settle`` ("pid", seconds or None),
+    ``noise_factor`` (None: no bound), ``noise_corner``; the output
     ``json`` and ``bode`` (a PNG path or None).
     """
 
@@ -68,11 +69,20 @@ class DesignOptions:
     ts: float
     continuous: bool
     objective: str | tuple
-    dc: str
+    dc: str | None
+    settle: str | float | None
     noise_factor: float | None
     noise_corner: float | None
     json: bool
     bode: Path | None
+
+    @property
+    def dc_mode(self) -> str:
+        """The DC condition: as given, else "observer" without the PID's integral action (Ki = 0)
+        and "auto" with it."""
+        if self.dc is not None:
+            return self.dc
+        return "observer" if self.ki == 0 else "auto"
 
     @property
     def synth_options(self) -> dict:

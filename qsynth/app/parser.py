@@ -22,6 +22,7 @@ from qsynth.app.arguments import (
     period,
     positive,
     q_order,
+    settle_time,
     wrap,
 )
 from qsynth.app.exits import EXIT_EPILOG
@@ -129,10 +130,11 @@ def _design_deviation(d) -> None:
 def _design_synthesis(d) -> None:
     (clo, chi), (flo, fhi) = ORDER_RANGES["convex"], ORDER_RANGES["fixed-order"]
     g = d.add_argument_group("design")
-    g.add_argument("--method", choices=["paper", "convex", "fixed-order"], default="paper", help="synthesizer")
+    g.add_argument("--method", choices=["paper", "convex", "fixed-order", "hinf"], default="paper",
+                   help="synthesizer (hinf: H∞ model matching, the performance weight's gain maximized)")
     g.add_argument("--order", type=q_order,
                    help=f"order of Q: convex {clo}–{chi} (default 8), fixed-order {flo}–{fhi} (default 2); "
-                   "the paper's method picks its own")
+                   "the paper's and the H∞ method pick their own")
     g.add_argument("--cutoff", type=positive("cutoff"), help="paper: filter corner [rad/s] (default: highest feasible)")
     g.add_argument("--gain", type=positive("gain"), help="paper: fix the gain factor of step 2c (default: computed)")
     g.add_argument("--margin", type=fraction("margin"), default=DEFAULT_MARGIN,
@@ -144,12 +146,18 @@ def _design_synthesis(d) -> None:
     g.add_argument("--continuous", action="store_true",
                    help="design Q in continuous time instead (the paper's published Q's are continuous); its "
                    "coefficients at --ts are then the Tustin image, not certified on the unit circle")
-    g.add_argument("--objective", type=objective, default="output", metavar="{output,input-disturbance,sum:ALPHA}",
-                   help="output: ‖W S‖₂ (paper eq. 11); input-disturbance: ‖W_d P S‖₂ (torque disturbance to "
-                   "angle, Fig. 9); sum:ALPHA: (‖W S‖₂² + ALPHA ‖W_d P S‖₂²)^½ (default output)")
-    g.add_argument("--dc", choices=["auto", "zero", "observer", "free"], default="auto",
+    g.add_argument("--objective", type=objective, default="input-disturbance",
+                   metavar="{output,input-disturbance,sum:ALPHA}",
+                   help="input-disturbance: ‖W_d P S‖₂ (torque disturbance to angle, the loop a drive runs); "
+                   "output: ‖W S‖₂ (the paper's eq. 11); sum:ALPHA: (‖W S‖₂² + ALPHA ‖W_d P S‖₂²)^½ "
+                   "(default input-disturbance)")
+    g.add_argument("--dc", choices=["auto", "zero", "observer", "free"], default=None,
                    help="DC condition on Q: auto keeps the PID's integral action (Q(0) = 0 when Ki > 0); "
-                   "observer asks the DOB for it when Ki = 0 (Q(0) = Q_min(0)); free imposes nothing (default auto)")
+                   "observer asks the DOB for it when Ki = 0 (Q(0) = Q_min(0)); free imposes nothing "
+                   "(default observer when Ki = 0, else auto)")
+    g.add_argument("--settle", type=settle_time, default="pid", metavar="pid|off|SECONDS",
+                   help="settling constraint: no mode of Q slower than the PID loop's slowest (pid), than "
+                   "SECONDS, or none (off) (default pid)")
     g.add_argument("--noise-factor", type=noise_factor, default=DEFAULT_NOISE_FACTOR, metavar="K|off",
                    help="bound |u/q| = |C_Q| ≤ K |C_PID| above --noise-corner through |Q|; off: no bound (default 2)")
     g.add_argument("--noise-corner", type=positive("noise corner"), default=None,

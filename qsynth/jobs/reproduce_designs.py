@@ -18,11 +18,11 @@ from qsynth.models.deviation_model import deviation_model
 from qsynth.synth import DesignProblem, synthesize
 from qsynth.synth.compare import order_table
 
-__all__ = ["CONVEX_ORDERS", "FIXED_ORDERS", "DIST_CONVEX", "DIST_FIXED", "QUICK_CONVEX", "QUICK_FIXED",
+__all__ = ["deployable_problem", "robot_q", "CONVEX_ORDERS", "FIXED_ORDERS", "DIST_CONVEX", "DIST_FIXED", "QUICK_CONVEX", "QUICK_FIXED",
            "PAPER_CUTOFF", "DIST_TORQUE", "DIST_ONSET", "COMMAND_STEP", "COMMAND_ONSET", "joint3_designs", "step_command_record"]
 
 CONVEX_ORDERS = (2, 4, 8, 16)
-#: Orders of the designs on the disturbance path (objective "input-disturbance", dc "observer").
+#: Orders of the deployable designs (objective "input-disturbance", dc "observer", data, noise, settling).
 DIST_CONVEX, DIST_FIXED = 16, 4
 FIXED_ORDERS = (2, 4)
 QUICK_CONVEX, QUICK_FIXED = (4,), (2,)
@@ -35,31 +35,35 @@ DIST_TORQUE, DIST_ONSET = 0.5, 0.1
 COMMAND_STEP, COMMAND_ONSET = 0.5, 0.1
 
 
+def deployable_problem(f3, ident: IdentificationResult) -> DesignProblem:
+    """The loop a drive would run: ‖W_d P S‖₂ with the observer's integral action (Q(1) = Q_min(1)),
+    certified on the data (H1 points with their coherence radius, and the fit), the noise bound
+    |u/q| ≤ 2 |u/q|_PID above its corner and no mode of Q slower than the PID loop's slowest."""
+    return DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model),
+                         objective="input-disturbance", dc="observer", settle="pid")
+
+
 def _designs(problem: DesignProblem, f3, ident: IdentificationResult, quick: bool, say: Callable) -> list[tuple]:
-    """(label, design, output objective) of every design: the order table on the fit, then the
-    disturbance path on the fit and certified on the data."""
+    """(label, design, output objective) of every design: the paper's comparison (the output
+    objective, on the fit), then the deployable problem (:func:`deployable_problem`) by every
+    synthesizer, H∞ model matching included."""
     convex, fixed = (QUICK_CONVEX, QUICK_FIXED) if quick else (CONVEX_ORDERS, FIXED_ORDERS)
-    say(f"3/5 designs for joint 3 on the fitted R: paper, convex {convex}, fixed-order {fixed}")
+    say(f"3/5 designs for joint 3 on the fitted R (the paper's objective): paper, convex {convex}, fixed-order {fixed}")
     out = [(r["method"] if r["order"] in ("-", 0) else f"{r['method']} {r['order']}", r["design"], True)
            for r in order_table(problem, convex_orders=convex, fixed_orders=fixed, paper_cutoffs=(PAPER_CUTOFF, None))]
     n_convex, n_fixed = (QUICK_CONVEX[-1], QUICK_FIXED[-1]) if quick else (DIST_CONVEX, DIST_FIXED)
-    # the disturbance path (Fig. 9 measures it): ‖W_d P S‖₂ with the DOB's integral action
-    # Q(1) = Q_min(1), as the paper's Q has it
-    dist_problem = DesignProblem(f3, ident.fits[3].model, objective="input-disturbance", dc="observer")
-    say(f"3/5 designs for joint 3 on the disturbance path (‖W_d P S‖₂, dc = observer): convex "
-        f"{n_convex}, fixed-order {n_fixed}")
-    # the same, certified on the data (with the fit, the coherence radius and the assumed |R| above
-    # the data's band) instead of on the fit alone; like the paper's algorithm these designs carry
-    # no noise bound, so the bound on ‖RQ‖ is the only one
-    data_dist_problem = DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model),
-                                      objective="input-disturbance", dc="observer", noise_factor=None)
-    for label, prob in (("disturbance", dist_problem), ("dist., data cert.", data_dist_problem)):
-        for method, n in (("convex", n_convex), ("fixed-order", n_fixed)):
-            out.append((f"{method} · {label} {n}", synthesize(prob, method, order=n), False))
+    deploy = deployable_problem(f3, ident)
+    say(f"3/5 deployable designs for joint 3 (‖W_d P S‖₂, dc = observer, certified on the data, noise bound, "
+        f"settling): paper, convex {n_convex}, fixed-order {n_fixed}, H∞")
+    for method, opts, label in (("paper", {}, "paper · deployable"),
+                                ("convex", {"order": n_convex}, f"convex · deployable {n_convex}"),
+                                ("fixed-order", {"order": n_fixed}, f"fixed-order · deployable {n_fixed}"),
+                                ("hinf", {}, "hinf · deployable")):
+        out.append((label, synthesize(deploy, method, **opts), False))
     return out
 
 
-def _robot_q(d):
+def robot_q(d):
     """The Q a design runs with on the robot (None: Q = 0, the PID alone)."""
     return d.Q if d.order or abs(d.Q.D[0, 0]) > 0 else None
 
@@ -70,13 +74,13 @@ def _row(label: str, d, output: bool, problem: DesignProblem, data_problem: Desi
     m = dist[label][1] if label in dist else None
     c = commands[label][1] if label in commands else None
     return Joint3Row(
-        label=label, design=d, robot_q=_robot_q(d) if label in dist else None,
+        label=label, design=d, robot_q=robot_q(d) if label in dist else None,
         # ÷ the pointwise bound of the output objective only: the disturbance path's is ~0 (Q_min meets it)
         ratio_to_pointwise=d.objective_grid / pointwise if pointwise > 0 and output else None,
         noise_ratio=d.noise_gain / d.noise_gain_nominal,
         rs_norm_fit_exact=problem.rs_verified(d.Q).value, rs_norm_data=data_problem.rs_verified(d.Q).value,
         disturbance=m, command=c,
-        iae_ratio=None if m is None or not np.isfinite(m.iae) else m.iae / base.iae,
+        iae_ratio=None if m is None or not np.isfinite(m.iae_fixed) else m.iae_fixed / base.iae_fixed,
         peak_ratio=None if m is None else m.peak / base.peak,
         iae_transient_ratio=None if m is None else m.iae_transient / base.iae_transient,
         command_iae_ratio=None if c is None else c.iae / commands[paper_label][1].iae)
@@ -114,7 +118,7 @@ def joint3_designs(setup: RobotSetup, ident: IdentificationResult, quick: bool, 
     say("4/5 robot: step command (Fig. 8) and step disturbance (Fig. 9) for every design, each run until settled")
     _, baseline_gains = paper_pid_baseline()
     runs = {BASELINE: (None, baseline_gains)}
-    runs.update({label: (_robot_q(d), None) for label, d, _ in designs if d.accepted})
+    runs.update({label: (robot_q(d), None) for label, d, _ in designs if d.accepted})
     dist = settled_disturbance(setup, runs, torque=DIST_TORQUE, t_step=DIST_ONSET)
     paper_label = f"paper (cutoff {PAPER_CUTOFF:g})"
     # the step command of Fig. 8 for every design: tracking kept?

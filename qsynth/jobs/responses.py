@@ -118,6 +118,8 @@ SETTLE_BAND = 0.02
 #: A settled run whose IAE grows by this fraction or more over the second half of its window is
 #: run again in the next window (its IAE would depend on the window).
 IAE_STEADY = 0.01
+#: The fixed IAE window [s after the onset] every design is compared on: ∫₀^2s |e| dt.
+IAE_WINDOW = 2.0
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,8 @@ class SettledMetrics:
     inf (a steady offset makes the IAE grow with the window; ``final`` is then the number
     to read). ``iae_transient`` ∫|e − final| dt [rad·s]: window-independent either way. ``iae_half_change``: relative change of the IAE between half the window and
     the whole window (the size of what a longer window could still add). ``window`` [s].
+    ``iae_fixed``: ∫|e| dt over the first :data:`IAE_WINDOW` s after the onset, the same window for
+    every design (finite for any run that lasts that long).
     """
 
     iae: float
@@ -147,6 +151,7 @@ class SettledMetrics:
     band: float
     stable: bool
     verdict: str
+    iae_fixed: float = math.nan
 
 
 def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable: bool = True,
@@ -170,9 +175,11 @@ def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable
     half = t <= t_step + 0.5 * span
     iae_half = float(np.sum(a[half]) * dt)
     iae_tr = float(np.sum(np.abs(e - final)) * dt)
+    fixed = t < t_step + IAE_WINDOW
+    iae_fixed = float(np.sum(a[fixed]) * dt) if span >= IAE_WINDOW - dt else math.nan
     return SettledMetrics(iae_full if back else math.inf, iae_tr, peak, float(t[k] - t_step), final, t_set, bool(settled),
                           bool(back), (iae_full - iae_half) / iae_full if iae_full > 0 else 0.0, float(t[-1] + dt),
-                          float(band), bool(stable), verdict)
+                          float(band), bool(stable), verdict, iae_fixed)
 
 
 def settled_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t_step: float = 0.1,

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 
 import control as ct
@@ -51,14 +52,15 @@ from qsynth.core.lti import hinf_norm, minreal, zpk_string
 from qsynth.synth.design import Design, check_q, make_design
 from qsynth.synth.hinf_plant import (
     HinfBlocks,
+    central_controller,
+    closed_loop_rows,
     default_performance_weight,
     generalized_plant,
     hinf_blocks,
-    central_controller,
-    closed_loop_rows,
     with_gain,
 )
 from qsynth.synth.loop_maps import dc_gain
+from qsynth.synth.modes import poles_within
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import _Record
 from qsynth.synth.status import Status
@@ -176,6 +178,29 @@ class _Candidate:
     accepted: bool = False
 
 
+#: Hankel singular values below this fraction of the largest are dropped from the prototype Q′:
+#: the central controller carries copies of the generalized plant's modes that its zeros nearly
+#: cancel (slow modes of R and of the weights), which a settling bound would otherwise count.
+#: The truncation changes Q′ by at most 2 Σ of the dropped values (≤ 2·n·1e-8 of its H∞ norm).
+HSV_TOL = 1e-8
+
+
+def _hankel_minimal(K, reduce_to: int | None):
+    """K by balanced truncation: to ``reduce_to`` states when given, and never keeping a state of
+    Hankel singular value below :data:`HSV_TOL` × the largest."""
+    if not K.nstates:
+        return K
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # SLICOT notes when the order asked exceeds the minimal one
+        hsv = np.asarray(ct.hankel_singular_values(K), float)
+        keep = int(np.sum(hsv > HSV_TOL * hsv[0])) if hsv.size and hsv[0] > 0 else K.nstates
+        if reduce_to is not None:
+            keep = min(keep, int(reduce_to))
+        if keep < K.nstates:
+            K = ct.balred(K, max(keep, 1), method="truncate")
+    return K
+
+
 def _check_options(eps, k_tol, reduce_to, noise_order) -> None:
     if not (isinstance(eps, (int, float)) and np.isfinite(eps) and eps > 0):
         raise DesignError(f"eps = {eps!r} must be a positive number (the regularizing row ε u)")
@@ -213,19 +238,39 @@ class _Search:
         return c.accepted
 
     def _synthesize(self, k: float) -> _Candidate:
-        axis = self.problem.axis
         try:
             K = central_controller(with_gain(self.plant, self.blocks.performance_rows, k), GAMMA)
-            if self.reduce_to is not None and K.nstates > self.reduce_to:
-                K = ct.balred(K, self.reduce_to, method="truncate")
-            Q = check_q(axis.realize(K), "the mapped H∞ controller")
-            residual = 0.0 if self.problem.dc_target is None else abs(dc_gain(Q) - self.problem.dc_target)
-            Q = self.problem.impose_dc(Q)
-            if Q.nstates:  # the correction of C can leave near-uncancelled modes: minimal, then exact again
-                Q = self.problem.impose_dc(minreal(Q, tol=1e-9))
+            K = _hankel_minimal(K, self.reduce_to)
+            Q, residual = self._mapped(K)
+            if self.problem.settle_time is not None and not poles_within(Q, self.problem.settle_time)[0]:
+                Q, residual = self._settled(K, Q, residual)
         except (SolverFailure, ArithmeticError, ValueError) as exc:  # backend failures, an unstable map
             return _Candidate(k, reason=" ".join(str(exc).split()))
         return _Candidate(k, Q=Q, dc_residual=residual)
+
+    def _mapped(self, K) -> tuple:
+        """(Q on the problem's axis with its DC condition imposed, the DC residual before it)."""
+        Q = check_q(self.problem.axis.realize(K), "the mapped H∞ controller")
+        residual = 0.0 if self.problem.dc_target is None else abs(dc_gain(Q) - self.problem.dc_target)
+        Q = self.problem.impose_dc(Q)
+        if Q.nstates:  # the correction of C can leave near-uncancelled modes: minimal, then exact again
+            Q = self.problem.impose_dc(minreal(Q, tol=1e-9))
+        return Q, residual
+
+    def _settled(self, K, Q, residual) -> tuple:
+        """The highest balanced truncation of K whose Q meets the settling bound (the central
+        controller's slow modes are nearly cancelled by its zeros; truncation drops them), or
+        (Q, residual) unchanged when none does; the certificate then judges it."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for n in range(K.nstates - 1, 0, -1):
+                try:
+                    Qn, rn = self._mapped(ct.balred(K, n, method="truncate"))
+                except (ArithmeticError, ValueError, DesignError):
+                    continue
+                if poles_within(Qn, self.problem.settle_time)[0]:
+                    return Qn, rn
+        return Q, residual
 
     def _verify(self, c: _Candidate) -> _Candidate:
         try:

@@ -22,6 +22,8 @@ def design_row(r: Joint3Row) -> dict:
         "rs_norm": d.rs_norm, "rs_norm_fit_exact": r.rs_norm_fit_exact, "rs_norm_data": r.rs_norm_data,
         "iae_ratio": r.iae_ratio, "peak_ratio": r.peak_ratio, "iae_transient_ratio": r.iae_transient_ratio,
         "settling_time": None if m is None else m.settling_time,
+        "iae_fixed": None if m is None else m.iae_fixed,
+        "closed_loop_time_constant": d.certificate.closed_loop_time_constant,
         "final_deviation": None if m is None else m.final,
         "dist_window": None if m is None else m.window,
         "stable_on_robot": None if m is None else m.stable,

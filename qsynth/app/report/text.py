@@ -25,9 +25,10 @@ DESIGN_COLUMNS = [("method", "method", "s"), ("order", "Q order", "d"), ("weight
                   ("disturbance_h2", "‖W_d PS‖₂", ".4f"),
                   ("ratio_to_pointwise", "÷ pointwise", ".2f"), ("rs_norm_fit_exact", "‖RQ‖∞ exact (fit)", ".4f"),
                   ("rs_norm_data", "‖RQ‖ data cert.", ".4f"), ("noise_ratio", "|u/q|½Nyq ÷ PID", ".3g"),
-                  ("iae_ratio", "dist IAE ÷ PID", ".4f"),
+                  ("iae_ratio", "dist IAE 2 s ÷ PID", ".4f"),
                   ("iae_transient_ratio", "∫|e−final| ÷ PID", ".4f"),
                   ("peak_ratio", "dist peak ÷ PID", ".4f"), ("settling_time", "settle s", ".2f"),
+                  ("closed_loop_time_constant", "τ loop s", ".3g"),
                   ("final_deviation", "final rad", ".2e"), ("command_iae_ratio", "cmd IAE ÷ paper", ".4f"),
                   ("status", "status", "s"), ("solve_time", "solve s", ".2f")]
 
@@ -144,9 +145,11 @@ def summary(result: ReproduceResult, tables: dict[str, str]) -> str:
         "image against designs in z, all checked on the unit circle with R sampled exactly (true delay):\n"
         + tables["sampled"],
         "\nJoint 3 of the simulated robot, R identified (fit order "
-        f"{result.identification.multisine.fits[3].order}); W = W_d = 10/(s+10); the '· disturbance' rows minimize "
-        "‖W_d P S‖₂ with Q(1) = Q_min(1), the '· dist., data cert.' rows the same certified on the data (no noise "
-        "bound, as the paper's algorithm); '‖RQ‖∞ exact (fit)' is each Q's exact norm on the fitted R, '‖RQ‖ data "
+        f"{result.identification.multisine.fits[3].order}); W = W_d = 10/(s+10); the rows above the "
+        "'· deployable' ones minimize the paper's ‖W S‖₂ on the fit (its comparison); the '· deployable' rows "
+        "minimize ‖W_d P S‖₂ with Q(1) = Q_min(1), certified on the data, with the noise bound |u/q| ≤ 2× the "
+        "PID's and no mode slower than the PID loop's; 'dist IAE' is ∫|e| over 2 s after the onset, 'τ loop' "
+        "the slowest closed-loop time constant; '‖RQ‖∞ exact (fit)' is each Q's exact norm on the fitted R, '‖RQ‖ data "
         f"cert.' its certificate on the data; |u/q| at 0.5 Nyquist ({dj.noise_frequency:.4g} rad/s) of the PID "
         f"{dj.noise_gain_pid:.4g}; pointwise bound {dj.pointwise:.4g}:\n" + tables["designs"],
         disturbance_sentence(dj),

@@ -1,0 +1,108 @@
+"""The deployable problem (‖W_d P S‖₂, the observer's integral action, the noise bound, a settling
+bound): an accepted design meets every statement of its certificate, checked here by routes of
+its own — R from the sampled true plant by python-control, a grid 20× denser than the design's,
+the poles of Q from its realization."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import control as ct
+import numpy as np
+import pytest
+
+import qsynth as qs
+from qsynth.core.lti import DEFAULT_TS
+
+TS = DEFAULT_TS
+#: A plant no other test designs for: J×1.3, B×0.9, 0.8 ms (two samples) of delay.
+HELD_OUT = dict(inertia=1.3, damping=0.9, delay=0.8e-3)
+
+
+def _own_r(plant, f, w):
+    """R = (D P̃ − N)/(Y + X P̃) with P̃ the true plant sampled by python-control (ZOH, the delay
+    as whole samples, one sample of computation delay), on the unit circle at ω [rad/s]."""
+    pp = qs.perturbed_plant(plant, **HELD_OUT)
+    z = np.exp(1j * w * TS)
+    Pd = ct.c2d(ct.tf(pp.tf), TS, "zoh")
+    P = Pd(z) * z ** -(round(HELD_OUT["delay"] / TS) + 1)
+    N, D, X, Y = (np.asarray(g(z)).ravel() for g in (f.N, f.D, f.X, f.Y))
+    return (D * P - N) / (Y + X * P)
+
+
+@pytest.fixture(scope="module")
+def case():
+    plant, gains = qs.presets.paper_case1()
+    f = qs.factorize(plant, gains, tau=qs.presets.TAU, Ts=TS)
+    R = qs.deviation(f, qs.perturbed_plant(plant, **HELD_OUT))
+    problem = qs.DesignProblem(f, R, objective="input-disturbance", dc="observer", settle="pid")
+    return plant, f, problem
+
+
+METHODS = [("paper", {}), ("convex", {"order": 8}), ("hinf", {}),
+           pytest.param("fixed-order", {"order": 2}, marks=pytest.mark.slow)]
+
+
+@pytest.fixture(scope="module")
+def designs(case):
+    return {}
+
+
+def _design(case, designs, method, opts):
+    key = (method, tuple(opts.items()))
+    if key not in designs:
+        designs[key] = qs.synthesize(case[2], method, **opts)
+    return designs[key]
+
+
+@pytest.mark.parametrize("method,opts", METHODS)
+def test_an_accepted_design_meets_every_statement_by_an_independent_route(case, designs, method, opts):
+    plant, f, problem = case
+    d = _design(case, designs, method, opts)
+    assert d.accepted, d.message
+    assert all(s.holds for s in d.certificate.statements)
+    # robust stability on a grid 20× denser than the design's, with R of our own
+    w = np.linspace(1e-2, np.pi / TS, 20 * problem.omega.size * 10)
+    q = np.asarray(d.Q(np.exp(1j * w * TS))).ravel()
+    assert np.max(np.abs(_own_r(plant, f, w) * q)) <= problem.bound * (1 + 1e-6)
+    # the noise bound on the whole band above its corner
+    hf = w >= problem.q_hf_frequency
+    assert np.max(np.abs(q[hf])) <= problem.q_hf_bound * (1 + 1e-6)
+    # every pole of Q inside the settling radius e^(−Ts/τ)
+    rho = np.exp(-TS / problem.settle_time)
+    assert np.max(np.abs(np.linalg.eigvals(d.Q.A))) <= rho * (1 + 1e-9)
+    # the observer's integral action: Q(1) = Q_min(1)
+    assert abs(complex(d.Q(1.0)) - problem.dc_target) <= 1e-6 * max(1.0, abs(problem.dc_target))
+    # the slowest closed-loop mode is reported and no faster than Q's own slowest
+    c = d.certificate
+    assert c.closed_loop_time_constant >= c.q_time_constant * (1 - 1e-6)
+
+
+@pytest.mark.parametrize("dc", ["observer", "free"])
+def test_a_statement_that_fails_makes_the_design_not_accepted(case, dc):
+    """The paper's algorithm at a corner far above what the noise bound allows (its step 2c then
+    scales Q down, which breaks Q(1) = Q_min(1) with the observer's DC condition): some statement
+    fails, the design is not accepted and its message names the statement."""
+    plant, f, problem = case
+    p = qs.DesignProblem(f, problem.R, objective="input-disturbance", dc=dc, settle="pid")
+    d = qs.synthesize(p, "paper", cutoff=1e9)
+    failing = [s.name for s in d.certificate.statements if not s.holds]
+    assert failing and not d.accepted
+    assert all(name in d.message or name in d.certificate.paragraph() for name in failing)
+
+
+def test_design_command_exits_non_zero_when_a_statement_fails():
+    proc = subprocess.run([sys.executable, "-m", "qsynth.app.cli", "design", "--cutoff", "1e9"], capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert proc.returncode != 0
+    assert "NOT accepted" in proc.stdout
+
+
+def test_the_default_design_problem_of_the_command_line_is_the_deployable_one():
+    from qsynth.app.options import options_from_args
+    from qsynth.app.parser import build_parser
+
+    opts = options_from_args(build_parser().parse_args(["design"]))
+    assert opts.objective == "input-disturbance" and opts.dc_mode == "observer" and opts.settle == "pid"
+    assert opts.noise_factor == 2.0

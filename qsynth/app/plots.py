@@ -23,7 +23,7 @@ from matplotlib.ticker import (  # noqa: E402
     NullFormatter,
 )
 
-__all__ = ["gain_plot", "gain_panels", "identification_plot", "response_plot", "disturbance_plot",
+__all__ = ["design_styles", "gain_plot", "gain_panels", "identification_plot", "response_plot", "disturbance_plot",
            "violation_plot", "bar_plot", "log_axis", "design_colors"]
 
 DATA_BAND_COLOR = "#d8ecd8"
@@ -54,6 +54,17 @@ def design_colors(n: int) -> list:
     """``n`` distinguishable colours for the designs of a table (tab10, then tab20)."""
     cmap = plt.get_cmap("tab10" if n <= 10 else "tab20")
     return [cmap(k % cmap.N) for k in range(n)]
+
+
+#: Line styles cycled with the colours, so that neighbours in a legend differ in both.
+LINE_STYLES = ("-", "--", "-.", ":")
+
+
+def design_styles(n: int) -> list[tuple]:
+    """``n`` (colour, line style) pairs: a colour of its own for each of up to 20 designs (tab10,
+    tab20 above ten) and the line styles in turn, so no two designs share a colour."""
+    cmap = plt.get_cmap("tab10" if n <= 10 else "tab20")
+    return [(cmap(k % cmap.N), LINE_STYLES[k % len(LINE_STYLES)]) for k in range(n)]
 
 
 def log_axis(ax, lo: float | None = None, hi: float | None = None) -> None:
@@ -207,14 +218,13 @@ def disturbance_plot(path, runs: dict, *, onset: float, zoom: float = 3.0, title
     a1, a3, a2 = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1]), fig.add_subplot(gs[1, :])
     top = max(m.peak for _, _, m in runs.values())
     small = [k for k, (_, _, m) in runs.items() if m.peak < magnify * top]
-    for k, (label, (t, e, m)) in enumerate(runs.items()):
-        c = f"C{k % 10}"
+    for (label, (t, e, m)), (c, ls) in zip(runs.items(), design_styles(len(runs))):
         keep = t <= onset + zoom
-        a1.plot(t[keep], e[keep], color=c, lw=1.3, label=label)
+        a1.plot(t[keep], e[keep], color=c, ls=ls, lw=1.3, label=label)
         if label in small:
-            a3.plot(t[keep], 1e3 * e[keep], color=c, lw=1.3, label=label)
+            a3.plot(t[keep], 1e3 * e[keep], color=c, ls=ls, lw=1.3, label=label)
         after = t > onset
-        a2.semilogx(t[after] - onset, e[after], color=c, lw=1.3, label=label)
+        a2.semilogx(t[after] - onset, e[after], color=c, ls=ls, lw=1.3, label=label)
         ts = m.settling_time
         i = min(np.searchsorted(t, onset + ts), t.size - 1)
         a2.plot([max(ts, t[1] - t[0])], [e[i]], "o", color=c, ms=6, mfc="none")
@@ -264,11 +274,14 @@ def violation_plot(path, t, deviation, torque, *, tau_max: float, onset: float, 
         a1.axvspan(*zoom, color="0.85", zorder=0)
         a3 = axes[2]
         k = (t >= zoom[0]) & (t <= zoom[1])
-        a3.plot(t[k], 1e3 * deviation[k], ".-", color="C0", lw=1.0, ms=3, label="deviation [mrad]")
-        a3.set_ylabel("deviation [mrad]", color="C0")
+        # about their means over the zoom, so an oscillation far smaller than the level shows
+        dm, tm = float(np.mean(deviation[k])), float(np.mean(torque[k]))
+        a3.plot(t[k], 1e6 * (deviation[k] - dm), ".-", color="C0", lw=1.0, ms=3)
+        a3.set_ylabel(f"deviation − {1e3 * dm:.3f} mrad\n[µrad]", color="C0")
         b3 = a3.twinx()
-        b3.plot(t[k], torque[k], ".-", color="C1", lw=0.8, ms=3, label="torque [Nm]")
-        b3.set_ylabel("torque [Nm]", color="C1")
+        big = float(np.ptp(torque[k])) > 1.0  # a limit cycle at the torque limit: Nm, else mNm
+        b3.plot(t[k], (1.0 if big else 1e3) * (torque[k] - tm), ".-", color="C1", lw=0.8, ms=3)
+        b3.set_ylabel(f"torque − {tm:.3f} Nm\n[{'Nm' if big else 'mNm'}]", color="C1")
         a3.set_xlabel("time [s] (zoom; dots are the 400 µs samples)")
         a3.grid(True, alpha=0.3)
         a3.set_title(zoom_note or f"zoom {zoom[0]:g}–{zoom[1]:g} s", fontsize=8)

@@ -82,7 +82,7 @@ def _fig07(out: Path, result: ReproduceResult) -> str:
         Qw = freqresp(r.design.Q, w)
         top["lines"][f"|Q| {r.label}"] = (w, Qw)
         top["styles"][f"|Q| {r.label}"] = {"color": c, "lw": 1.0}
-        key = f"{r.label}: ‖RQ‖∞ = {r.rs_norm_fit_exact:.3f}"  # exact on the fit the lines show
+        key = f"{r.label}: ‖RQ‖∞ on the fit = {r.rs_norm_fit_exact:.3f}"  # exact on the fit the lines show
         bottom["lines"][key] = (w, Rw * Qw)
         bottom["styles"][key] = {"color": c, "lw": 1.0}
         # one legend entry for the data points of all designs (matplotlib hides labels "_...")
@@ -91,7 +91,8 @@ def _fig07(out: Path, result: ReproduceResult) -> str:
         bottom["styles"][pkey] = {"color": c, "ms": 2.5}
     return gain_panels(
         out / "fig07_gain_R_Q_RQ.png", [top, bottom], data_band=fit3.band, model_band=(w[0], w[-1]), figsize=(12.0, 8.6),
-        title="Fig. 7: gain of R, Q_min, Q and RQ for every design of the table (‖RQ‖∞ < 1)",
+        title=f"Fig. 7: gain of R, Q_min, Q and RQ for the {len(shown)} designs of the table that ran on the robot "
+              f"(bound ‖RQ‖∞ ≤ {dj.problem.bound:g})",
         subtitle=f"{_who(result)}; PID {result.setup.joint_gains(3)}; R identified on the robot (Q = 0)").name
 
 

@@ -278,17 +278,8 @@ def synthesize_convex(
     triv = trivial_message(problem)
     if triv is not None:
         return make_design(problem, zero_q(problem.Ts), method, Status.TRIVIAL, started, ConvexSteps(int(order)), triv)
-    w = problem.omega
     a = default_pole(problem) if pole is None else float(pole)
-    bnd = (10 * w[0], w[-1] / 10) if band is None else band
-    ax = problem.axis  # poles of the prototype basis at the prototype frequencies (problem.Axis)
-    floor = prototype_floor(problem.settle_time, problem.Ts)  # settling: no basis pole slower than this
-    B = make_basis(basis, int(order), max(float(ax.warp(a)), floor),
-                   tuple(max(float(v), floor) for v in ax.warp(np.asarray(bnd, float))))
-    if problem.dc_target is not None and int(order) >= 1:
-        # the DC condition: a first section at the low corner of Q_min − q₀ (see dc_pole)
-        B = gobf_basis([Section(max(float(ax.warp(dc_pole(problem, a))), floor))] + list(B.sections[: int(order) - 1]),
-                       f"dc+{B.name}")
+    B = _basis_of(problem, basis, int(order), a, band)
     problem = problem.with_extra_frequencies(guard_frequencies(problem))
     prog = ConvexProgram(problem, B, n_slots=POINTS_PER_REFINEMENT * max_refinements, solver=solver, solver_options=solver_options)
     def solve(prob):
@@ -310,3 +301,20 @@ def synthesize_convex(
     if ng is not None:
         return make_design(res.problem, zero_q(problem.Ts), method, Status.INFEASIBLE, started, steps, ng)
     return make_design(res.problem, res.Q, method, status, started, steps, msg)
+
+
+def _basis_of(problem: DesignProblem, basis: str, order: int, a: float, band):
+    """The basis of :func:`synthesize_convex`: ``basis`` of ``order`` sections with Laguerre pole
+    ``a`` or pole band ``band`` (default 10 ω_lo … ω_hi/10), in the prototype's frequencies
+    (``problem.axis``), no pole slower than the settling constraint allows, and with a DC
+    condition a first section at the low corner of Q_min − q₀ (:func:`dc_pole`)."""
+    w = problem.omega
+    bnd = (10 * w[0], w[-1] / 10) if band is None else band
+    ax = problem.axis
+    floor = prototype_floor(problem.settle_time, problem.Ts)
+    B = make_basis(basis, order, max(float(ax.warp(a)), floor),
+                   tuple(max(float(v), floor) for v in ax.warp(np.asarray(bnd, float))))
+    if problem.dc_target is not None and order >= 1:
+        B = gobf_basis([Section(max(float(ax.warp(dc_pole(problem, a))), floor))] + list(B.sections[: order - 1]),
+                       f"dc+{B.name}")
+    return B

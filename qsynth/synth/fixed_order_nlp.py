@@ -1,0 +1,349 @@
+"""The order-n NLP of one problem (CasADi + IPOPT): the shared structure of
+:mod:`qsynth.synth.fixed_order_structure` with the problem's numbers, its starts and its solves.
+
+Starts are strictly feasible: projected onto the DC condition (the minimum-norm change of the
+numerator) and scaled into the grid constraint; every Q handed back goes through
+:meth:`DesignProblem.impose_dc`, which removes IPOPT's residual exactly. Refinement frequencies
+enter as parameters (spare slots with |R|² = 0 are inactive), so one IPOPT instance serves every
+refinement step.
+
+Why IPOPT ran out of iterations before, and what fixed it (measured on the reference suite,
+:mod:`qsynth.jobs.suite`, with ``benchmarks/fixed_order_suite.py``):
+
+* **Scale and the barrier.** The objective was normalized by Q = 0, so at the optimum it was
+  3e-3 while IPOPT's barrier started at μ = 0.1 on ~600 constraints: the first iterations
+  threw the warm start away (the objective rose 200× in two steps) and crawled back along a
+  curved valley with steps of 1e2–1e3 cut down by the line search. J_s is now the pointwise
+  (non-causal) bound of the problem, a lower bound of the optimum, so f = O(1…10) there, and
+  μ starts at ``IPOPT_DEFAULTS['mu_init']``, small because every start is strictly feasible.
+* **The pole box.** Poles drifted to 10× above the grid, where the gridded objective no longer
+  sees them and the problem is flat; the ceiling is now the grid's top, and the damping
+  floor removes the flat valley of nearly undamped modes.
+* Tried and rejected: a Gauss–Newton Hessian of the Lagrangian (positive semidefinite by
+  construction). With the scaling above it converged on 73 % of the suite's runs at orders
+  1–4 against 92 % with CasADi's exact Hessian: it drops the curvature of |RQ|² in the pole
+  parameters, which is what decides the optimum once constraints are active.
+* Building the NLP cost more than solving it (0.3 s against ~10 ms per IPOPT call): every
+  problem number is now a parameter of one structure per shape, built once per process, and
+  the screening and the full solve share it (a full solve is a sequence of chunks of
+  ``ITER_CHUNK`` iterations, each restarted from the last iterate).
+
+"""
+
+from __future__ import annotations
+
+import time
+
+import control as ct
+import numpy as np
+
+from qsynth.core.errors import DesignError
+from qsynth.core.lti import freqresp
+from qsynth.synth.basis import Section, gobf_basis
+from qsynth.synth.fixed_order_structure import ITER_CHUNK, MIN_DAMPING, nlp_structure, settle_shift
+from qsynth.synth.problem import DesignProblem
+from qsynth.synth.status import Status
+
+__all__ = ["FixedOrderNLP", "MAX_CHUNKS", "SOLVE_TIGHTEN", "DISCRETE_CEILING", "CEILING_MARGIN", "START_MARGIN",
+           "lstsq"]
+
+#: Chunks of a full solve (each restarts IPOPT from the last iterate): at most 300 iterations.
+MAX_CHUNKS = 12
+#: The NLP uses ``bound·(1 − SOLVE_TIGHTEN)``.
+SOLVE_TIGHTEN = 1e-6
+#: On the unit circle the prototype's poles stay below the image of this fraction of the
+#: Nyquist frequency (the image of Nyquist itself is infinite); above it a z-pole is a
+#: negative real or a near-Nyquist mode of Q.
+DISCRETE_CEILING = 0.8
+#: Relative margin of the NLP's pole ceiling below the band's top (see FixedOrderNLP).
+CEILING_MARGIN = 1e-3
+#: Starts are scaled to ``bound·(1 − START_MARGIN)`` on the grid: strictly inside the constraint.
+START_MARGIN = 1e-3
+
+
+class FixedOrderNLP:
+    """The order-n NLP of one problem: the shared structure with this problem's numbers.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        With its guard frequencies already added (they are part of the base constraint grid).
+    order : int
+    n_slots : int
+        Spare constraint frequencies for refinement.
+    ipopt_options : dict, optional
+        Merged into :data:`IPOPT_DEFAULTS` (``max_iter`` is per chunk: :data:`ITER_CHUNK`).
+    """
+
+    def __init__(self, problem: DesignProblem, order: int, n_slots: int, ipopt_options: dict | None = None):
+        self.problem = problem
+        self.n = int(order)
+        self.rolloff = bool(problem.rolloff)
+        self.n_slots = int(n_slots)
+        self.base_extra = frozenset(problem.extra_omega)
+        w = problem.omega
+        # the NLP's ceiling sits CEILING_MARGIN below the band's top: a double real root on the
+        # ceiling moves by √(constraint violation), so IPOPT's 1e-8 would put it 1e-4 above
+        # poles and frequencies below are the prototype's (problem.axis: identity in continuous
+        # time, ω' = (2/Ts) tan(ωTs/2) on the unit circle, where the ceiling is the image of
+        # DISCRETE_CEILING·π/Ts: the prototype's image of Nyquist itself is infinite)
+        self.axis = problem.axis
+        ax = self.axis
+        self.band_top = float(w[-1]) if not ax.discrete else float(min(w[-1], DISCRETE_CEILING * ax.nyquist))
+        self.top = float(ax.warp(self.band_top)) * (1 - CEILING_MARGIN)
+        self.bottom = float(ax.warp(w[0] / 10))
+        self.wc = problem.constraint_omega
+        self.has_hf = problem.q_hf_bound is not None
+        self.dc_target = problem.dc_target
+        self.sigma = settle_shift(problem.settle_time, problem.Ts, self.top)
+        self.st = nlp_structure(self.n, self.rolloff, w.size, self.wc.size + self.n_slots, self.has_hf, ipopt_options,
+                             self.dc_target is not None, self.sigma > 0)
+        self.nq, self.nr, self.n_log, self.nx = self.st.nq, self.st.nr, self.st.n_log, self.st.nx
+        lo, hi = np.log(self.bottom), np.log(self.top)
+        log_zmin = float(np.log(2 * MIN_DAMPING))
+        lb, ub = [], []
+        for _ in range(self.nq):  # α = log a1 (a1 = 2ζω_n), β = log a0 (a0 = ω_n²)
+            lb += [log_zmin + lo, 2 * lo]
+            ub += [np.log(2.0) + hi, 2 * hi]
+        for _ in range(self.nr):
+            lb += [lo]
+            ub += [hi]
+        self.lbx = np.array(lb + [-np.inf] * (self.nx - self.n_log))
+        self.ubx = np.array(ub + [np.inf] * (self.nx - self.n_log))
+        a, b = problem.objective_terms()
+        self.j0 = float(np.sqrt(np.sum(np.abs(a) ** 2)))
+        self.js = max(problem.pointwise_bound(), 1e-3 * self.j0, 1e-300)
+        self._p_obj = np.concatenate([ax.warp(w), a.real, a.imag, b.real, b.imag])
+        self._rc_base = np.abs(problem.R_response(self.wc))
+        self._p_default = self.parameters(())
+        self.solves = 0
+
+    def _q_expr(self, x, w):
+        return self.st.q_expr(x, w)
+
+    # -- parameterization ---------------------------------------------------------------
+    def sections(self, x) -> list:
+        """The cascade sections of the head of ``x`` (the same map as :meth:`~qsynth.synth.fixed_order_structure.NLPStructure.quadratic`)."""
+        x = np.asarray(x, float)
+        sg = self.sigma
+        secs = []
+        for j in range(self.nq):
+            al, be = float(np.exp(x[2 * j])), float(np.exp(x[2 * j + 1]))
+            secs.append(Section(al + 2 * sg, be + sg * al + sg * sg))
+        secs += [Section(float(np.exp(x[2 * self.nq + j])) + sg) for j in range(self.nr)]
+        return secs
+
+    def scales(self, x) -> np.ndarray:
+        """σ with c = σ ⊙ x_c: the NLP's numerator variables are the gains of unit-DC/peak
+        sections, which keeps them O(1) as the poles move (orthonormal c grow like √p)."""
+        sig = []
+        for sec in self.sections(x):
+            if sec.a0 is None:
+                sig.append(np.sqrt(sec.a1 / 2))
+            else:
+                sig += [np.sqrt(sec.a1 / 2), np.sqrt(sec.a0 / (2 * sec.a1))]
+        return np.array(sig)
+
+    def columns(self, x, omega) -> np.ndarray:
+        """Q(jω) = columns @ x[n_log:] for the poles of ``x``: shape (len(ω), nx − n_log)."""
+        P = gobf_basis(self.sections(x)).evaluate(self.axis.warp(omega)) * self.scales(x)[None, :]
+        return P if self.rolloff else np.hstack([P, np.ones((P.shape[0], 1), complex)])
+
+    def q_of(self, x) -> ct.StateSpace:
+        x = np.asarray(x, float)
+        basis = gobf_basis(self.sections(x))
+        c = x[self.n_log: self.n_log + self.n] * self.scales(x)
+        d = 0.0 if self.rolloff else float(x[-1])
+        Q = basis.system(c, d)
+        # the DC condition is imposed on the prototype (s = 0 is z = 1), then Q is realized
+        Q = self.problem.impose_dc(Q) if self.dc_target is not None else Q
+        return self.axis.realize(Q)
+
+    def dc_projected(self, x) -> np.ndarray:
+        """``x`` with the minimum-norm change of its numerator that makes Q(0) = q₀ (the DC
+        condition; unchanged when the problem has none)."""
+        x = np.array(x, float)
+        if self.dc_target is None:
+            return x
+        e = self.columns(x, np.array([0.0]))[0].real
+        ee = float(e @ e)
+        if ee > 0:
+            x[self.n_log:] -= e * (float(e @ x[self.n_log:]) - self.dc_target) / ee
+        return x
+
+    def objective_grid(self, x) -> float:
+        """‖WS‖₂ on the grid at ``x`` (the NLP objective, unscaled)."""
+        f = float(self.st.objective(np.asarray(x, float), self._p_default))
+        return float(np.sqrt(max(f, 0.0)) * self.js)
+
+    def constraint_peak(self, x, problem: DesignProblem) -> float:
+        """max over ``problem``'s constraint grid of |RQ|/bound and |Q|/q_hf (≤ 1: feasible)."""
+        Q = self.q_of(x)
+        wc = problem.constraint_omega
+        qv = freqresp(Q, wc)
+        v = np.max(np.abs(problem.R_response(wc) * qv)) / problem.bound
+        if problem.q_hf_bound is not None:
+            m = problem.hf_mask(wc)
+            if m.any():
+                v = max(v, float(np.max(np.abs(qv[m]))) / problem.q_hf_bound)
+        return float(v)
+
+    def feasible_scaled(self, x, problem: DesignProblem) -> np.ndarray:
+        """``x`` with its numerator scaled so that it is strictly inside ``problem``'s grid
+        constraints (scaling is exact: |R g Q| = g |R Q|)."""
+        x = np.array(x, float)
+        v = self.constraint_peak(x, problem)
+        if self.dc_target is not None and self.dc_target != 0.0:
+            return self._dc_feasible_scaled(x, v, problem)
+        if np.isfinite(v) and v > 1 - START_MARGIN:
+            x[self.n_log:] *= (1 - START_MARGIN) / v
+        elif not np.isfinite(v):
+            x[self.n_log:] = 0.0
+        return x
+
+    def _dc_feasible_scaled(self, x, v: float, problem: DesignProblem, steps: int = 30) -> np.ndarray:
+        """With Q(0) = q₀ ≠ 0 a plain scaling breaks the DC condition: shrink the numerator toward
+        its minimum-norm part with Q(0) = q₀ instead, x(g) = x_dc + g (x − x_dc). |R Q(g)| is the
+        modulus of an affine function of g, so the peak is convex in g: bisection finds the
+        largest g ≤ 1 strictly inside."""
+        if np.isfinite(v) and v <= 1 - START_MARGIN:
+            return x
+        base = x.copy()
+        base[self.n_log:] = 0.0
+        xd = self.dc_projected(base)
+
+        def point(g):
+            y = x.copy()
+            y[self.n_log:] = xd[self.n_log:] + g * (x[self.n_log:] - xd[self.n_log:])
+            return y
+
+        vd = self.constraint_peak(xd, problem)
+        if not vd <= 1 - START_MARGIN:  # no point of the line is strictly inside: keep the lower peak
+            return x if (np.isfinite(v) and v <= vd) else xd
+        lo, hi = 0.0, 1.0
+        for _ in range(steps):
+            mid = 0.5 * (lo + hi)
+            if self.constraint_peak(point(mid), problem) <= 1 - START_MARGIN:
+                lo = mid
+            else:
+                hi = mid
+        return point(lo)
+
+    def head_of_poles(self, poles) -> np.ndarray:
+        """Decision-vector head for ``poles`` (n of them, conjugate-closed), moved strictly
+        inside the feasible pole set (box, ceiling, damping floor)."""
+        p = np.asarray(poles, complex)
+        sg = self.sigma
+        lo, hi = self.bottom * 1.001, self.top * 0.999
+        cplx, real = [], []
+        for z in p:
+            if sg > 0 and -z.real < sg * 1.001:  # the settling shift: move a slow pole left of −σ
+                z = complex(-sg * 1.001 - 1e-3 * abs(z), z.imag)
+            if z.imag > 1e-9 * abs(z):
+                wn = float(np.clip(abs(z), lo, hi))
+                zeta = float(np.clip(-z.real / abs(z), MIN_DAMPING * 1.01, 0.999))
+                cplx.append((wn, zeta))
+            elif abs(z.imag) <= 1e-9 * abs(z):
+                real.append(float(np.clip(abs(z.real), max(lo, sg * 1.001), hi)))
+        real.sort()
+        quads = [(2 * zeta * wn, wn * wn) for wn, zeta in sorted(cplx)]
+        single = [real.pop()] if self.nr else []  # the fastest real pole stands alone
+        while len(real) >= 2:
+            p1, p2 = real.pop(0), real.pop(0)
+            quads.append((p1 + p2, p1 * p2))
+        # the head: logs of the (shifted) coefficients, a1 − 2σ and a0 − σ a1 + σ² (both > 0)
+        head = [v for a1, a0 in quads for v in (np.log(max(a1 - 2 * sg, 1e-300)),
+                                                 np.log(max(a0 - sg * a1 + sg * sg, 1e-300)))]
+        head += [np.log(max(s - sg, 1e-300)) for s in single]
+        return np.clip(np.array(head, float), self.lbx[: self.n_log] + 1e-9, self.ubx[: self.n_log] - 1e-9)
+
+    # -- starts ---------------------------------------------------------------------------
+    def start_point(self, Q0: ct.StateSpace, poles) -> np.ndarray:
+        """A strictly feasible x with the poles ``poles``: the better (on the grid objective) of
+        the least-squares fit of ``Q0`` and the least-squares optimum of the objective, each
+        scaled into the grid constraint."""
+        pb = self.problem
+        head = self.head_of_poles(poles)
+        x = np.concatenate([head, np.zeros(self.nx - self.n_log)])
+        w, wc = pb.omega, pb.constraint_omega
+        a, b = pb.objective_terms()
+        Pw, Pc = self.columns(x, w), self.columns(x, wc)
+        rc = pb.R_response(wc) / pb.bound
+        # (a) fit Q0 where the objective and the constraint look
+        q0w, q0c = freqresp(Q0, w), freqresp(Q0, wc)
+        M = np.vstack([b[:, None] * Pw, rc[:, None] * Pc])
+        y = np.concatenate([b * q0w, rc * q0c])
+        cands = [lstsq(M, y)]
+        # (b) the unconstrained optimum of the objective for these poles
+        cands.append(lstsq(b[:, None] * Pw, a))
+        best, bestJ = None, np.inf
+        for c in cands:
+            xc = self.feasible_scaled(self.dc_projected(np.concatenate([head, c])), pb)
+            J = self.objective_grid(xc)
+            if J < bestJ:
+                best, bestJ = xc, J
+        return best
+
+    # -- solve --------------------------------------------------------------------------
+    def parameters(self, extra_omega=()) -> np.ndarray:
+        """The parameter vector of :class:`~qsynth.synth.fixed_order_structure.NLPStructure` with ``extra_omega`` in the spare slots."""
+        extra = np.array(sorted(set(float(v) for v in extra_omega) - self.base_extra), float)
+        if extra.size > self.n_slots:
+            raise DesignError(f"{extra.size} refinement frequencies exceed the {self.n_slots} constraint slots")
+        pb = self.problem
+        ws, rs, hs = np.ones(self.n_slots), np.zeros(self.n_slots), np.zeros(self.n_slots)
+        ws[: extra.size] = extra
+        bound = pb.bound * (1 - SOLVE_TIGHTEN)
+        if extra.size:
+            rs[: extra.size] = np.abs(pb.R_response(extra))
+        hb = np.zeros(self.wc.size)
+        if self.has_hf:
+            q_hf = float(pb.q_hf_bound) * (1 - SOLVE_TIGHTEN)
+            hb = pb.hf_mask(self.wc).astype(float) / q_hf
+            if extra.size:
+                hs[: extra.size] = pb.hf_mask(extra).astype(float) / q_hf
+        tail = [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else []) + (
+            [self.sigma] if self.sigma > 0 else [])
+        return np.concatenate([self._p_obj, self.axis.warp(self.wc), self.axis.warp(ws), self._rc_base / bound,
+                               rs / bound, hb, hs, tail])
+
+    def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:
+        """IPOPT from ``x0`` with ``extra_omega`` in the slots: one chunk of :data:`ITER_CHUNK`
+        iterations when ``screen``, else chunks until IPOPT reports convergence (at most
+        :data:`MAX_CHUNKS`; each chunk restarts from the last iterate)."""
+        solver = self.st.solver
+        p = self.parameters(extra_omega)
+        t0 = time.perf_counter()
+        x = np.clip(np.asarray(x0, float), self.lbx, self.ubx)
+        iterations, status, success = 0, "", False
+        for _ in range(1 if screen else MAX_CHUNKS):
+            self.solves += 1
+            try:
+                sol = solver(x0=x, lbx=self.lbx, ubx=self.ubx, lbg=self.st.lbg, ubg=self.st.ubg, p=p)
+            except RuntimeError as exc:
+                return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": "exception",
+                                               "success": False, "iterations": iterations,
+                                               "message": f"IPOPT failed: {exc}", "time": time.perf_counter() - t0}
+            st = solver.stats()
+            xn = np.array(sol["x"]).ravel()
+            iterations += int(st.get("iter_count", 0))
+            status, success = str(st.get("return_status")), bool(st.get("success"))
+            if not np.all(np.isfinite(xn)):
+                return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": status,
+                                               "success": False, "iterations": iterations,
+                                               "message": f"IPOPT returned a non-finite point ({status})",
+                                               "time": time.perf_counter() - t0}
+            x = xn
+            if success or status != "Maximum_Iterations_Exceeded":
+                break
+        return x, {"ok": True, "ipopt": status, "success": success, "iterations": iterations,
+                   "time": time.perf_counter() - t0, "status": Status.OPTIMAL, "message": ""}
+
+
+def lstsq(M: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Real least squares of a complex system (stacked real and imaginary parts)."""
+    A = np.vstack([M.real, M.imag])
+    rhs = np.concatenate([y.real, y.imag])
+    sol, *_ = np.linalg.lstsq(A, rhs, rcond=None)
+    return sol
+

@@ -47,22 +47,58 @@ def nlp3(case1):
     return FixedOrderNLP(case1, 3, n_slots=2)
 
 
+def _section_poles(sec) -> np.ndarray:
+    """Roots of one cascade section, the smaller of a real pair as a₀/(larger root) (no
+    cancellation when a₀ ≪ a₁²)."""
+    if sec.a0 is None:
+        return np.array([-sec.a1], complex)
+    disc = sec.a1 ** 2 - 4 * sec.a0
+    if disc < 0:
+        return np.array([-sec.a1 / 2 + 0.5j * np.sqrt(-disc), -sec.a1 / 2 - 0.5j * np.sqrt(-disc)])
+    fast = (sec.a1 + np.sqrt(disc)) / 2
+    return np.array([-fast, -sec.a0 / fast], complex)
+
+
+#: Rounding of exp(log(·)) on the way from the box to the section coefficients (relative).
+ROUND_TOL = 1e-12
+
+
 @settings(max_examples=20, deadline=None)
 @given(st.lists(st.floats(-3, 3), min_size=3, max_size=3), st.lists(st.floats(-5, 5), min_size=4, max_size=4),
        st.floats(0.0, 1.0))
 def test_every_decision_vector_is_a_stable_q(nlp3, logs, num, frac):
-    """Poles e^θ and quadratic factors s² + e^α s + e^β: any x is stable; the CasADi (Re, Im)
-    arithmetic equals the state-space realization."""
+    """Poles e^θ and quadratic factors s² + e^α s + e^β: any x in the box is a Hurwitz Q with its
+    poles where the parameterization puts them (ω_b = ω_lo/10, ω_t the ceiling): a real pole and
+    a complex pair of modulus in [ω_b, ω_t], a real pair in [ω_b²/(2ω_t), 2ω_t] (the box alone;
+    the ceiling constraint narrows it); the CasADi (Re, Im) arithmetic equals the state-space
+    realization."""
     lo, hi = nlp3.lbx[:3], nlp3.ubx[:3]
     head = lo + (hi - lo) * (np.array(logs) + 3) / 6
     x = np.concatenate([head, num])
     Q = nlp3.q_of(x)
-    assert Q.nstates == 3 and is_stable(Q)
+    assert Q.nstates == 3
+    bottom, top = nlp3.bottom * (1 - ROUND_TOL), nlp3.top * (1 + ROUND_TOL)
+    for sec in nlp3.sections(x):
+        p = _section_poles(sec)
+        assert np.all(p.real < 0)
+        if sec.a0 is None or np.any(p.imag != 0):
+            assert np.all((bottom <= np.abs(p)) & (np.abs(p) <= top))
+        else:
+            assert np.all((bottom**2 / (2 * top) <= np.abs(p)) & (np.abs(p) <= 2 * top))
     w = np.logspace(-2, 5, 40)
     qr, qi = nlp3._q_expr(ca.DM(x), ca.DM(w))
     ref = freqresp(Q, w)
     got = np.array(qr).ravel() + 1j * np.array(qi).ravel()
     assert np.max(np.abs(got - ref)) <= NUM_TOL * max(1.0, np.max(np.abs(ref)))
+
+
+def test_a_real_pair_may_sit_below_the_complex_floor(nlp3):
+    """The floor ω_lo/10 holds for complex pairs and the single real pole, not for a real pair:
+    at the corner a₁ = 2ω_t, a₀ = ω_b² of the box its slow root is ω_b²/(2ω_t) to rounding."""
+    x = np.concatenate([nlp3.ubx[:1], nlp3.lbx[1:3], np.ones(4)])
+    slow = np.min(np.abs(_section_poles(nlp3.sections(x)[0])))
+    assert slow < nlp3.bottom
+    assert abs(slow - nlp3.bottom**2 / (2 * nlp3.top)) <= 1e-6 * slow
 
 
 def test_no_worse_than_convex_of_same_order(case1):

@@ -1,0 +1,124 @@
+"""Speed of the fixed-order synthesizer against the convex program of order 16, in one run.
+
+    uv run python benchmarks/speed.py                       # orders 2, 4, 6 on both problems
+    uv run python benchmarks/speed.py --orders 4 --problems paper-case
+
+Problems:
+
+* "robot": joint 3 of the simulated robot at Ts = 400 µs, R identified (Q = 0, 8 realizations)
+  and fitted in z, as the reproduce job builds it;
+* "paper-case": paper case 1 with the perturbed plant J×1.6, B×1.2, 0.6 ms delay (Padé 3).
+
+Every design runs in a fresh interpreter (no NLP structure, memo or import carried over from
+another design), and its time is that of the one ``synthesize`` call: the problem is built and
+the modules imported before the clock starts. A fixed-order design of order n includes its whole
+ladder (orders 1 … n − 1) and its default starts, among them the convex Q of order 16 itself.
+Prints, per problem, the convex-16 time and objective, and for each order the fixed-order time,
+its ratio to convex 16 and its objective (‖WS‖₂ on the grid).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+PROBLEMS = ("robot", "paper-case")
+
+
+def _parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options; parsed before the heavy imports below, so --help answers at once."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--orders", nargs="+", type=int, default=[2, 4, 6], help="fixed orders (default 2 4 6)")
+    ap.add_argument("--problems", nargs="+", default=list(PROBLEMS), choices=PROBLEMS,
+                    help="which problems to run (default: both)")
+    ap.add_argument("--one", nargs=4, metavar=("PROBLEM", "METHOD", "ORDER", "FIT"), help=argparse.SUPPRESS)
+    return ap.parse_args(argv)
+
+
+def _problem(name: str, fit_path: str):
+    """The design problem ``name`` (the robot's R from the pickled fit in ``fit_path``)."""
+    if name == "paper-case":
+        from qsynth.jobs.suite import reference_problem
+
+        return reference_problem("paper-case")
+    import pickle
+
+    import control as ct
+
+    from qsynth.jobs.robot_setup import RobotSetup
+    from qsynth.synth.problem import DesignProblem
+
+    with open(fit_path, "rb") as fh:
+        A, B, C, D, dt = pickle.load(fh)
+    return DesignProblem(RobotSetup().sampled_factors(3), ct.ss(A, B, C, D, dt))
+
+
+def _one(problem: str, method: str, order: int, fit_path: str) -> None:
+    """Child: time one design and print its time and objective as JSON."""
+    import json
+    import time
+
+    import casadi  # noqa: F401 - imported before the clock starts, like every module below
+    import cvxpy  # noqa: F401
+
+    import qsynth.synth.convex  # noqa: F401
+    import qsynth.synth.fixed_order  # noqa: F401
+    from qsynth.synth import synthesize
+
+    p = _problem(problem, fit_path)
+    t0 = time.perf_counter()
+    d = synthesize(p, method, order=order)
+    t = time.perf_counter() - t0
+    print(json.dumps({"time": t, "objective": float(d.objective), "status": str(d.status)}))
+
+
+def _run(problem: str, method: str, order: int, fit_path: str) -> dict:
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, __file__, "--one", problem, method, str(order), fit_path],
+                          capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise SystemExit(f"speed.py: error: {method} {order} on {problem} failed:\n{proc.stderr.strip()}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _robot_fit(path: str) -> None:
+    """Identify the robot's joint 3 as the reproduce job does and pickle the fit's matrices."""
+    import pickle
+
+    from qsynth.jobs.experiments import identify
+    from qsynth.jobs.reproduce import ID_REALIZATIONS
+    from qsynth.jobs.robot_setup import RobotSetup
+
+    fit = identify(RobotSetup(), realizations=ID_REALIZATIONS, sampled=True).fits[3].model
+    with open(path, "wb") as fh:
+        pickle.dump((fit.A, fit.B, fit.C, fit.D, fit.dt), fh)
+
+
+def main(argv=None) -> None:
+    args = _parse_args(argv)
+    if args.one:
+        problem, method, order, fit = args.one
+        _one(problem, method, int(order), fit)
+        return
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fit = str(Path(tmp) / "robot_fit.pkl")
+        if "robot" in args.problems:
+            print("identifying the robot's joint 3 ...", flush=True)
+            _robot_fit(fit)
+        for problem in args.problems:
+            ref = _run(problem, "convex", 16, fit)
+            print(f"\n{problem}: convex 16  {ref['time']:7.2f} s  objective {ref['objective']:.9g}", flush=True)
+            print(f"{'order':>7} {'time [s]':>9} {'÷ convex16':>11} {'objective':>16}  status")
+            for n in args.orders:
+                r = _run(problem, "fixed-order", n, fit)
+                print(f"{n:>7} {r['time']:9.2f} {r['time'] / ref['time']:11.2f} {r['objective']:16.9g}  {r['status']}",
+                      flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -11,7 +11,9 @@ Problems:
 
 Every design runs in a fresh interpreter (no NLP structure, memo or import carried over from
 another design), and its time is that of the one ``synthesize`` call: the problem is built and
-the modules imported before the clock starts. A fixed-order design of order n includes its whole
+the modules imported before the clock starts. On a shared machine the times follow its load:
+the convex reference, which is cheap, runs ``--repeat`` times and its shortest time counts; the
+load average is printed with each problem. A fixed-order design of order n includes its whole
 ladder (orders 1 … n − 1) and its default starts, among them the convex Q of order 16 itself.
 Prints, per problem, the convex-16 time and objective, and for each order the fixed-order time,
 its ratio to convex 16 and its objective (‖WS‖₂ on the grid).
@@ -30,6 +32,7 @@ def _parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--orders", nargs="+", type=int, default=[2, 4, 6], help="fixed orders (default 2 4 6)")
     ap.add_argument("--problems", nargs="+", default=list(PROBLEMS), choices=PROBLEMS,
                     help="which problems to run (default: both)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of the convex reference (default 3; the shortest counts)")
     ap.add_argument("--one", nargs=4, metavar=("PROBLEM", "METHOD", "ORDER", "FIT"), help=argparse.SUPPRESS)
     return ap.parse_args(argv)
 
@@ -98,10 +101,13 @@ def _robot_fit(path: str) -> None:
 
 def main(argv=None) -> None:
     args = _parse_args(argv)
+    if args.repeat < 1:
+        raise SystemExit("speed.py: error: --repeat must be at least 1")
     if args.one:
         problem, method, order, fit = args.one
         _one(problem, method, int(order), fit)
         return
+    import os
     import tempfile
     from pathlib import Path
 
@@ -111,8 +117,10 @@ def main(argv=None) -> None:
             print("identifying the robot's joint 3 ...", flush=True)
             _robot_fit(fit)
         for problem in args.problems:
-            ref = _run(problem, "convex", 16, fit)
-            print(f"\n{problem}: convex 16  {ref['time']:7.2f} s  objective {ref['objective']:.9g}", flush=True)
+            ref = min((_run(problem, "convex", 16, fit) for _ in range(args.repeat)), key=lambda r: r["time"])
+            load = " ".join(f"{v:.2f}" for v in os.getloadavg())
+            print(f"\n{problem}: convex 16  {ref['time']:7.2f} s (shortest of {args.repeat})  "
+                  f"objective {ref['objective']:.9g}  load average {load}", flush=True)
             print(f"{'order':>7} {'time [s]':>9} {'÷ convex16':>11} {'objective':>16}  status")
             for n in args.orders:
                 r = _run(problem, "fixed-order", n, fit)

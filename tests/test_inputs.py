@@ -166,11 +166,12 @@ def test_margin_0999_convex_objective_is_finite(discrete):
 def test_non_finite_objective_is_not_accepted(discrete, monkeypatch):
     """Whatever produces it, an objective that is inf or NaN makes the design a numerical failure."""
     _, _, problem = discrete
-    good = qs.verify(problem, 0.1)
+    q = 0.5 * problem.q_hf_bound  # a static Q inside the noise bound, so every other statement holds
+    good = qs.verify(problem, q)
     assert good.accepted and good.status == qs.Status.FEASIBLE
     for bad in (math.inf, math.nan):
         monkeypatch.setattr(CompiledProblem, "objective_exact", lambda self, Q, v=bad: v)
-        cert = qs.verify(problem, 0.1)
+        cert = qs.verify(problem, q)
         assert cert.status == qs.Status.SOLVER_ERROR and not cert.accepted
         assert any("not a design" in note for note in cert.notes)
 

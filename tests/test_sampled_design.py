@@ -135,7 +135,8 @@ def test_paper_algorithm_in_z_with_a_plant_delay_in_the_factors(delay):
     coefficients, the filter missed them, and the corner collapsed to 0.05 rad/s (Q ≈ 0)."""
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains, Ts=TS, delay=delay)
-    prob = qs.DesignProblem(f, qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3)))
+    # the paper's problem (no noise bound, which would lower the corner for its own reason)
+    prob = qs.DesignProblem(f, qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3)), noise_factor=None)
     d = synthesize(prob, "paper")
     assert d.accepted and d.rs_norm <= prob.bound
     assert d.steps.cutoff > 10.0

@@ -1,7 +1,17 @@
-"""Speed of the fixed-order synthesizer against the convex program of order 16, in one run.
+"""Speed in one run: the main job, the robot simulation, the start-up, and the fixed-order
+synthesizer against the convex program of order 16.
 
-    uv run python benchmarks/speed.py                       # orders 2, 4, 6 on both problems
-    uv run python benchmarks/speed.py --orders 4 --problems paper-case
+    uv run python benchmarks/speed.py                       # every section
+    uv run python benchmarks/speed.py --sections fixed-order --orders 4 --problems paper-case
+
+Sections (``--sections``, default all):
+
+* "reproduce": ``qsynth reproduce`` into a temporary folder, its wall time and the time of each
+  of its stages (from its own progress lines);
+* "simulation": simulated seconds of the 3-DOF arm per wall second (5 s of step disturbance on
+  joint 3 with the paper's PID and with a 2-DOF Q, the graph built once per structure);
+* "startup": ``qsynth --help`` ÷ ``python -c pass`` (medians of 5);
+* "fixed-order": below.
 
 Problems:
 
@@ -24,11 +34,14 @@ from __future__ import annotations
 import argparse
 
 PROBLEMS = ("robot", "paper-case")
+SECTIONS = ("reproduce", "simulation", "startup", "fixed-order")
 
 
 def _parse_args(argv=None) -> argparse.Namespace:
     """Command-line options; parsed before the heavy imports below, so --help answers at once."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS,
+                    help="what to measure (default: every section)")
     ap.add_argument("--orders", nargs="+", type=int, default=[2, 4, 6], help="fixed orders (default 2 4 6)")
     ap.add_argument("--problems", nargs="+", default=list(PROBLEMS), choices=PROBLEMS,
                     help="which problems to run (default: both)")
@@ -99,14 +112,80 @@ def _robot_fit(path: str) -> None:
         pickle.dump((fit.A, fit.B, fit.C, fit.D, fit.dt), fh)
 
 
-def main(argv=None) -> None:
-    args = _parse_args(argv)
-    if args.repeat < 1:
-        raise SystemExit("speed.py: error: --repeat must be at least 1")
-    if args.one:
-        problem, method, order, fit = args.one
-        _one(problem, method, int(order), fit)
-        return
+def _reproduce() -> None:
+    """``qsynth reproduce`` in a temporary folder: wall time and the seconds of each stage."""
+    import re
+    import subprocess
+    import sys
+    import tempfile
+    import time
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("qsynth")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "qsynth.app.cli"]
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd + ["reproduce", "--out", tmp], capture_output=True, text=True, check=False)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"speed.py: error: qsynth reproduce exited {proc.returncode}:\n{proc.stderr.strip()[-2000:]}")
+    marks = [(float(m.group(1)), m.group(2)) for m in re.finditer(r"^\[\s*([0-9.]+) s\] (.*)$", proc.stdout, re.M)]
+    print(f"reproduce: {wall:.1f} s wall")
+    for (t, msg), nxt in zip(marks, [m[0] for m in marks[1:]] + [wall]):
+        print(f"  {nxt - t:7.1f} s  {msg[:100]}")
+
+
+def _simulation() -> None:
+    """Simulated seconds per wall second of the arm (joint-3 step disturbance, two structures)."""
+    import math
+    import time
+
+    import numpy as np
+
+    from qsynth.core.presets import paper_pid_baseline
+    from qsynth.jobs.responses import step_disturbance
+    from qsynth.jobs.robot_setup import RobotSetup
+
+    setup = RobotSetup()
+    _, pid = paper_pid_baseline()
+    n = int(round(5.0 / setup.Ts))
+    q = 0.25 * np.ones(1)  # a static Q on the 2-DOF structure
+    import control as ct
+
+    designs = {"PID": (None, pid), "2-DOF, Q static": (ct.ss([], [], [], q.reshape(1, 1), setup.Ts), None)}
+    step_disturbance(setup, designs, n_samples=200)  # builds each structure's graph once
+    for label, d in designs.items():
+        best = math.inf
+        for _ in range(5):  # the shortest of five: the machine's load only ever adds time
+            t0 = time.perf_counter()
+            step_disturbance(setup, {label: d}, n_samples=n)
+            best = min(best, time.perf_counter() - t0)
+        print(f"simulation, {label}: {n * setup.Ts:.0f} s simulated in {best:.3f} s wall (shortest of 5, controller "
+              f"built each run): {n * setup.Ts / best:.0f}× real time")
+
+
+def _startup() -> None:
+    import statistics
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("qsynth")
+    cmds = {"python -c pass": [sys.executable, "-c", "pass"],
+            "qsynth --help": ([str(exe)] if exe.exists() else [sys.executable, "-m", "qsynth.app.cli"]) + ["--help"]}
+    times = {k: [] for k in cmds}
+    for _ in range(5):
+        for k, c in cmds.items():
+            t0 = time.perf_counter()
+            subprocess.run(c, capture_output=True, check=True)
+            times[k].append(time.perf_counter() - t0)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"startup: qsynth --help {med['qsynth --help']:.3f} s, python -c pass {med['python -c pass']:.3f} s: "
+          f"{med['qsynth --help'] / med['python -c pass']:.2f}×")
+
+
+def _fixed_order(args) -> None:
     import os
     import tempfile
     from pathlib import Path
@@ -126,6 +205,19 @@ def main(argv=None) -> None:
                 r = _run(problem, "fixed-order", n, fit)
                 print(f"{n:>7} {r['time']:9.2f} {r['time'] / ref['time']:11.2f} {r['objective']:16.9g}  {r['status']}",
                       flush=True)
+
+
+def main(argv=None) -> None:
+    args = _parse_args(argv)
+    if args.repeat < 1:
+        raise SystemExit("speed.py: error: --repeat must be at least 1")
+    if args.one:
+        problem, method, order, fit = args.one
+        _one(problem, method, int(order), fit)
+        return
+    for section in args.sections:
+        {"reproduce": _reproduce, "simulation": _simulation, "startup": _startup,
+         "fixed-order": lambda: _fixed_order(args)}[section]()
 
 
 if __name__ == "__main__":

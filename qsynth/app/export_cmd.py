@@ -41,9 +41,11 @@ def design_file_design(path):
 
 
 def export_command(args) -> ExportResult:
-    """``qsynth export --c DIR [--design design.json] [--name NAME] [--vectors N] [--quick]``: the
-    design file's controller (:func:`design_file_design`), or without ``--design`` the reproduce
-    job's joint-3 design (:func:`reproduce_design`); the name and the folder are checked first."""
+    """``qsynth export --c DIR [--design design.json] [--name NAME] [--vectors N] [--quick] [--u-max U]``:
+    the design file's controller (:func:`design_file_design`), or without ``--design`` the reproduce
+    job's joint-3 design (:func:`reproduce_design`), with the actuator limit U when given
+    (:meth:`~qsynth.controller.twodof.TwoDOFController.with_limit`); the name and the folder are
+    checked first."""
     out = Path(args.c)
     n_vectors = DEFAULT_VECTORS if args.vectors is None else args.vectors
     name = check_name(args.name)
@@ -54,6 +56,10 @@ def export_command(args) -> ExportResult:
     else:
         ctrl, design, description = reproduce_design(quick=getattr(args, "quick", False))
         what = "the joint-3 design of qsynth reproduce"
+    u_max = getattr(args, "u_max", None)
+    if u_max is not None:
+        ctrl = ctrl.with_limit(u_max)
+        what += f", u saturated to ±{u_max:g}"
     res = export_c(ctrl, out, name=name, design=design, description=description, n_vectors=n_vectors)
     print(f"exported      {what}: NX = {res.nx}, {res.n_coeffs} coefficients, Ts = {ctrl.Ts:g} s")
     for f in res.files:

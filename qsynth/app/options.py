@@ -122,13 +122,15 @@ class CampaignOptions:
 @dataclass(frozen=True)
 class ExportOptions:
     """``qsynth export``: the C folder, the design file (None: the reproduce job's joint-3
-    design), the C prefix, the number of test vectors (None: the default) and ``quick``."""
+    design), the C prefix, the number of test vectors (None: the default), ``quick`` and the
+    actuator limit ``u_max`` (None: none)."""
 
     c: Path
     design: Path | None
     name: str
     vectors: int | None
     quick: bool
+    u_max: float | None = None
 
 
 Options = ReproduceOptions | DesignOptions | IdentifyOptions | CampaignOptions | ExportOptions

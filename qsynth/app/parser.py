@@ -239,3 +239,6 @@ def _export(sub) -> None:
     x.add_argument("--vectors", type=count("vectors", high=VECTORS_MAX), default=None,
                    help=f"samples of test vectors, 1–{VECTORS_MAX} (default 10000)")
     x.add_argument("--quick", action="store_true", help="without --design: a shorter identification (smoke tests)")
+    x.add_argument("--u-max", dest="u_max", type=positive("--u-max"), metavar="U",
+                   help="actuator limit in units of the command u: the step saturates u to ±U and the observer "
+                        "sees the saturated command (no wind-up); default: no limit")

@@ -41,6 +41,16 @@ def comment_safe(text) -> str:
     return out
 
 
+def _limit_lines(controller: TwoDOFController, name: str) -> list[str]:
+    """The actuator-limit lines (the saturation and the observer's conditioning); none without a limit."""
+    if controller.u_max is None:
+        return []
+    return [f"Limit      : u saturated to +-u_max = {controller.u_max:.10g} inside the step",
+            f"             (p[{name.upper()}_OFF_U_MAX]); N is",
+            "             driven by the saturated command (beta = D q - N u_sat): with du = u_sat - u,",
+            "             u = u_sat and x+ = x + (F x + G [r; q] + K du), so the observer does not wind up", ""]
+
+
 def _describe_factors(controller: TwoDOFController) -> list[str]:
     """The plant and controller lines: the joint plant and PID gains when the factors record them,
     else both as transfer functions."""
@@ -127,6 +137,7 @@ def header_comment(controller: TwoDOFController, cert: Claim | None, description
         "",
         "    [u; xi; beta] = H x + J [r; q],    x+ = x + (F x + G [r; q])",
         "",
+        *_limit_lines(controller, name),
         *_precision_lines(real, state_real),
         f"Sampling   : Ts = {controller.Ts:.10g} s; N by ZOH, D, Q, X, Y^-1 by "
         + ", ".join(sorted({controller.blocks[b].method for b in BLOCK_ORDER if b != "N"})),

@@ -14,6 +14,14 @@ __all__ = ['block_orders', 'coefficient_layout', 'coefficient_vector', 'write_co
 
 
 _MATRICES = ("F", "G", "H", "J")
+#: The entries a saturated controller (``u_max`` set) adds after J: K (nx×1, the state update per
+#: unit of ``ū − u``) and the limit u_max (1×1).
+_LIMIT_MATRICES = ("K", "u_max")
+
+
+def _matrices(controller: TwoDOFController) -> tuple:
+    """The matrices of ``controller``'s coefficient vector, in order."""
+    return _MATRICES + (_LIMIT_MATRICES if controller.u_max is not None else ())
 
 
 # -- the coefficient vector ---------------------------------------------------------------------
@@ -26,12 +34,13 @@ def coefficient_layout(controller: TwoDOFController) -> dict:
     """``{"F": (offset, rows, cols), …}`` of the flat coefficient vector.
 
     The matrices of the step's lumped delta realization (:func:`qsynth.controller.realization.lumped_delta`):
-    F (nx×nx), G (nx×2), H (3×nx), J (3×2), each stored column-major (CasADi's convention). The
-    layout depends on NX only.
+    F (nx×nx), G (nx×2), H (3×nx), J (3×2), each stored column-major (CasADi's convention), and for
+    a controller with an actuator limit K (nx×1) and u_max (1×1) after them. The layout depends on
+    NX and on whether the controller has a limit only.
     """
     n = controller.nx
     out, off = {}, 0
-    for m, (rows, cols) in zip(_MATRICES, ((n, n), (n, 2), (3, n), (3, 2))):
+    for m, (rows, cols) in zip(_matrices(controller), ((n, n), (n, 2), (3, n), (3, 2), (n, 1), (1, 1))):
         out[m] = (off, rows, cols)
         off += rows * cols
     return out
@@ -58,14 +67,18 @@ def coefficient_vector(controller: TwoDOFController, like: TwoDOFController | No
     Raises
     ------
     ExportError
-        ``like`` is given and its NX differs from ``controller``'s, or ``real`` is unknown.
+        ``like`` is given and its NX differs from ``controller``'s, or one of the two has an actuator
+        limit and the other not, or ``real`` is unknown.
     """
     if real not in ("double", "float"):
         raise ExportError(f"precision {real!r} must be 'double' or 'float'")
     if like is not None and like.nx != controller.nx:
         raise ExportError(f"a controller with NX = {controller.nx} does not fit the exported layout of NX = "
                           f"{like.nx}: export code for this controller instead")
-    parts = [np.asarray(controller._num[m], dtype=float).reshape(-1, order="F") for m in _MATRICES]
+    if like is not None and (like.u_max is None) != (controller.u_max is None):
+        raise ExportError(f"a controller with u_max = {controller.u_max!r} does not fit the exported layout of "
+                          f"a controller with u_max = {like.u_max!r}: export code for this controller instead")
+    parts = [np.asarray(controller._num[m], dtype=float).reshape(-1, order="F") for m in _matrices(controller)]
     p = np.concatenate(parts)
     return _as_float32(p) if real == "float" else p
 
@@ -83,7 +96,8 @@ def parametric_step(controller: TwoDOFController) -> ca.Function:
 
     Built by :func:`qsynth.controller.twodof._step_expr`, the definition behind
     :meth:`TwoDOFController.step` and :meth:`TwoDOFController.casadi_function` (which return
-    ``x + dx``); ``p`` holds F, G, H, J in :func:`coefficient_layout` order. The state update
+    ``x + dx``); ``p`` holds F, G, H, J (and K, u_max for a controller with an actuator limit: the
+    step saturates the command) in :func:`coefficient_layout` order. The state update
     ``x⁺ = x + dx`` is left to the caller, so that the C code keeps it in the state's type.
     """
     layout = coefficient_layout(controller)

@@ -24,7 +24,8 @@ import scipy.linalg as sl
 
 from qsynth.controller.blocks import block_matrices, block_step_expr
 
-__all__ = ["INTEGRATOR_TOL", "GRAMIAN_REG", "lumped_blocks", "ordered_schur", "refine_integrator_row", "lumped_delta"]
+__all__ = ["INTEGRATOR_TOL", "GRAMIAN_REG", "lumped_blocks", "ordered_schur", "refine_integrator_row", "command_column",
+           "lumped_delta"]
 
 #: Eigenvalues of the lumped controller within this distance of z = 1 are the observer's integral
 #: action (Q(0) = Y(0)/N(0)) and a PID integrator (Ki > 0): they go last in the real Schur form, the
@@ -178,10 +179,21 @@ def _equalize_integrator_row(P: np.ndarray, B, C) -> None:
         P[-1] *= 2.0 ** np.round(np.log2(np.sqrt(h / g)))  # exact in binary
 
 
-def _delta_matrices(P, AL, BL, CL, D, dlam) -> dict:
-    """``F = P A P⁻¹ − I``, ``G = P B``, ``H = C P⁻¹``, ``J = D`` evaluated in long double from A, B, C
-    built in long double (P⁻¹ refined by one Newton step); with an integrator (``dlam`` = its λ − 1,
-    else None) its row of F is ``[0 … 0, λ − 1]`` and its G row ``yᵀB`` in long double."""
+def command_column(blocks: dict, nx: int, dtype=float) -> np.ndarray:
+    """The column (nx×1) of the blocks' state update per unit of N's input: ``E_N B_N``.
+
+    N is the one block driven by the command u (:func:`~qsynth.controller.blocks.block_step_expr`), so
+    when the command applied differs from the one computed by δu, the blocks' next state differs by
+    this column times δu."""
+    M = block_matrices(blocks, nx)
+    return np.asarray(M["E_N"], dtype) @ np.asarray(M["B_N"], dtype)
+
+
+def _delta_matrices(P, AL, BL, CL, D, dlam, kL) -> dict:
+    """``F = P A P⁻¹ − I``, ``G = P B``, ``H = C P⁻¹``, ``J = D``, ``K = P k`` evaluated in long double
+    from A, B, C, k built in long double (P⁻¹ refined by one Newton step); with an integrator
+    (``dlam`` = its λ − 1, else None) its row of F is ``[0 … 0, λ − 1]`` and its G row ``yᵀB`` in
+    long double."""
     L = AL.dtype.type
     nx = P.shape[0]
     PL = np.asarray(P, L)
@@ -189,23 +201,25 @@ def _delta_matrices(P, AL, BL, CL, D, dlam) -> dict:
     PinvL = PinvL + PinvL @ (np.eye(nx, dtype=L) - PL @ PinvL)  # one Newton step: P⁻¹ in long double
     F = np.asarray(PL @ AL @ PinvL - np.eye(nx, dtype=L), float)
     G, H = np.asarray(PL @ BL, float), np.asarray(CL @ PinvL, float)
+    K = np.asarray(PL @ kL, float)
     if dlam is not None:
         F[-1] = 0.0
         F[-1, -1] = float(dlam)
         G[-1] = np.asarray(PL[-1] @ BL, float)
-    return {"F": F, "G": G, "H": H, "J": D}
+    return {"F": F, "G": G, "H": H, "J": D, "K": K}
 
 
 def lumped_delta(blocks: dict, nx: int) -> dict:
-    """``F, G, H, J`` of the lumped controller [r, q] → [u, ξ, β] in balanced coordinates, delta form
-    (read-only arrays).
+    """``F, G, H, J`` of the lumped controller [r, q] → [u, ξ, β] in balanced coordinates, delta form,
+    and ``K``, the state update per unit of a change of the command N sees (read-only arrays).
 
     The lumped ``A, B, C, D`` are read off the blocks (:func:`lumped_blocks`). Coordinates ``z = P x``:
     the poles within :data:`INTEGRATOR_TOL` of z = 1 last and decoupled from the others
     (:func:`_integrator_last`; a PID integrator besides the observer's stays in Schur coordinates
     next to it), the other, stable, states Gramian-balanced (:func:`_balanced_rows`). Then
     :func:`_delta_matrices`, so that the controller's step runs ``z⁺ = z + (F z + G w)``,
-    ``[u; ξ; β] = H z + J w``, ``w = [r; q]``.
+    ``[u; ξ; β] = H z + J w``, ``w = [r; q]``. ``K = P E_N B_N`` (:func:`command_column`) is what the
+    step adds, times ``u_applied − u``, when the command applied is not the one computed (saturation).
 
     The pole at z = 1: an error δ in its pole or in what it integrates is summed over every sample,
     so it must match the blocks' own pole to far below a double's resolution of 1 (δ ~ 1e-14 from
@@ -217,7 +231,7 @@ def lumped_delta(blocks: dict, nx: int) -> dict:
     """
     A, B, C, D = lumped_blocks(blocks, nx)
     if nx == 0:
-        out = {"F": A, "G": B, "H": C, "J": D}
+        out = {"F": A, "G": B, "H": C, "J": D, "K": np.zeros((0, 1))}
     else:
         AL, BL, CL, _ = lumped_blocks(blocks, nx, np.longdouble)
         P, T, m, integrator = _integrator_last(A)
@@ -229,7 +243,7 @@ def lumped_delta(blocks: dict, nx: int) -> dict:
             _balanced_rows(P, A, B, C, m)
         if integrator:
             _equalize_integrator_row(P, B, C)
-        out = _delta_matrices(P, AL, BL, CL, D, dlam)
+        out = _delta_matrices(P, AL, BL, CL, D, dlam, command_column(blocks, nx, np.longdouble))
     for v in out.values():
         v.setflags(write=False)
     return out

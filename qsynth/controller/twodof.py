@@ -44,6 +44,15 @@ other states in Gramian-balanced coordinates, in delta form ``z⁺ = z + (F z + 
 It is the same input-output map: u, ξ, β are the signals defined above, the state coordinates
 differ (``tests/test_controller.py`` compares the step with the block formula over 1e5 samples).
 
+Actuator limit
+--------------
+With ``u_max`` the command is saturated inside the controller, ``ū = sat(u)``, and N is driven by
+ū: ``β = D q − N ū``. On the nominal plant driven by ū, β then stays the disturbance estimate it
+is, and the observer's integral action (the pole at z = 1) does not wind up while the actuator
+is at its limit. In the lumped realization this is one column ``K`` of the state update per unit
+of ``ū − u`` (:func:`~qsynth.controller.realization.command_column`); while ``|u| ≤ u_max`` the
+term is an exact zero and the step is the linear one bit for bit.
+
 The per-sample update is written once (:func:`_step_expr`) with matrix products and sums only,
 so the same code runs on numpy arrays (:meth:`TwoDOFController.step`), on CasADi symbols
 (:meth:`TwoDOFController.casadi_function`) and, with symbolic coefficients, in the C export.
@@ -51,7 +60,7 @@ so the same code runs on numpy arrays (:meth:`TwoDOFController.step`), on CasADi
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 
 import casadi as ca
@@ -115,15 +124,30 @@ def _as_q(Q) -> ct.StateSpace:
     return require_stable(Qs, "free parameter Q")
 
 
-def _step_expr(z, r, q, M):
-    """One sample of the controller, matrix products and sums only (numpy or CasADi).
+def _clip(u, u_max):
+    """``u`` limited to [−u_max, u_max]: numpy arrays by numpy, CasADi matrices by ``fmin``/``fmax``."""
+    if isinstance(u, np.ndarray) and isinstance(u_max, np.ndarray):
+        return np.minimum(np.maximum(u, -u_max), u_max)
+    return ca.fmin(ca.fmax(u, -u_max), u_max)
 
-    ``z`` is a column of size nx (the lumped state, in :func:`~qsynth.controller.realization.lumped_delta`'s coordinates), ``r`` and ``q`` are
-    1×1, ``M`` maps ``F, G, H, J`` (:func:`~qsynth.controller.realization.lumped_delta`) to matrices of the same kind (numpy
-    arrays, ``casadi.DM`` or symbols)::
+
+def _step_expr(z, r, q, M):
+    """One sample of the controller, matrix products, sums and a clip only (numpy or CasADi).
+
+    ``z`` is a column of size nx (the lumped state, in :func:`~qsynth.controller.realization.lumped_delta`'s
+    coordinates), ``r`` and ``q`` are 1×1, ``M`` maps ``F, G, H, J`` (and, for a saturated controller,
+    ``K`` and ``u_max``; :func:`~qsynth.controller.realization.lumped_delta`) to matrices of the same kind
+    (numpy arrays, ``casadi.DM`` or symbols)::
 
         [u_k; ξ_k; β_k] = H z + J [r_k; q_k]        (the same u, ξ = r − Q β, β = D q − N u)
         dz              = F z + G [r_k; q_k]        (F = A − I: delta form)
+
+    With ``u_max`` in M the command is saturated and N is driven by the command applied::
+
+        ū_k = min(max(u_k, −u_max), u_max),    dz ← dz + K (ū_k − u_k)
+
+    so that β = D q − N ū (the observer sees the applied command) and u_k is returned as ū_k.
+    Without ``u_max`` no clip and no ``K`` term are evaluated.
 
     Returns ``(dz, u, ξ, β)``; the caller advances the state as ``z⁺ = z + dz`` (one addition per
     state, which the C export keeps in the state's type).
@@ -131,7 +155,25 @@ def _step_expr(z, r, q, M):
     F, G, H, J = M["F"], M["G"], M["H"], M["J"]
     dz = F @ z + G[:, 0:1] @ r + G[:, 1:2] @ q
     y = H @ z + J[:, 0:1] @ r + J[:, 1:2] @ q
-    return dz, y[0:1, :], y[1:2, :], y[2:3, :]
+    u = y[0:1, :]
+    if "u_max" in M:
+        applied = _clip(u, M["u_max"])
+        dz = dz + M["K"] @ (applied - u)
+        u = applied
+    return dz, u, y[1:2, :], y[2:3, :]
+
+
+def _command_limit(u_max) -> float | None:
+    """``u_max`` as a float when it is None or a positive finite number, else DesignError."""
+    if u_max is None:
+        return None
+    try:
+        value = float(u_max)
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f"actuator limit u_max = {u_max!r} must be a positive finite number") from exc
+    if isinstance(u_max, bool) or not (np.isfinite(value) and value > 0):
+        raise DesignError(f"actuator limit u_max = {u_max!r} must be a positive finite number")
+    return value
 
 
 def _feedforward_inverse(factors: CoprimeFactors, name: str) -> ct.StateSpace:
@@ -167,6 +209,10 @@ class TwoDOFController:
         for the plain PID).
     method : str
         Discretization of D, Q, X, Y⁻¹ (N is always ZOH); ``"exact"`` for discrete factors.
+    u_max : float or None
+        Actuator limit in units of u: the command is saturated to ±u_max inside the controller and
+        N is driven by the saturated command (β = D q − N ū, :func:`_step_expr`), so the observer's
+        integral action does not wind up. None: no saturation (the linear controller).
     """
 
     blocks: dict
@@ -176,6 +222,7 @@ class TwoDOFController:
     Q: ct.StateSpace = field(repr=False, compare=False)
     method: str = "tustin"
     prewarp_frequency: float | None = None
+    u_max: float | None = None
     _num: dict = field(default=None, repr=False, compare=False)
     _dm: dict = field(default=None, repr=False, compare=False)
 
@@ -189,6 +236,7 @@ class TwoDOFController:
         method: str = "tustin",
         *,
         prewarp_frequency: float | None = None,
+        u_max: float | None = None,
     ) -> "TwoDOFController":
         """Discretize the 2-DOF structure of ``factors`` with free parameter ``Q``.
 
@@ -208,20 +256,24 @@ class TwoDOFController:
             Tustin). N is always discretized by ZOH (module docstring).
         prewarp_frequency : float, optional
             Tustin prewarp frequency [rad/s] (exact match there), e.g. the loop crossover.
+        u_max : float, optional
+            Actuator limit (> 0, finite) in units of u: the command is saturated inside the
+            controller and the observer sees the saturated command. None: no saturation.
 
         Raises
         ------
         DesignError
             ``Ts`` not positive and finite, unknown ``method``, Q not continuous-time (for
-            continuous factors), or Q / Ts / ``method`` not matching discrete factors (the
-            message names both values).
+            continuous factors), Q / Ts / ``method`` not matching discrete factors (the
+            message names both values), or ``u_max`` not a positive finite number.
         ImproperError
             Q is improper (the message names its relative degree).
         UnstableError
             Q has a pole in the closed right half-plane (the message names it).
         """
+        u_max = _command_limit(u_max)
         if getattr(factors, "Ts", None) is not None:
-            return cls._from_discrete(factors, Q, Ts, method, prewarp_frequency)
+            return cls._from_discrete(factors, Q, Ts, method, prewarp_frequency)._limited(u_max)
         Ts = sampling_period(DEFAULT_TS if Ts is None else Ts, DesignError)
         if method not in _METHODS:
             raise DesignError(f"discretization method {method!r} is not one of {', '.join(_METHODS)}")
@@ -238,7 +290,7 @@ class TwoDOFController:
             "X": discretize_block("X", factors.X, Ts, method, prewarp_frequency),
             "Yinv": discretize_block("Yinv", Yinv, Ts, method, prewarp_frequency),
         }
-        return cls._realized(blocks, Ts, factors, Qc, method, prewarp_frequency)
+        return cls._realized(blocks, Ts, factors, Qc, method, prewarp_frequency)._limited(u_max)
 
     @classmethod
     def _from_discrete(cls, factors, Q, Ts, method, prewarp_frequency) -> "TwoDOFController":
@@ -265,7 +317,32 @@ class TwoDOFController:
         nx = sum(b.n for b in blocks.values())
         num = lumped_delta(blocks, nx)
         dm = {k: ca.DM(v) for k, v in num.items()}
-        return cls(MappingProxyType(blocks), Ts, nx, factors, Q, method, prewarp_frequency, num, dm)
+        return cls(MappingProxyType(blocks), Ts, nx, factors, Q, method, prewarp_frequency, None, num, dm)
+
+    def _limited(self, u_max: float | None) -> "TwoDOFController":
+        """This controller with the actuator limit ``u_max`` (checked), the same realization."""
+        if u_max is None:
+            return self
+        num = {k: v for k, v in self._num.items() if k != "u_max"}
+        limit = np.array([[u_max]])
+        limit.setflags(write=False)
+        num["u_max"] = limit
+        dm = {k: ca.DM(v) for k, v in num.items()}
+        return replace(self, u_max=u_max, _num=num, _dm=dm)
+
+    def with_limit(self, u_max: float | None) -> "TwoDOFController":
+        """The same controller (blocks, realization, state coordinates) with the actuator limit
+        ``u_max`` (> 0, finite, in units of u), or without one for None.
+
+        Raises
+        ------
+        DesignError
+            ``u_max`` is not None and not a positive finite number.
+        """
+        base = self if self.u_max is None else replace(
+            self, u_max=None, _num={k: v for k, v in self._num.items() if k != "u_max"},
+            _dm={k: v for k, v in self._dm.items() if k != "u_max"})
+        return base._limited(_command_limit(u_max))
 
     # -- the contract the simulation engine uses --------------------------------------------
     def initial_state(self) -> np.ndarray:
@@ -299,8 +376,9 @@ class TwoDOFController:
         The update is linear, so its matrices are read off :func:`_step_expr` column by column
         (the same definition the step function runs): the state is the step's, balanced
         coordinates with the pole at z = 1 last (:func:`~qsynth.controller.realization.lumped_delta`),
-        ``A = I + F``.
+        ``A = I + F``. It is the linear controller: the actuator limit ``u_max`` is left out.
         """
+        lin = {k: v for k, v in self._num.items() if k != "u_max"}
         n = self.nx
         A = np.zeros((n, n))
         C = np.zeros((3, n))
@@ -310,13 +388,13 @@ class TwoDOFController:
         for i in range(n):
             e = np.zeros((n, 1))
             e[i] = 1.0
-            dz, u, xi, beta = _step_expr(e, z1, z1, self._num)
+            dz, u, xi, beta = _step_expr(e, z1, z1, lin)
             A[:, i] = np.ravel(e + dz)
             C[:, i] = [u[0, 0], xi[0, 0], beta[0, 0]]
         for j in range(2):
             w = [z1, z1]
             w[j] = np.ones((1, 1))
-            dz, u, xi, beta = _step_expr(np.zeros((n, 1)), w[0], w[1], self._num)
+            dz, u, xi, beta = _step_expr(np.zeros((n, 1)), w[0], w[1], lin)
             B[:, j] = np.ravel(dz) if n else B[:, j]
             D[:, j] = [u[0, 0], xi[0, 0], beta[0, 0]]
         return ct.ss(A, B, C, D, self.Ts, inputs=["r", "q"], outputs=["u", "xi", "beta"])

@@ -25,7 +25,7 @@ from qsynth.core.plant import JointPlant, PIDGains
 from qsynth.core.presets import TAU, TS, paper_case1
 from qsynth.factors.continuous import factorize
 from qsynth.factors.coprime import CoprimeFactors
-from qsynth.robot.model import nominal_joint_plant
+from qsynth.robot.model import command_limits, nominal_joint_plant
 from qsynth.robot.params import RobotParams, paper_robot
 from qsynth.robot.sampled_loop import ClosedLoop
 
@@ -100,13 +100,21 @@ class RobotSetup:
         return self._sampled_factors[joint]
 
     def controller(self, joint: int, Q=None, gains: PIDGains | None = None, *,
-                   sampled: bool = False) -> OffsetController:
+                   sampled: bool = False, saturated: bool = False) -> OffsetController:
         """The discrete 2-DOF controller of ``joint`` (Q = None: the PID alone, ξ = r).
 
         A discrete Q (dt = Ts), or ``sampled=True``, runs on the sampled factors as designed
         (then β/ξ with Q = 0 is the discrete R of those factors); a continuous Q on the
         continuous factors, discretized as :meth:`TwoDOFController.from_factors` does.
+        ``saturated=True``: the controller is limited to the joint's drive saturation
+        (:func:`~qsynth.robot.model.command_limits`), its observer conditioned on the applied command.
         """
+        ctrl = self._controller(joint, Q, gains, sampled)
+        if saturated:
+            ctrl = OffsetController(ctrl.inner.with_limit(float(command_limits(self.params)[joint - 1])), ctrl.q0)
+        return ctrl
+
+    def _controller(self, joint: int, Q, gains: PIDGains | None, sampled: bool) -> OffsetController:
         if sampled or (Q is not None and is_discrete(Q)):
             f = (self.sampled_factors(joint) if gains is None
                  else factorize(self.plant(joint), gains, tau=self.tau, Ts=self.Ts))

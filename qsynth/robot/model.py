@@ -38,6 +38,7 @@ __all__ = [
     "RobotModel",
     "robot_model",
     "drive_constants",
+    "command_limits",
     "nominal_joint_plant",
     "quantize",
 ]
@@ -281,6 +282,15 @@ def drive_constants(params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
     """
     kt, b = _calibration(params)
     return np.array(kt), np.array(b)
+
+
+def command_limits(params: RobotParams) -> np.ndarray:
+    """The command at which each drive saturates, ``τ_max / Kt`` per joint [unit of u], (3,).
+
+    A controller limited to it (:meth:`qsynth.controller.twodof.TwoDOFController.with_limit`)
+    commands exactly the torque the robot applies."""
+    kt, _ = drive_constants(params)
+    return np.asarray(params.tau_max, float) / kt
 
 
 def nominal_joint_plant(params: RobotParams, joint: int, config=None) -> tuple[float, float, float]:

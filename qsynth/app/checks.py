@@ -95,6 +95,12 @@ def _check_export(args) -> None:
     input_file("--design", args.design)
 
 
+def _check_sil(args) -> None:
+    if args.out is not None:
+        output_dir("--out", args.out)
+    input_file("--design", args.design)
+
+
 def _check_design_files(args) -> None:
     for p in args.r_data or ():
         input_file("--r-data", p)
@@ -130,7 +136,7 @@ def _check_design(args) -> None:
 
 
 _CHECKS = {"reproduce": _check_reproduce, "identify": _check_identify, "campaign": _check_campaign,
-           "export": _check_export, "design": _check_design}
+           "export": _check_export, "design": _check_design, "sil": _check_sil}
 
 
 def check_args(args: argparse.Namespace) -> None:

@@ -1,4 +1,4 @@
-"""Command line: ``qsynth reproduce | design | identify | export | campaign``.
+"""Command line: ``qsynth reproduce | design | identify | export | campaign | sil``.
 
 Every failure a user can cause ends with one line ``qsynth: error: …``. Exit status: 0 when
 the job succeeded (for ``design``: the design is usable), 1 when a design was computed but is
@@ -43,6 +43,7 @@ from qsynth.app.options import (
     ExportOptions,
     IdentifyOptions,
     ReproduceOptions,
+    SilOptions,
     options_from_args,
 )
 from qsynth.app.parser import build_parser
@@ -136,8 +137,14 @@ def _export(opts: ExportOptions) -> int:
     return EXIT_OK
 
 
+def _sil(opts: SilOptions) -> int:
+    from qsynth.app.sil_cmd import sil_command
+
+    return EXIT_OK if sil_command(opts) else EXIT_NOT_USABLE
+
+
 _COMMANDS = {ReproduceOptions: _reproduce, DesignOptions: _design, IdentifyOptions: _identify,
-             CampaignOptions: _campaign, ExportOptions: _export}
+             CampaignOptions: _campaign, ExportOptions: _export, SilOptions: _sil}
 
 
 def _run(args) -> int:

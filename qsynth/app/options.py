@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 __all__ = ["ReproduceOptions", "DesignOptions", "IdentifyOptions", "CampaignOptions", "ExportOptions",
-           "Options", "options_from_args"]
+           "SilOptions", "Options", "options_from_args"]
 
 
 def _method_options(method: str, order: int | None, cutoff: float | None, gain: float | None = None) -> dict:
@@ -133,10 +133,20 @@ class ExportOptions:
     u_max: float | None = None
 
 
-Options = ReproduceOptions | DesignOptions | IdentifyOptions | CampaignOptions | ExportOptions
+@dataclass(frozen=True)
+class SilOptions:
+    """``qsynth sil``: the design file (None: the reproduce job's joint-3 design), the folder to keep
+    the export and libraries in (None: a temporary one) and ``quick``."""
+
+    design: Path | None
+    out: Path | None
+    quick: bool
+
+
+Options = ReproduceOptions | DesignOptions | IdentifyOptions | CampaignOptions | ExportOptions | SilOptions
 
 _BY_COMMAND = {"reproduce": ReproduceOptions, "design": DesignOptions, "identify": IdentifyOptions,
-               "campaign": CampaignOptions, "export": ExportOptions}
+               "campaign": CampaignOptions, "export": ExportOptions, "sil": SilOptions}
 
 
 def options_from_args(args: argparse.Namespace) -> Options:

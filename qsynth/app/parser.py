@@ -1,5 +1,5 @@
 """The command line's parser: one builder per subcommand (``qsynth reproduce | design | identify |
-campaign | export``).
+campaign | export | sil``).
 
 Standard library, :mod:`qsynth.core.defaults` and :mod:`qsynth.core.limits` only: ``--help``
 imports no numerics.
@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
-    for add in (_reproduce, _design, _identify, _campaign, _export):
+    for add in (_reproduce, _design, _identify, _campaign, _export, _sil):
         add(sub)
     return p
 
@@ -242,3 +242,19 @@ def _export(sub) -> None:
     x.add_argument("--u-max", dest="u_max", type=positive("--u-max"), metavar="U",
                    help="actuator limit in units of the command u: the step saturates u to ±U and the observer "
                         "sees the saturated command (no wind-up); default: no limit")
+
+
+def _sil(sub) -> None:
+    s = sub.add_parser("sil", help="software in the loop: the exported C controller on the simulated robot",
+                       description=wrap("Export the controller's C code, compile it (double and float32), run it "
+                                        "every sample as joint 3's controller on the simulated robot (5 s, command "
+                                        "steps and a disturbance pulse, u saturated at the drive's 30 Nm) beside the "
+                                        "Python controller in the same loop, and print the largest deviations of the "
+                                        "joint angles and commands. Without --design: the joint-3 design of 'qsynth "
+                                        "reproduce'. Exit 0 when the angles agree within 1e-9 rad (double) and 1e-5 "
+                                        "rad (float32), 1 otherwise."), epilog=EXIT_EPILOG)
+    s.add_argument("--design", type=Path, metavar="JSON", help="a design written by 'qsynth design --json'")
+    s.add_argument("--out", type=Path, metavar="DIR",
+                   help="folder to keep the export and the compiled libraries in, created if missing; its parent "
+                        "must exist (default: a temporary folder, removed)")
+    s.add_argument("--quick", action="store_true", help="without --design: a shorter identification (smoke tests)")

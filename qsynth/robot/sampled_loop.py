@@ -147,12 +147,16 @@ class RobotLoop:
     bounds : StabilityBounds
     jit : bool or None
         JIT-compile the graph with the system C compiler (default: if one is found).
+    graph : bool
+        Build the graph now (default). False: build it on the first ``method="graph"`` run, so that
+        a loop of controllers that only implement ``step`` (no CasADi function) runs the Python
+        references.
     """
 
     def __init__(self, params: RobotParams, controllers: Mapping[int, Controller], *,
                  n_samples: int = N_SAMPLES, quantize: bool = True, saturate: bool = True,
                  substeps: int = 2, bounds: StabilityBounds = StabilityBounds(),
-                 jit: bool | None = None):
+                 jit: bool | None = None, graph: bool = True):
         if not isinstance(params, RobotParams):
             raise SimulationError(f"params = {params!r} must be a RobotParams")
         self.controlled = _joints(controllers)
@@ -167,14 +171,34 @@ class RobotLoop:
         self.n_samples, self.substeps = int(n_samples), int(substeps)
         self.quantize, self.saturate, self.bounds = bool(quantize), bool(saturate), bounds
         self.jit = have_compiler() if jit is None else bool(jit)
-        steps = [joint_step(self.controllers[j]) for j in self.controlled]
-        structure = LoopStructure.of(params, dict(zip(self.controlled, steps)), self.n_samples, self.Ts,
-                                     quantize=self.quantize, saturate=self.saturate, substeps=self.substeps,
-                                     delay=False, batch=1, jit=self.jit)
-        self._graph = loop_graph(structure, steps)
-        self.build_time = self._graph.build_time
-        self._theta = np.concatenate([[params.payload_mass, 1.0, 0.0], [s.offset for s in steps],
-                                      *[s.coefficients for s in steps]])
+        self._compiled = None
+        if graph:
+            self._build_graph()
+
+    def _build_graph(self):
+        """The compiled graph of this structure and the run's coefficient vector θ (built once)."""
+        if self._compiled is None:
+            steps = [joint_step(self.controllers[j]) for j in self.controlled]
+            structure = LoopStructure.of(self.params, dict(zip(self.controlled, steps)), self.n_samples, self.Ts,
+                                         quantize=self.quantize, saturate=self.saturate, substeps=self.substeps,
+                                         delay=False, batch=1, jit=self.jit)
+            theta = np.concatenate([[self.params.payload_mass, 1.0, 0.0], [s.offset for s in steps],
+                                    *[s.coefficients for s in steps]])
+            self._compiled = (loop_graph(structure, steps), theta)
+        return self._compiled
+
+    @property
+    def _graph(self):
+        return self._build_graph()[0]
+
+    @property
+    def _theta(self):
+        return self._build_graph()[1]
+
+    @property
+    def build_time(self) -> float:
+        """Seconds spent building and compiling the graph (built here if it was not yet)."""
+        return self._graph.build_time
 
     @property
     def model(self):

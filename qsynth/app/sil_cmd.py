@@ -17,9 +17,10 @@ __all__ = ["sil_command", "print_sil"]
 
 def print_sil(res: SilResult, what: str) -> None:
     """The report of one software-in-the-loop run: the setup, one line per C variant."""
-    print(f"sil           {what} as joint {res.joint}'s controller, u saturated to ±{res.u_max:.6g} (the drive's "
-          f"{res.tau_max:g} Nm), {res.n_samples} samples ({res.n_samples * res.Ts:g} s); command at the limit "
-          f"{res.saturated * 1e3:.1f} ms")
+    limit = "u not limited" if res.u_max is None else \
+        f"u saturated to ±{res.u_max:.6g} (the drive's {res.tau_max:g} Nm)"
+    print(f"sil           {what} as joint {res.joint}'s controller, {limit}, {res.n_samples} samples "
+          f"({res.n_samples * res.Ts:g} s); command at the limit {res.saturated * 1e3:.1f} ms")
     for v in res.variants:
         label = "C double" if v.real == "double" else "C float32"
         verdict = "within" if v.within else "OUTSIDE"

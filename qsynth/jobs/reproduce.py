@@ -19,6 +19,7 @@ from typing import Callable
 
 from qsynth.jobs.diagnoses import step_etfe_diagnosis, violation_diagnosis
 from qsynth.jobs.identification_runs import identify
+from qsynth.jobs.joints import design_joints
 from qsynth.jobs.paper_cases import paper_cases, sampled_paper_cases
 from qsynth.jobs.reproduce_designs import PAPER_CUTOFF, joint3_designs, step_command_record
 from qsynth.jobs.reproduce_records import (
@@ -113,5 +114,6 @@ def run(*, quick: bool = False, progress: Callable[[str], None] | None = None) -
     setup = RobotSetup()
     ident = _identification(setup, quick, say)
     designs = joint3_designs(setup, ident.multisine, quick, say)
+    joints = design_joints(setup, ident.multisine, say=say)
     return ReproduceResult(quick, setup, cases, ident, designs, step_command_record(designs),
-                           _violation(quick, say), _two_payload(quick, say))
+                           _violation(quick, say), _two_payload(quick, say), joints)

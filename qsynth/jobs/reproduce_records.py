@@ -11,6 +11,7 @@ import numpy as np
 from qsynth.core.plant import PIDGains
 from qsynth.jobs.diagnoses import StepEtfeGap, ViolationDiagnosis
 from qsynth.jobs.identification_runs import IdentificationResult
+from qsynth.jobs.joints import JointsResult
 from qsynth.jobs.paper_cases import CaseRow, SampledCaseRow
 from qsynth.jobs.responses import ResponseMetrics, SettledMetrics
 from qsynth.jobs.robot_setup import RobotSetup
@@ -199,3 +200,4 @@ class ReproduceResult:
     command: StepCommand
     violation: Violation
     two_payload: TwoPayload
+    joints: JointsResult | None = None

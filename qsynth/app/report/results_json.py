@@ -66,6 +66,20 @@ def _violation(vr: Violation) -> dict:
             "window_s": float(v.runs["after"][0].t[-1]), "diagnosis": asdict(vr.diagnosis)}
 
 
+def _joints(jr) -> dict | None:
+    """The every-joint section: per designed joint its data-certified design and its run with the
+    other joints' designs, against the PIDs alone; the joints not designed and why."""
+    if jr is None:
+        return None
+    rows = [{"joint": r.joint, "method": r.design.method, "order": r.design.order, "status": r.design.status,
+             "certified_on_data": r.certified, "rs_norm_data": r.design.rs_norm, "rs_exact": r.design.rs_exact,
+             "bound": r.design.bound, "rs_norm_fit_exact": r.rs_norm_fit,
+             "iae_command": r.iae_command, "iae_command_pid": r.iae_command_pid,
+             "iae_disturbance": r.iae_disturbance, "iae_disturbance_pid": r.iae_disturbance_pid} for r in jr.rows]
+    return {"rows": rows, "not_designed": {str(j): why for j, why in jr.not_designed.items()},
+            "robot_together": jr.run.message, "robot_pid": jr.pid_run.message, "saturated": True}
+
+
 def results(result: ReproduceResult, tables: dict[str, str]) -> dict:
     """The document of ``results.json`` (not yet JSON-safe, see :func:`plain`). ``tables``: the
     rendered ``sampled`` and ``designs`` tables, stored beside the numbers."""
@@ -86,6 +100,7 @@ def results(result: ReproduceResult, tables: dict[str, str]) -> dict:
         "violation": _violation(result.violation),
         "two_payload": {"tool_mass_kg": result.two_payload.tool_mass, "cutoff_rad_s": result.two_payload.cutoff,
                         "rows": [two_payload_row(r) for r in result.two_payload.rows]},
+        "joints": _joints(result.joints),
         "paper_cases_sampled_table": tables["sampled"],
         "table": tables["designs"],
     }

@@ -90,3 +90,38 @@ def test_sil_command_on_the_reproduce_design(cc, tmp_path, capsys):
     assert code == 0, out
     assert "C double" in out and "C float32" in out and "within 1e-09 rad" in out and "within 1e-05 rad" in out
     assert "u saturated to ±21.618" in out
+
+
+def test_saturated_export_meets_the_vector_spec(cc, case1, perturbed, tmp_path):
+    """The export of a limited controller (case 1, the paper's algorithm at 100 rad/s, u limited to
+    70 % of the vectors' peak) against its own test vectors, which reach the limit."""
+    import subprocess
+
+    import qsynth as qs
+    from qsynth.codegen.driver import compile_command, run_driver
+    from qsynth.codegen.vectors import make_test_vectors
+
+    _, _, f = case1
+    d = qs.synthesize(qs.DesignProblem(f, qs.deviation(f, perturbed, pade_order=3)), method="paper", cutoff=100.0)
+    ctrl = TwoDOFController.from_factors(f, d.Q)
+    lim = ctrl.with_limit(0.7 * float(np.max(np.abs(make_test_vectors(ctrl, 4000)["u"]))))
+    res = export_c(lim, tmp_path / "c", n_vectors=4000)
+    vec = np.loadtxt(res.vectors, delimiter=",", skiprows=1)
+    assert np.count_nonzero(np.abs(vec[:, 3]) == lim.u_max) > 0  # the vectors reach the limit
+    header = (res.directory / f"{res.name}.h").read_text()
+    assert "QSYNTH_CTRL_OFF_U_MAX" in header and f"u saturated to +-u_max = {lim.u_max:.10g}" in header
+    for f32, tol in ((False, 1e-9), (True, 1e-4)):
+        exe = tmp_path / f"drv{int(f32)}"
+        p = subprocess.run(compile_command(res, exe, f32=f32, cc=cc), capture_output=True, text=True, timeout=120)
+        assert p.returncode == 0, p.stderr
+        rep = run_driver(exe, res.vectors)
+        for sig in ("u", "xi", "beta"):
+            err = rep[sig]["rel_to_max"] if f32 else rep[sig]["max_abs_err"]
+            assert err <= tol, (f32, sig, rep[sig])
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "x"])
+def test_export_u_max_is_checked_at_the_command_line(value, tmp_path, capsys):
+    assert main(["export", "--c", str(tmp_path / "c"), "--u-max", value]) == 2
+    err = capsys.readouterr().err
+    assert "--u-max" in err and err.count("\n") == 1

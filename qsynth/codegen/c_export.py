@@ -170,6 +170,11 @@ def export_c(controller: TwoDOFController, directory, *, name: str = "qsynth_ctr
         void name_step(const name_coeffs *c, name_state *s, name_real r, name_real q,
                        name_real *u, name_real *xi, name_real *beta);
 
+    A controller with an actuator limit (``controller.u_max``) exports it: the step saturates u to
+    ±u_max and drives N with the saturated command, and the coefficient vector carries K and u_max
+    after J (:func:`~qsynth.controller.coefficients.coefficient_layout`); without a limit the code is
+    the linear step.
+
     Parameters
     ----------
     controller : TwoDOFController

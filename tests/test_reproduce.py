@@ -107,8 +107,13 @@ def test_results_json_holds_the_records_numbers_under_its_keys(quick):
     result, _, out = quick
     doc = json.loads((out / "results.json").read_text())
     assert list(doc) == ["units", "weight", "paper_cases", "paper_cases_sampled", "identification", "baseline_gains",
-                         "designs_joint3", "step_command", "fig07", "violation", "two_payload",
+                         "designs_joint3", "step_command", "fig07", "violation", "two_payload", "joints",
                          "paper_cases_sampled_table", "table"]
+    joints = doc["joints"]
+    assert [r["joint"] for r in joints["rows"]] == [r.joint for r in result.joints.rows] == [2, 3]
+    for r, rec in zip(joints["rows"], result.joints.rows):
+        assert r["rs_norm_data"] == rec.design.rs_norm and r["certified_on_data"] == rec.certified
+    assert set(joints["not_designed"]) == {"1"} and joints["robot_together"] == result.joints.run.message
     rows = doc["designs_joint3"]["rows"]
     assert [r["method"] for r in rows] == [r.label for r in result.designs.rows]
     for r, rec in zip(rows, result.designs.rows):

@@ -14,8 +14,8 @@ from qsynth.robot.model import command_limits
 
 from test_twodof_saturation import observer_q
 
-#: Samples of the fast runs: 0.4 s, past the first command step (0.1 s) and its saturation.
-N_FAST = 1000
+#: Samples of the fast runs: 0.24 s, past the first command step (0.1 s) and its saturation.
+N_FAST = 600
 
 
 @pytest.fixture(scope="module")

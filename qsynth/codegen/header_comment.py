@@ -45,9 +45,9 @@ def _limit_lines(controller: TwoDOFController, name: str) -> list[str]:
     """The actuator-limit lines (the saturation and the observer's conditioning); none without a limit."""
     if controller.u_max is None:
         return []
-    return [f"Limit      : u saturated to +-u_max = {controller.u_max:.10g} inside the step",
-            f"             (p[{name.upper()}_OFF_U_MAX]); N is",
-            "             driven by the saturated command (beta = D q - N u_sat): with du = u_sat - u,",
+    where = f"p[{name.upper()}_OFF_U_MAX]"
+    return [f"Limit      : u saturated to +-u_max = {controller.u_max:.10g} inside the step ({where});",
+            "             N is driven by the saturated command (beta = D q - N u_sat): with du = u_sat - u,",
             "             u = u_sat and x+ = x + (F x + G [r; q] + K du), so the observer does not wind up", ""]
 
 

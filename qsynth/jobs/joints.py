@@ -124,7 +124,8 @@ def design_joints(setup: RobotSetup | None = None, ident: IdentificationResult |
     designs = {}
     for j in JOINTS:
         f = setup.sampled_factors(j)
-        designs[j] = synthesize(DesignProblem(f, deviation_model(ident.data[j], f.Ts, fit=ident.fits[j].model)), "paper")
+        data = deviation_model(ident.data[j], f.Ts, fit=ident.fits[j].model)
+        designs[j] = synthesize(DesignProblem(f, data), "paper")
     r, d = _scenario(setup, n_samples, setup.Ts)
     runs = []
     for qs in ({j: designs[j].Q for j in JOINTS}, {j: None for j in JOINTS}):

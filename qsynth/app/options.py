@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 __all__ = ["ReproduceOptions", "DesignOptions", "IdentifyOptions", "CampaignOptions", "ExportOptions",
-           "Options", "options_from_args"]
+           "SilOptions", "Options", "options_from_args"]
 
 
 def _method_options(method: str, order: int | None, cutoff: float | None, gain: float | None = None) -> dict:
@@ -132,19 +132,31 @@ class CampaignOptions:
 @dataclass(frozen=True)
 class ExportOptions:
     """``qsynth export``: the C folder, the design file (None: the reproduce job's joint-3
-    design), the C prefix, the number of test vectors (None: the default) and ``quick``."""
+    design), the C prefix, the number of test vectors (None: the default), ``quick`` and the
+    actuator limit ``u_max`` (None: none)."""
 
     c: Path
     design: Path | None
     name: str
     vectors: int | None
     quick: bool
+    u_max: float | None = None
 
 
-Options = ReproduceOptions | DesignOptions | IdentifyOptions | CampaignOptions | ExportOptions
+@dataclass(frozen=True)
+class SilOptions:
+    """``qsynth sil``: the design file (None: the reproduce job's joint-3 design), the folder to keep
+    the export and libraries in (None: a temporary one) and ``quick``."""
+
+    design: Path | None
+    out: Path | None
+    quick: bool
+
+
+Options = ReproduceOptions | DesignOptions | IdentifyOptions | CampaignOptions | ExportOptions | SilOptions
 
 _BY_COMMAND = {"reproduce": ReproduceOptions, "design": DesignOptions, "identify": IdentifyOptions,
-               "campaign": CampaignOptions, "export": ExportOptions}
+               "campaign": CampaignOptions, "export": ExportOptions, "sil": SilOptions}
 
 
 def options_from_args(args: argparse.Namespace) -> Options:

@@ -171,8 +171,9 @@ def test_orders_bounded(argv, needle, capsys):
 
 
 def test_convex_order_zero_is_a_static_gain(capsys):
-    """The lower end of the documented convex range works."""
-    code, out, err = run(["design", "--method", "convex", "--order", "0", "--json"], capsys)
+    """The lower end of the documented convex range works (with the PID's own DC condition: a
+    static Q cannot hold the observer's Q(0) = Q_min(0) inside the noise bound)."""
+    code, out, err = run(["design", "--method", "convex", "--order", "0", "--dc", "auto", "--json"], capsys)
     assert code == 0, err
     doc = json.loads(out)
     assert doc["order"] == 0 and doc["accepted"] and doc["rs_norm"] <= doc["bound"] * (1 + 1e-9)
@@ -250,7 +251,7 @@ def test_sampling_period_below_the_pid_loop_bandwidth(capsys):
 
 
 def test_sampling_period_near_the_designed_loop_is_noted(capsys):
-    code, out, err = run(["design", "--continuous", "--ts", "0.01", "--json"], capsys)
+    code, out, err = run(["design", "--continuous", "--ts", "0.01", "--objective", "output", "--json"], capsys)
     assert code == 0, err
     doc = json.loads(out)
     bw = doc["loop_bandwidth_rad_s"]

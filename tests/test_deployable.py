@@ -103,6 +103,8 @@ def test_the_default_design_problem_of_the_command_line_is_the_deployable_one():
     from qsynth.app.options import options_from_args
     from qsynth.app.parser import build_parser
 
-    opts = options_from_args(build_parser().parse_args(["design"]))
+    opts = options_from_args(build_parser().parse_args(["design", "--method", "convex"]))
     assert opts.objective == "input-disturbance" and opts.dc_mode == "observer" and opts.settle == "pid"
     assert opts.noise_factor == 2.0
+    paper = options_from_args(build_parser().parse_args(["design"]))
+    assert paper.method == "paper" and paper.dc_mode == "auto" and paper.settle == "pid"

@@ -62,7 +62,7 @@ def test_identification_of_the_full_robot_gives_coherent_data_and_a_stable_fit()
 def robot_designs():
     setup = RobotSetup()
     ident = identify(setup)
-    problem = qs.DesignProblem(setup.factors(3), ident.fits[3].model)
+    problem = qs.DesignProblem(setup.factors(3), ident.fits[3].model, noise_factor=None)  # the paper's problem
     return setup, ident, qs.synthesize(problem, "paper", cutoff=100.0)
 
 

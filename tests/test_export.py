@@ -54,7 +54,7 @@ def designs(case1, perturbed):
     """Two paper-algorithm designs of case 1 with the same block orders (corners 100 and 50 rad/s)."""
     _, _, f = case1
     R = qs.deviation(f, perturbed, pade_order=3)
-    problem = qs.DesignProblem(f, R)
+    problem = qs.DesignProblem(f, R, noise_factor=None)  # the paper's problem: Q(1) = Q_min(1), an integrator
     d_a = qs.synthesize(problem, method="paper", cutoff=100.0)
     d_b = qs.synthesize(problem, method="paper", cutoff=50.0)
     a = qs.TwoDOFController.from_factors(f, d_a.Q)

@@ -208,11 +208,12 @@ def test_injection_in_a_checked_field_is_refused(field, design_doc, tmp_path, ca
 def test_injection_in_a_descriptive_field_never_reaches_the_code(field, design_doc, tmp_path, capsys, cc):
     """Q and R in the header come from the verified matrices, not from the file's text."""
     doc = copy.deepcopy(design_doc)
+    true_zpk = design_doc["Q_zpk"]  # what the design command wrote from the matrices
     doc[field] = PAYLOAD
     code, _, err, out = export(doc, tmp_path, capsys)
     assert code == 0, err
     h = (out / "qsynth_ctrl.h").read_text()
-    assert "injected" not in h and "zeros [0.9983], poles [0.9048, 0.9983]" in h
+    assert "injected" not in h and true_zpk in h
     check_clean_export(out, cc)
 
 

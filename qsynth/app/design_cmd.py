@@ -107,7 +107,8 @@ def _notes(opts: DesignOptions, design, bandwidth: float, objective_q0: float) -
             if fastest > 0.5 * math.pi / opts.ts:
                 notes.append(f"Q has a pole at {fastest:.4g} rad/s, above half the Nyquist frequency "
                              f"{math.pi / opts.ts:.4g} rad/s: Tustin at Ts = {opts.ts:g} s warps it")
-    if not design.objective < objective_q0 and np.isfinite(design.objective) and design.status != "trivial":
+    if (design.accepted and not design.objective < objective_q0 and np.isfinite(design.objective)
+            and design.status != "trivial"):
         name = design.objective_name.split(":", 1)[-1].strip()
         notes.append(f"this Q is no better than Q = 0 (the PID loop alone) on its objective: {name} = "
                      f"{design.objective:.5g} against {objective_q0:.5g} with Q = 0; it is a valid, certified Q, but "

@@ -78,11 +78,12 @@ class DesignOptions:
 
     @property
     def dc_mode(self) -> str:
-        """The DC condition: as given, else "observer" without the PID's integral action (Ki = 0)
-        and "auto" with it."""
+        """The DC condition: as given; else "observer" for the optimizing methods when the PID has
+        no integral action (Ki = 0), so the observer supplies it, and "auto" otherwise — also for
+        the paper's algorithm, whose single gain (step 2c) cannot hold a DC condition."""
         if self.dc is not None:
             return self.dc
-        return "observer" if self.ki == 0 else "auto"
+        return "observer" if self.ki == 0 and self.method != "paper" else "auto"
 
     @property
     def synth_options(self) -> dict:

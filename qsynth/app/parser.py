@@ -154,7 +154,8 @@ def _design_synthesis(d) -> None:
     g.add_argument("--dc", choices=["auto", "zero", "observer", "free"], default=None,
                    help="DC condition on Q: auto keeps the PID's integral action (Q(0) = 0 when Ki > 0); "
                    "observer asks the DOB for it when Ki = 0 (Q(0) = Q_min(0)); free imposes nothing "
-                   "(default observer when Ki = 0, else auto)")
+                   "(default: observer when Ki = 0 for convex, fixed-order and hinf; auto otherwise and for the "
+                   "paper's algorithm, whose single gain cannot hold a DC condition)")
     g.add_argument("--settle", type=settle_time, default="pid", metavar="pid|off|SECONDS",
                    help="settling constraint: no mode of Q slower than the PID loop's slowest (pid), than "
                    "SECONDS, or none (off) (default pid)")

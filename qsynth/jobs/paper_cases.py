@@ -67,7 +67,7 @@ def paper_cases(inertia: float = 1.6, damping: float = 1.2, delay: float = 0.6e-
         plant, gains = preset()
         f = factorize(plant, gains, tau=presets.TAU, tau_d=presets.TAU_D)
         R = deviation(f, perturbed_plant(plant, inertia, damping, delay), pade_order=pade_order)
-        problem = DesignProblem(f, R)
+        problem = DesignProblem(f, R, noise_factor=None)  # the paper's problem: no noise bound
         j0 = problem.objective_exact(0.0)
         qdc = float(abs(f.q_min_response([1e-2])[0]))
         for label, kw in variants:
@@ -122,7 +122,9 @@ def sampled_paper_cases(Ts: float | None = None, inertia: float = 1.6, damping: 
         methods = (("paper, same corner", "paper", kw), ("convex 8", "convex", {"order": 8}),
                    ("fixed-order 2", "fixed-order", {"order": 2}))
         candidates = [("published Q", ct.ss(published))]
-        candidates += [(label, synthesize(pc, m, **opts).Q) for label, m, opts in methods]
+        # the paper's algorithm on the paper's problem (no noise bound); the others with it
+        pc0, pd0 = (DesignProblem(p.factors, p.R, noise_factor=None) for p in (pc, pd))
+        candidates += [(label, synthesize(pc0 if m == "paper" else pc, m, **opts).Q) for label, m, opts in methods]
         for label, Qc in candidates:
             Qz = pd.axis.realize(Qc)
             v = verify(pd, Qz, label)
@@ -130,7 +132,7 @@ def sampled_paper_cases(Ts: float | None = None, inertia: float = 1.6, damping: 
                                        float(verify(pc, ct.ss(Qc)).rs_norm), float(v.rs_norm), float(v.objective),
                                        bool(closed_loop(fd, Qz, pert).stable), v.status))
         for label, m, opts in methods:
-            d = synthesize(pd, m, **opts)
+            d = synthesize(pd0 if m == "paper" else pd, m, **opts)
             rows.append(SampledCaseRow(name, label, f"designed in z (Ts = {Ts:g} s)", d.order, None, float(d.rs_norm),
                                        float(d.objective), bool(closed_loop(fd, d.Q, pert).stable), d.status))
     return rows

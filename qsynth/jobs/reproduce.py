@@ -65,7 +65,7 @@ def joint3_design(quick: bool = False, setup=None, ident=None) -> Joint3Design:
     n_real = QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS
     setup = RobotSetup() if setup is None else setup
     ident = identify(setup, realizations=n_real, sampled=True) if ident is None else ident
-    problem = DesignProblem(setup.sampled_factors(3), ident.fits[3].model)
+    problem = DesignProblem(setup.sampled_factors(3), ident.fits[3].model, noise_factor=None)  # the paper's problem
     return Joint3Design(setup, ident, problem, synthesize_paper(problem, cutoff=PAPER_CUTOFF), PAPER_CUTOFF, n_real)
 
 

@@ -110,7 +110,8 @@ def joint3_designs(setup: RobotSetup, ident: IdentificationResult, quick: bool, 
     and on the data, and run each accepted design on the robot (step disturbance until settled,
     step command)."""
     f3 = setup.sampled_factors(3)  # joint 3 at Ts = 400 µs: R fitted in z, Q designed in z
-    problem = DesignProblem(f3, ident.fits[3].model)
+    # the paper's comparison: its objective on the fit, no noise bound (the paper has none)
+    problem = DesignProblem(f3, ident.fits[3].model, noise_factor=None)
     # every Q's certificate on the data: the H1 data with their coherence radius and the identified fit
     data_problem = DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model))
     designs = _designs(problem, f3, ident, quick, say)

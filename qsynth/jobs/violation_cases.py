@@ -47,7 +47,7 @@ def violation_case(
     params = replace(paper_robot(), calibration_payload=float(tool_mass), payload_mass=0.0)
     setup = RobotSetup(params=params)
     ident = identify(setup, seed=seed, realizations=realizations)
-    problem = DesignProblem(setup.factors(3), ident.data[3])
+    problem = DesignProblem(setup.factors(3), ident.data[3], noise_factor=None)  # the paper's problem
     before = synthesize(problem, "paper", cutoff=cutoff, gain=1.0)
     after = synthesize(problem, "paper", cutoff=cutoff)
     runs = step_disturbance(setup, {"before": (before.Q, None), "after": (after.Q, None)}, torque=torque,
@@ -86,7 +86,7 @@ def two_payload_case(
     idents = {k: identify(s, seed=seed, realizations=realizations) for k, s in setups.items()}
     f3 = setups["without tool"].factors(3)  # the nominal plant is the commissioned one: same factors for both
     models = [idents["with tool"].data[3], idents["without tool"].data[3]]
-    single = synthesize(DesignProblem(f3, models[0]), "paper", cutoff=cutoff)
+    single = synthesize(DesignProblem(f3, models[0], noise_factor=None), "paper", cutoff=cutoff)
     problem = DesignProblem(f3, models)
     designs = {}
     for method, kw in methods:

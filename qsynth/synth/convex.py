@@ -229,6 +229,14 @@ class ConvexProgram:
             Q = self.q_of(self.eta.value) if self.eta.value is not None else None
             return Q, {**info, "ok": False, "status": Status.INACCURATE,
                        "message": f"{self.solver} stopped with status {st!r}: not a design"}
+        t = self.problem.dc_target
+        if st in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) and t is not None and t != 0.0:
+            # with a non-zero DC condition Q = 0 is not in the set: the basis may hold no Q that
+            # meets Q(0) = q₀ and the bounds together
+            return None, {**info, "ok": False, "status": Status.INFEASIBLE,
+                          "message": f"no Q of this basis meets the DC condition Q(0) = {t:.6g} together with the bound on "
+                                     "‖RQ‖ and the noise bound (the convex program is infeasible); a higher order or "
+                                     "another DC condition may"}
         return None, {**info, "ok": False, "status": Status.SOLVER_ERROR,
                       "message": f"{self.solver} returned status {st!r} although Q = 0 is feasible: a numerical failure"}
 

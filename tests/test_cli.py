@@ -251,7 +251,7 @@ def test_sampling_period_below_the_pid_loop_bandwidth(capsys):
 
 
 def test_sampling_period_near_the_designed_loop_is_noted(capsys):
-    code, out, err = run(["design", "--continuous", "--ts", "0.01", "--objective", "output", "--json"], capsys)
+    code, out, err = run(["design", "--continuous", "--ts", "0.01", "--noise-factor", "off", "--json"], capsys)
     assert code == 0, err
     doc = json.loads(out)
     bw = doc["loop_bandwidth_rad_s"]

@@ -138,16 +138,21 @@ def test_design_problem_refuses_a_model_above_the_order_bound():
         qs.DesignProblem(fd, [R] * (limits.MODELS_MAX + 1))
 
 
-def test_frequency_data_rows_bounded(tmp_path):
+def test_frequency_data_rows_bounded(tmp_path, monkeypatch):
+    import qsynth.core.data_files as io
     from qsynth.core.errors import DataError
-    from qsynth.core.data_files import read_frequency_data
 
-    n = limits.FREQUENCY_POINTS_MAX + 1
+    assert io.FREQUENCY_DATA_POINTS_MAX == limits.FREQUENCY_DATA_POINTS_MAX
+    monkeypatch.setattr(io, "FREQUENCY_DATA_POINTS_MAX", 100)
+    n = 101
     w = np.logspace(0, 3, n)
     p = tmp_path / "R.csv"
     np.savetxt(p, np.column_stack([w, np.ones(n), np.zeros(n)]), delimiter=",", header="omega_rad_s,re,im", comments="")
-    with pytest.raises(DataError, match=r"more than 20000 data rows"):
-        read_frequency_data(p)
+    with pytest.raises(DataError, match=r"more than 100 data rows"):
+        io.read_frequency_data(p)
+    np.savetxt(p, np.column_stack([w[:100], np.ones(100), np.zeros(100)]), delimiter=",", header="omega_rad_s,re,im",
+               comments="")
+    assert len(io.read_frequency_data(p)) == 100
 
 
 def test_record_rows_bounded(tmp_path, monkeypatch):

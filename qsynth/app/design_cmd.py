@@ -123,7 +123,7 @@ def run_design(opts: DesignOptions) -> DesignResult:
     discrete = not opts.continuous
     source = deviation_source(opts, f, nominal, discrete)
     problem = DesignProblem(f, source.R, margin=opts.margin, objective=opts.objective, dc=opts.dc,
-                            noise_factor=opts.noise_factor, q_hf_frequency=opts.noise_corner)
+                            noise_factor=opts.noise_factor, q_hf_frequency=opts.noise_corner, r_outside=opts.r_outside)
     d = synthesize(problem, opts.method, **opts.synth_options)
     loop_stable = None
     if source.true_plant is not None and d.accepted:

@@ -38,7 +38,8 @@ class DesignOptions:
     The names and units are the command line's (``qsynth design --help``): the plant ``kt``,
     ``J``, ``B`` or ``plant_tf`` ("num;den"); the gains ``kp``, ``ki``, ``kv``, ``tau_d`` and the
     factor time constant ``tau``; R from ``r_data`` / ``r_model`` files or from the perturbed
-    plant (``inertia``, ``damping``: None for the defaults 1.6, 1.2; ``delay`` [s], ``pade``);
+    plant (``inertia``, ``damping``: None for the defaults 1.6, 1.2; ``delay`` [s], ``pade``), with
+    ``r_outside`` the stated bound on |R| outside the data's band (None: none stated);
     the synthesizer ``method`` with ``order`` / ``cutoff`` / ``gain`` (None: the method's
     default), ``margin``, ``ts``, ``continuous``, ``objective`` ("output", "input-disturbance" or
     ("sum", alpha)), ``dc``, ``noise_factor`` (None: no bound), ``noise_corner``; the output
@@ -60,6 +61,7 @@ class DesignOptions:
     pade: int
     r_data: tuple[Path, ...]
     r_model: tuple[Path, ...]
+    r_outside: float | None
     method: str
     order: int | None
     cutoff: float | None

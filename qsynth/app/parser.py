@@ -124,6 +124,11 @@ def _design_deviation(d) -> None:
     g.add_argument("--r-model", type=Path, action="append",
                    help="JSON model of R written by 'qsynth identify'; repeatable like --r-data, at most "
                    f"{MODELS_MAX} models in all (default: none)")
+    g.add_argument("--r-outside", type=nonnegative("r-outside", " (a bound on |R| where the data were not measured)"),
+                   default=None, metavar="MAX",
+                   help="with --r-data: the bound on |R| you state below and above the data's band, where R was "
+                   "not measured; without it a design on data that stop below Nyquist (or start above the "
+                   "grid's lowest frequency) is not accepted, and says which |R| it would tolerate there")
 
 
 def _design_synthesis(d) -> None:

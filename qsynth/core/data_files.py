@@ -30,7 +30,7 @@ from qsynth.core.frequency_data import FrequencyData
 from qsynth.core.limits import (
     CSV_BYTES_MAX,
     CSV_LINE_MAX,
-    FREQUENCY_POINTS_MAX,
+    FREQUENCY_DATA_POINTS_MAX,
     JSON_BYTES_MAX,
     JSON_DEPTH_MAX,
     R_ORDER_MAX,
@@ -181,8 +181,9 @@ def write_frequency_data(path, fd: FrequencyData) -> Path:
 
 def read_frequency_data(path, label: str = "") -> FrequencyData:
     """Frequency data of R from a CSV with columns ``omega_rad_s, re, im`` and optionally
-    ``coherence`` and ``averages`` (at most :data:`~qsynth.core.limits.FREQUENCY_POINTS_MAX` rows)."""
-    cols = _read_columns(path, ("omega_rad_s", "re", "im"), ("coherence", "averages"), max_rows=FREQUENCY_POINTS_MAX)
+    ``coherence`` and ``averages`` (at most :data:`~qsynth.core.limits.FREQUENCY_DATA_POINTS_MAX` rows)."""
+    cols = _read_columns(path, ("omega_rad_s", "re", "im"), ("coherence", "averages"),
+                         max_rows=FREQUENCY_DATA_POINTS_MAX)
     w = cols["omega_rad_s"]
     v = cols["re"] + 1j * cols["im"]
     coh = cols.get("coherence")

@@ -69,7 +69,7 @@ from qsynth.core.defaults import DEFAULT_TS
 from qsynth.core.defaults import sampling_period as _sampling_period
 
 __all__ = ["ORDER_RANGES", "TS_RANGE", "DEFAULT_TS", "PADE_MAX", "FIT_ERROR_MAX", "FIT_ORDER_MAX", "R_ORDER_MAX",
-           "DELAY_SAMPLES_MAX", "PLANT_ORDER_MAX", "MODELS_MAX", "FREQUENCY_POINTS_MAX", "NPERSEG_MAX",
+           "DELAY_SAMPLES_MAX", "PLANT_ORDER_MAX", "MODELS_MAX", "FREQUENCY_POINTS_MAX", "FREQUENCY_DATA_POINTS_MAX", "NPERSEG_MAX",
            "RECORD_SAMPLES_MAX", "CSV_BYTES_MAX", "CSV_LINE_MAX", "JSON_BYTES_MAX", "JSON_DEPTH_MAX", "VECTORS_MAX",
            "check_order", "sampling_period", "delay_samples", "check_delay_samples"]
 
@@ -100,8 +100,11 @@ PLANT_ORDER_MAX = 20
 #: Most models in a model set.
 MODELS_MAX = 20
 
-#: Most points of frequency data of one model.
+#: Most points of a design grid or of a list of frequencies.
 FREQUENCY_POINTS_MAX = 20_000
+
+#: Most points of frequency data of one model (many points are designed from log-spaced bins).
+FREQUENCY_DATA_POINTS_MAX = 2_000_000
 
 #: Longest Welch segment [samples].
 NPERSEG_MAX = 32_768

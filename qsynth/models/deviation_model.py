@@ -21,11 +21,13 @@ A model is one of:
     is ε = √(1 − γ²) / (|γ| √(2 n_d)) with n_d Welch averages (Bendat & Piersol, *Random
     Data*, §9.2.4); |R| is taken as |R̂| (1 + :data:`RADIUS_SIGMAS` · ε). With coherence but no
     count of averages n_d = 1 is assumed (the widest radius);
-  - outside the data's band, an assumed bound on |R| where nothing was measured, stated in
-    the certificate: above the band the largest enlarged |R̂| in the band's top decade, below it
-    the largest in its lowest decade (``r_outside`` sets both). Above the band the problem also moves
-    the noise corner down to the band's top, so the roll-off bound on |Q| holds wherever R was
-    not measured and the certificate says which |R| that tolerates;
+  - outside the data's band, where nothing was measured, the user's stated bound ``r_outside``
+    (both sides); without one, the largest enlarged |R̂| of the band's top decade above it and of
+    its lowest decade below it, which shapes the design but is not a bound: the check then holds
+    only if |R| there stays within what the bound tolerates, bound ÷ sup |Q| (exact, per band;
+    :mod:`qsynth.models.data_bands`), and says so. Above the band the problem also moves the
+    noise corner down to the band's top, so the roll-off bound on |Q| holds wherever R was not
+    measured;
   - at peaks the data do not resolve (a lightly damped pole pair of the fit whose half-power
     bandwidth 2ζω_n is narrower than the spacing of the data there and whose fit rises more
     than :data:`BUMP_RATIO` above both neighbouring points, or a data point more than
@@ -34,18 +36,21 @@ A model is one of:
     the true peak between two points is not measured. These peaks are listed.
 
 So the synthesizers are constrained by, and the certificate checks, one envelope per model.
+Data of more than :data:`~qsynth.models.data_bands.REDUCE_ABOVE` points are designed from their
+log-spaced bins (per bin the largest enlarged |R̂|, and a fit of the bins' mean response), an
+envelope never below the data; the check still evaluates every measured point.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import control as ct
 import numpy as np
 
 from qsynth.core.errors import DataError, DesignError, UnstableError
 from qsynth.core.frequency_data import FrequencyData
-from qsynth.core.limits import FREQUENCY_POINTS_MAX, R_ORDER_MAX
+from qsynth.core.limits import FREQUENCY_DATA_POINTS_MAX, R_ORDER_MAX
 from qsynth.core.lti import (
     as_ss,
     freqresp,
@@ -55,6 +60,7 @@ from qsynth.core.lti import (
     require_finite,
     timebase,
 )
+from qsynth.models.data_bands import REDUCE_ABOVE, DataBins, abs_response, data_bins, outside_bands
 
 __all__ = ["DeviationModel", "UnresolvedPeak", "ModelCheck", "deviation_model", "RADIUS_SIGMAS", "UNRESOLVED_FACTOR",
            "FIT_TARGET", "PEAK_RATIO", "coherence_radius"]
@@ -123,12 +129,26 @@ class ModelCheck:
     unresolved_norm: float | None = None  #: assumed |R| × sup |Q| on the unresolved intervals
     unresolved: tuple = ()
     holds: bool = False
+    outside: tuple = ()  #: OutsideBand per part of the axis the data do not cover
+    stated: bool = False  #: the |R| outside the band is the user's stated bound (``r_outside``)
+    points_norm: float | None = None  #: max over every measured point of |R̂|(1 + radius)|Q|
+
+    @property
+    def assumption(self) -> str | None:
+        """"|R| ≤ X above Y rad/s" (and below) when the check rests on an unstated bound on |R|
+        where the data were not measured, None when it does not."""
+        need = [b for b in self.outside if b.required]
+        if self.stated or not need:
+            return None
+        return " and ".join(b.condition() for b in need)
 
     def as_dict(self) -> dict:
         d = {k: getattr(self, k) for k in ("label", "kind", "order", "norm", "peak_frequency", "exact", "exact_peak",
                                             "fit_error", "data_norm", "radius", "band", "outside_norm", "r_outside", "r_below",
-                                            "q_outside", "unresolved_norm", "holds")}
+                                            "q_outside", "unresolved_norm", "holds", "stated", "points_norm")}
         d["band"] = None if self.band is None else list(self.band)
+        d["outside"] = [b.as_dict() for b in self.outside]
+        d["assumption"] = self.assumption
         d["unresolved"] = [u.as_dict() for u in self.unresolved]
         return d
 
@@ -141,11 +161,11 @@ class ModelCheck:
                  f"on the data over {self.band[0]:.4g}–{self.band[1]:.4g} rad/s (10× interpolated"
                  + (f", |R| enlarged by the coherence radius ≤ {self.radius:.3g}" if self.radius else ", no coherence")
                  + f") {self.data_norm:.4f}"]
-        if self.outside_norm is not None:
-            above = "" if self.q_outside is None else (
-                f", above it |R| ≤ {self.r_outside:.4g} with |Q| ≤ {self.q_outside:.4g} there (so any "
-                f"|R| < {bound / max(self.q_outside, 1e-300):.4g} is tolerated)")
-            parts.append(f"outside that band, assuming below it |R| ≤ {self.r_below:.4g}{above}: {self.outside_norm:.4f}")
+        if self.outside:
+            how = "the stated bound" if self.stated else "assumed from the data's edge decades, not stated"
+            sides = ", ".join(f"{b.side} {b.edge:.4g} rad/s |R| ≤ {b.r_assumed:.4g} with sup |Q| = {b.q_peak:.4g} "
+                              f"there (tolerated: {b.condition()})" for b in self.outside)
+            parts.append(f"outside that band ({how}): {sides}: {self.outside_norm:.4f}")
         if self.unresolved:
             fs = ", ".join(f"{u.frequency:.4g}" for u in self.unresolved)
             parts.append(f"{len(self.unresolved)} peak(s) the data do not resolve (near {fs} rad/s), assumed "
@@ -181,6 +201,9 @@ class DeviationModel:
     r_below: float | None = None  #: assumed |R| below the data's band
     unresolved: tuple = ()
     top: float | None = None  #: π/Ts for a discrete model, None for a continuous one
+    stated: bool = False  #: ``r_outside`` is the user's stated bound (else assumed from the edge decades)
+    floor: float | None = None  #: the problem's lowest grid frequency (data starting above it leave a band below)
+    bins: DataBins | None = None  #: the reduced set of many data points (:mod:`qsynth.models.data_bands`)
 
     @property
     def kind(self) -> str:
@@ -215,7 +238,8 @@ class DeviationModel:
         lo, hi = self.band
         inside = (w >= lo * (1 - 1e-12)) & (w <= hi * (1 + 1e-12))
         if inside.any():
-            e[inside] = np.maximum(e[inside], self._data_mag(np.clip(w[inside], lo, hi)))
+            wi = np.clip(w[inside], lo, hi)
+            e[inside] = np.maximum(e[inside], self.bins.envelope(wi) if self.bins is not None else self._data_mag(wi))
         if self.r_outside is not None:
             above, below = w > hi, w < lo
             e[above] = np.maximum(e[above], self.r_outside)
@@ -226,67 +250,67 @@ class DeviationModel:
         return e
 
     def constraint_frequencies(self) -> np.ndarray:
-        """Frequencies the constraint grid should contain: the data points and the unresolved intervals."""
+        """Frequencies the constraint grid should contain: the data points (of many: the bins'
+        edges and centres) and the unresolved intervals."""
         if self.data is None:
             return np.array([])
-        pts = [self.data.omega]
+        pts = [self.data.omega if self.bins is None else self.bins.frequencies()]
         for u in self.unresolved:
             pts.append(np.geomspace(u.lo, u.hi, 9))
         w = np.concatenate(pts)
         return w if self.top is None else w[w <= self.top]
 
-    def _outside_grids(self) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = self.band
-        top = self.top if self.top is not None else 1e4 * hi
-        below = np.geomspace(min(1e-3, lo / 1e3), lo, 400, endpoint=False)
-        above = np.geomspace(hi, top, 600)[1:] if top > hi * (1 + 1e-9) else np.array([])
-        return below, above
+    def _data_routes(self, Qs) -> tuple[float, float, float]:
+        """(largest |R̂|(1 + radius)|Q| on the data interpolated DENSE× between points, where, the
+        largest at the measured points alone); many points are dense already and are evaluated
+        at the points, a chunk at a time."""
+        d = self.data
+        mag = np.abs(d.values) * (1.0 if self.radius is None else 1.0 + self.radius)
+        vp = mag * abs_response(Qs, d.omega)
+        kp = int(np.argmax(vp))
+        if self.bins is not None:
+            return float(vp[kp]), float(d.omega[kp]), float(vp[kp])
+        wd = _dense_between(d.omega)
+        v = self._data_mag(wd) * abs_response(Qs, wd)
+        k = int(np.argmax(v))
+        return (float(v[k]), float(wd[k]), float(vp[kp])) if v[k] >= vp[kp] else (float(vp[kp]), float(d.omega[kp]),
+                                                                               float(vp[kp]))
 
-    def check(self, Q, bound: float) -> ModelCheck:
-        """‖R Q‖∞ of this model by every route (module docstring)."""
+    def check(self, Q, bound: float, peak=None) -> ModelCheck:
+        """‖R Q‖∞ of this model by every route (module docstring); ``peak(Q, lo, hi) -> (sup, where)``
+        is the band peak used outside the data's band (default a dense grid,
+        :func:`~qsynth.models.data_bands.grid_peak`)."""
         Qs = as_ss(Q)
         h = hinf_norm(self.model * Qs)
         routes = [(h.value, h.peak_frequency)]
-        data_norm = outside = q_out = unres = rmax = None
-        if self.data is not None:
-            lo, hi = self.band
-            wd = _dense_between(self.data.omega)
-            v = self._data_mag(wd) * np.abs(freqresp(Qs, wd))
-            k = int(np.argmax(v))
-            data_norm = float(v[k])
-            routes.append((data_norm, float(wd[k])))
-            if self.radius is not None:
-                rmax = float(np.max(self.radius))
-            if self.r_outside is not None:
-                wb, wa = self._outside_grids()
-                qb, qa = np.abs(freqresp(Qs, wb)), np.abs(freqresp(Qs, wa))
-                if not is_discrete(Qs):  # the limit ω → ∞ beyond the grid
-                    qa = np.append(qa, abs(float(Qs.D[0, 0])))
-                    wa = np.append(wa, np.inf)
-                vb = self.r_below * qb
-                kb = int(np.argmax(vb))
-                routes.append((float(vb[kb]), float(wb[kb])))
-                outside = float(vb[kb])
-                if qa.size:
-                    ka = int(np.argmax(qa))
-                    q_out = float(qa[ka])
-                    va = self.r_outside * q_out
-                    routes.append((va, float(wa[ka])))
-                    outside = max(outside, va)
-            for u in self.unresolved:
-                wu = np.geomspace(u.lo, u.hi, 4 * DENSE + 1)
-                qu = np.abs(freqresp(Qs, wu))
-                k = int(np.argmax(qu))
-                val = u.assumed * float(qu[k])
-                unres = val if unres is None else max(unres, val)
-                routes.append((val, float(wu[k])))
-        norm, peak = max(routes, key=lambda t: t[0])
-        return ModelCheck(label=self.label, kind=self.kind, order=self.order, norm=float(norm), peak_frequency=float(peak),
-                          exact=float(h.value), exact_peak=float(h.peak_frequency), fit_error=self.fit_error,
-                          data_norm=data_norm, radius=rmax, band=self.band, outside_norm=outside, r_outside=self.r_outside,
-                          r_below=self.r_below,
-                          q_outside=q_out, unresolved_norm=unres, unresolved=tuple(self.unresolved),
-                          holds=bool(np.isfinite(norm) and norm <= bound * (1 + 1e-9)))
+        if self.data is None:
+            return ModelCheck(label=self.label, kind=self.kind, order=self.order, norm=float(h.value),
+                              peak_frequency=float(h.peak_frequency), exact=float(h.value),
+                              exact_peak=float(h.peak_frequency), holds=bool(h.value <= bound * (1 + 1e-9)))
+        data_norm, data_w, points_norm = self._data_routes(Qs)
+        routes.append((data_norm, data_w))
+        outside = outside_bands(self.band, self.top, self.floor, Qs, bound, self.r_below, self.r_outside, peak)
+        routes += [(b.norm, b.q_peak_frequency) for b in outside]
+        unres = None
+        for u in self.unresolved:
+            wu = np.geomspace(u.lo, u.hi, 4 * DENSE + 1)
+            qu = np.abs(freqresp(Qs, wu))
+            k = int(np.argmax(qu))
+            val = u.assumed * float(qu[k])
+            unres = val if unres is None else max(unres, val)
+            routes.append((val, float(wu[k])))
+        norm, peak_w = max(routes, key=lambda t: t[0])
+        above = [b for b in outside if b.side == "above"]
+        mc = ModelCheck(label=self.label, kind=self.kind, order=self.order, norm=float(norm), peak_frequency=float(peak_w),
+                        exact=float(h.value), exact_peak=float(h.peak_frequency), fit_error=self.fit_error,
+                        data_norm=data_norm, radius=None if self.radius is None else float(np.max(self.radius)),
+                        band=self.band, outside_norm=max((b.norm for b in outside), default=None),
+                        r_outside=self.r_outside, r_below=self.r_below,
+                        q_outside=above[0].q_peak if above else None, unresolved_norm=unres,
+                        unresolved=tuple(self.unresolved), outside=outside, stated=self.stated,
+                        points_norm=points_norm)
+        ok = bool(np.isfinite(norm) and norm <= bound * (1 + 1e-9) and mc.assumption is None)
+        return replace(mc, holds=ok)
 
 
 def _auto_fit(data: FrequencyData, Ts, order: int | None):
@@ -313,8 +337,11 @@ def _auto_fit(data: FrequencyData, Ts, order: int | None):
     return next(f for f in fits if f.rms_rel_error <= max(FIT_TARGET, 1.1 * best))
 
 
-def _unresolved(model: ct.StateSpace, data: FrequencyData, factor: float) -> tuple:
+def _unresolved(model: ct.StateSpace, data: FrequencyData, factor: float, spacing_omega=None) -> tuple:
+    """The peaks the data do not resolve (module docstring): narrow fit pole pairs between the
+    points of ``spacing_omega`` (default the data's), and isolated high points of ``data``."""
     w, mag = data.omega, np.abs(data.values)
+    ws = w if spacing_omega is None else np.asarray(spacing_omega, float)
     found = []
     for p in _poles_s(model):
         if not (np.isfinite(p) and p.imag > 0):
@@ -322,22 +349,25 @@ def _unresolved(model: ct.StateSpace, data: FrequencyData, factor: float) -> tup
         wn = abs(p)
         zeta = -p.real / wn
         wd = p.imag
-        if not (w[0] < wd < w[-1]):
+        if not (ws[0] < wd < ws[-1]):
             continue
-        k = int(np.searchsorted(w, wd))  # w[k-1] < wd <= w[k]
-        spacing = w[k] - w[k - 1]
-        bump = np.max(np.abs(freqresp(model, np.geomspace(w[k - 1], w[k], 4 * DENSE + 1))))
+        k = int(np.searchsorted(ws, wd))  # ws[k-1] < wd <= ws[k]
+        spacing = ws[k] - ws[k - 1]
+        a, b = float(ws[k - 1]), float(ws[k])
+        bump = np.max(np.abs(freqresp(model, np.geomspace(a, b, 4 * DENSE + 1))))
+        near = np.abs(freqresp(model, [a, b])) if spacing_omega is not None else mag[k - 1:k + 1]
         # a pole pair nearly cancelled by a zero shows no peak: only a bump above the points counts
-        if 2 * zeta * wn < spacing and bump > BUMP_RATIO * max(mag[k - 1], mag[k]):
-            found.append((wd, w[k - 1], w[k], f"fit pole pair ζ = {zeta:.2g} at {wn:.4g} rad/s: half-power bandwidth "
-                                                f"{2 * zeta * wn:.3g} rad/s < data spacing {spacing:.3g} rad/s"))
-    for k in range(1, w.size - 1):
-        if mag[k] > PEAK_RATIO * max(mag[k - 1], mag[k + 1]):
-            found.append((w[k], w[k - 1], w[k + 1], f"data point at {w[k]:.4g} rad/s is more than √2 above both neighbours"))
+        if 2 * zeta * wn < spacing and bump > BUMP_RATIO * max(near):
+            found.append((wd, a, b, f"fit pole pair ζ = {zeta:.2g} at {wn:.4g} rad/s: half-power bandwidth "
+                                    f"{2 * zeta * wn:.3g} rad/s < data spacing {spacing:.3g} rad/s"))
+    high = np.flatnonzero(mag[1:-1] > PEAK_RATIO * np.maximum(mag[:-2], mag[2:])) + 1
+    for k in high:
+        found.append((w[k], w[k - 1], w[k + 1], f"data point at {w[k]:.4g} rad/s is more than √2 above both neighbours"))
     peaks = []
     for wd, lo, hi, why in sorted(found):
         wu = np.geomspace(lo, hi, 4 * DENSE + 1)
-        seen = float(max(np.max(np.abs(freqresp(model, wu))), np.max(mag[(w >= lo) & (w <= hi)])))
+        inside = mag[(w >= lo) & (w <= hi)]
+        seen = float(max(np.max(np.abs(freqresp(model, wu))), np.max(inside) if inside.size else 0.0))
         peaks.append(UnresolvedPeak(float(wd), float(lo), float(hi), seen, factor * seen, why))
     return tuple(peaks)
 
@@ -364,10 +394,9 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
     if not np.any(data.values):
         raise DataError(f"the frequency data {data.label!r} are zero at every point (degenerate data: R = 0 has no "
                         "rational fit to certify against; was β recorded?)")
-    if len(data) > FREQUENCY_POINTS_MAX:
-        raise DataError(f"frequency data {data.label!r} have {len(data)} points, above the {FREQUENCY_POINTS_MAX} a "
-                        "model of R may have (each is a constraint row of the design); thin them or average "
-                        "neighbouring bins")
+    if len(data) > FREQUENCY_DATA_POINTS_MAX:
+        raise DataError(f"frequency data {data.label!r} have {len(data)} points, above the {FREQUENCY_DATA_POINTS_MAX} "
+                        "a model of R may have; average neighbouring bins")
     if top is not None:
         if data.omega[0] >= top:
             raise DataError(f"R's frequency data start at {data.omega[0]:.6g} rad/s, above the Nyquist frequency "
@@ -381,15 +410,17 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
     if not (isinstance(unresolved_factor, (int, float, np.floating)) and np.isfinite(unresolved_factor)
             and unresolved_factor >= 1):
         raise DesignError(f"unresolved-peak factor = {unresolved_factor!r} must be a number ≥ 1")
+    n_avg = averages if averages is not None else data.averages
+    radius = coherence_radius(data.coherence, n_avg)
+    bins = data_bins(data, radius) if len(data) > REDUCE_ABOVE else None
+    fitted = data if bins is None else bins.mean
     if fit is None:
-        f = _auto_fit(data, Ts, fit_order)
+        f = _auto_fit(fitted, Ts, fit_order)
         model, fit_error = f.model, float(f.rel_error)
     else:
         model = _rational(fit, Ts, "the fit of R")
-        ref = data if data.coherence is None else data.where_coherent(0.9)
+        ref = fitted if fitted.coherence is None else fitted.where_coherent(0.9)
         fit_error = float(np.max(np.abs(freqresp(model, ref.omega) - ref.values) / np.maximum(np.abs(ref.values), 1e-300)))
-    n_avg = averages if averages is not None else data.averages
-    radius = coherence_radius(data.coherence, n_avg)
     mag = np.abs(data.values) * (1.0 if radius is None else 1.0 + radius)
     if r_outside is None:
         r_above = float(np.max(mag[data.omega >= data.omega[-1] / 10]))
@@ -399,8 +430,9 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
         raise DesignError(f"r_outside = {r_outside!r} (assumed |R| outside the data's band) must be non-negative")
     else:
         r_above = r_below = float(r_outside)
-    peaks = _unresolved(model, data, float(unresolved_factor))
-    return DeviationModel(label or data.label or "R data", model, data, fit_error, radius, r_above, r_below, peaks, top)
+    peaks = _unresolved(model, data if bins is None else bins.mean, float(unresolved_factor), data.omega)
+    return DeviationModel(label or data.label or "R data", model, data, fit_error, radius, r_above, r_below, peaks, top,
+                          stated=r_outside is not None, bins=bins)
 
 
 def _rational(R, Ts, name: str) -> ct.StateSpace:

@@ -24,7 +24,7 @@ import numpy as np
 from qsynth.core.lti import as_ss, freqresp, is_discrete, timebase
 from qsynth.synth.axis import Axis
 
-__all__ = ["band_peak", "BAND_RTOL"]
+__all__ = ["band_peak", "band_sup", "BAND_RTOL"]
 
 #: Relative accuracy of the band peak (the iteration stops when a level this far above the
 #: largest value seen has no crossing interval in the band).
@@ -65,6 +65,23 @@ def band_peak(G, lo: float, hi: float) -> tuple[float, float]:
     return _peak(Gs, lo, hi)
 
 
+def band_sup(G, lo: float, hi: float) -> tuple[float, float]:
+    """(sup |G|, where) over [lo, hi] like :func:`band_peak`, where ``hi`` may be ∞ (or beyond
+    π/Ts): a discrete G to π/Ts; a continuous G to far above every pole of it, beyond which |G|
+    tends to |D| (then "where" is ∞)."""
+    Gs = as_ss(G)
+    lo, hi = float(lo), float(hi)
+    if is_discrete(Gs):
+        return band_peak(Gs, lo, min(hi, np.pi / timebase(Gs)))
+    if np.isfinite(hi):
+        return band_peak(Gs, lo, hi)
+    poles = np.abs(np.linalg.eigvals(np.asarray(Gs.A, float))) if Gs.nstates else np.array([])
+    top = max([1.0, 1e3 * lo, *(1e3 * poles)])
+    v, w = band_peak(Gs, lo, max(top, lo * 1.001 + 1e-300))
+    d = abs(float(Gs.D[0, 0]))
+    return (v, w) if v >= d else (d, float("inf"))
+
+
 def _peak(G, lo: float, hi: float) -> tuple[float, float]:
     A, B, C = (np.asarray(M, float) for M in (G.A, G.B, G.C))
     D = float(G.D[0, 0])
@@ -73,6 +90,8 @@ def _peak(G, lo: float, hi: float) -> tuple[float, float]:
     k = int(np.argmax(vals))
     best, where = float(vals[k]), float(grid[k])
     bracket = (float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)]))
+    if not best > 0:  # G vanishes on the grid (Q = 0): no level set to iterate on
+        return _polish(G, best, where, (lo, hi))
     for _ in range(MAX_ITER):
         level = best * (1 + 2 * BAND_RTOL)
         cuts = np.unique(np.clip(np.concatenate([[lo], _crossings(A, B, C, D, level), [hi]]), lo, hi))

@@ -6,6 +6,11 @@ A certificate is a list of statements about one Q, each with whether it holds:
   has (:class:`~qsynth.models.deviation_model.ModelCheck`: exact on a rational model; for
   frequency data also on the data with the coherence radius, outside the data's band under a
   stated bound, and at peaks the data do not resolve), against bound = 1 − margin;
+* **outside the data** — for frequency data that do not cover the axis (ending below π/Ts, or in
+  continuous time anywhere, or starting above the lowest grid frequency): the |R| the bound
+  tolerates there, bound ÷ sup |Q| (exact); it holds only when the problem states a bound on
+  |R| there (``r_outside``), which the robust-stability statement then checks; otherwise the
+  certificate is not accepted and says "holds only if |R| ≤ X above Y rad/s";
 * **DC** — Q(0) equals the DC condition's target (the integral action it keeps);
 * **objective** — J(Q) evaluates to a finite number;
 * **roll-off** — sup |Q| over the whole band above the noise corner (exact: the level-set method,
@@ -47,7 +52,7 @@ HF_TOL = 1e-6
 class Statement:
     """One claim of a certificate."""
 
-    name: str  #: "robust stability", "DC", "objective", "roll-off", "settling"
+    name: str  #: "robust stability", "outside the data", "DC", "objective", "roll-off", "settling"
     holds: bool
     text: str
     binding: bool = True  #: part of acceptance
@@ -109,7 +114,7 @@ class Certificate:
         head = (f"Certificate ({'ACCEPTED' if self.accepted else 'NOT accepted'}): ‖R_k Q‖∞ ≤ {self.bound:.4g} "
                 f"is checked against {len(self.models)} model{'s' if len(self.models) > 1 else ''} "
                 f"({self.time_base}). ")
-        body = ". ".join(m.sentence(self.bound) + (" — holds" if m.holds else " — FAILS") for m in self.models) + ". "
+        body = ". ".join(m.sentence(self.bound) + _verdict(m, self.bound) for m in self.models) + ". "
         if self.q_hf_bound is not None:
             roll = (f"Roll-off: |Q| ≤ {self.q_hf_bound:.4g} above {self.q_hf_frequency:.4g} rad/s "
                     f"(exact sup there {self.q_hf_peak:.4g}){'' if self._holds('roll-off') else ' — FAILS'}; ")
@@ -132,6 +137,14 @@ class Certificate:
                     q_hf_peak_frequency=self.q_hf_peak_frequency, settle_time=self.settle_time,
                     q_time_constant=self.q_time_constant, closed_loop_time_constant=self.closed_loop_time_constant,
                     statements=[dict(name=st.name, holds=st.holds, text=st.text) for st in self.statements])
+
+
+def _verdict(m: ModelCheck, bound: float) -> str:
+    if m.holds:
+        return " — holds"
+    if m.assumption is not None and m.norm <= bound * (1 + NORM_TOL):
+        return f" — holds only if {m.assumption}"
+    return " — FAILS"
 
 
 def _model_checks(problem, Q) -> tuple:
@@ -167,6 +180,11 @@ def _statements(problem, checks, objective: float, q0: float, hf: float | None, 
     worst = max(checks, key=lambda c: c.norm)
     out = [Statement("robust stability", bool(worst.norm <= bound * (1 + NORM_TOL)),
                      f"verified ‖RQ‖∞ = {worst.norm:.4f} exceeds the bound {bound:.4f}")]
+    assumed = [c for c in checks if c.assumption is not None]
+    if assumed:
+        out.append(Statement("outside the data", False, "; ".join(
+            f"{c.label}: holds only if {c.assumption} (R was not measured there; state a bound on |R| there: "
+            "r_outside)" for c in assumed)))
     t = problem.dc_target
     dc_ok = t is None or abs(q0 - t) <= DC_TOL * max(1.0, abs(t))
     target = "free" if t is None else f"Q(0) = {t:.6g}"
@@ -219,7 +237,8 @@ def verify(problem, Q, status: Status = Status.FEASIBLE, method: str = "") -> Ce
     final, notes = _judge(status, statements)
     reasons = [] if final.is_design else [f"the synthesizer's status is {str(final)!r}"]
     reasons += [f"{m.label}: ‖RQ‖∞ = {m.norm:.4f} at {m.peak_frequency:.4g} rad/s exceeds {problem.bound:.4g}"
-                for m in checks if not m.holds]
+                for m in checks if m.norm > problem.bound * (1 + NORM_TOL)]
+    reasons += [s.text for s in statements if not s.holds and s.name == "outside the data"]
     reasons += [f"{s.name}: {s.text}" for s in statements if not s.holds and s.name in ("roll-off", "settling")]
     f = problem.factors
     wn = noise_frequency(problem.Ts)

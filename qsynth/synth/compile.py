@@ -16,6 +16,8 @@ What it resolves (the defaults in :mod:`qsynth.core.defaults`):
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from qsynth.core.defaults import GRID_HIGH, GRID_LOW, GRID_POINTS, NOISE_CORNER_FRACTION
@@ -37,6 +39,7 @@ def compile_problem(spec: ProblemSpec) -> CompiledProblem:
     Ts = spec.Ts
     models = _models(spec)
     omega = _grid(spec, models)
+    models = tuple(m if m.data is None else replace(m, floor=float(omega[0])) for m in models)
     weight = _weight(spec.weight, Ts, "the weight W", strictly_proper=True)
     wd = _weight(spec.disturbance_weight, Ts, "the disturbance weight W_d", strictly_proper=False)
     dc_mode = spec.dc if spec.dc != "auto" else ("zero" if integrates(spec.factors) else "free")

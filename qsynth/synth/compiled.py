@@ -21,6 +21,7 @@ import numpy as np
 from qsynth.core.lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete
 from qsynth.models.deviation_model import DeviationModel, ModelCheck
 from qsynth.synth.axis import Axis
+from qsynth.synth.band_peak import band_sup
 from qsynth.synth.loop_maps import disturbance_sensitivity, noise_rho
 from qsynth.synth.modes import pole_radius
 
@@ -213,7 +214,7 @@ class CompiledProblem:
     def model_checks(self, Q) -> tuple[ModelCheck, ...]:
         """Every model's ‖R_k Q‖∞ by each route it has (:meth:`DeviationModel.check`)."""
         Qs = as_ss(Q)
-        return tuple(m.check(Qs, self.bound) for m in self.models)
+        return tuple(m.check(Qs, self.bound, peak=band_sup) for m in self.models)
 
     def rs_verified(self, Q) -> RSNorm:
         """max_k ‖R_k Q‖∞: exact (Hamiltonian) for a rational model; for frequency data the

@@ -114,8 +114,11 @@ class DesignProblem:
         k > 1 of the noise bound |C_Q| ≤ k |C0| above ``q_hf_frequency`` (default 2); None
         turns it off. Ignored when ``q_hf_bound`` is given.
     r_outside : float, optional
-        Assumed bound on |R| outside the band of frequency data (default: the largest |R| the
-        data show, enlarged by the coherence radius); stated in every certificate.
+        The user's bound on |R| outside the band of frequency data, below and above it, where R
+        was not measured. Without it the design is constrained there by the largest enlarged |R̂|
+        of the band's edge decades, and a certificate on data that do not cover the axis (ending
+        below π/Ts, or starting above the grid's lowest frequency) is not accepted: it states the
+        |R| it tolerates there, bound ÷ sup |Q|.
     unresolved_factor : float
         At a peak the data do not resolve, |R| is taken as this factor times what the data and
         the fit show there (default :data:`~qsynth.models.deviation_model.UNRESOLVED_FACTOR`).

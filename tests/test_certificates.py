@@ -33,8 +33,17 @@ def case1():
     return plant, qs.factorize(plant, gains, tau=qs.presets.TAU, Ts=DEFAULT_TS)
 
 
+def _true_outside(case) -> float:
+    """The true sup |R| where the case's data were not measured (below and above the band)."""
+    from qsynth.synth.band_peak import band_sup
+
+    lo, hi = case.data.omega[0], case.data.omega[-1]
+    return max(band_sup(case.true_R, 0.0, lo)[0], band_sup(case.true_R, hi, np.inf)[0])
+
+
 def _no_false_acceptance(case, methods):
-    prob = qs.DesignProblem(case.factors, case.data)
+    """Every method on the case's data with a true bound on |R| outside their band stated."""
+    prob = qs.DesignProblem(case.factors, case.data, r_outside=_true_outside(case))
     out = []
     for method, kw in methods:
         d = synthesize(prob, method, **kw)
@@ -51,6 +60,19 @@ def _no_false_acceptance(case, methods):
 def test_no_accepted_design_breaks_the_true_bound(cases, name):
     res = _no_false_acceptance(cases[name], FAST)
     assert any(d.accepted for d, _ in res), "the suite must accept something, or it proves nothing"
+
+
+def test_data_short_of_the_axis_are_not_accepted_without_a_stated_bound(cases):
+    """Data that stop below Nyquist and start above the grid: the certificate states what it
+    tolerates there and is not accepted until a bound on |R| there is stated."""
+    case = cases["smooth-to-1000"]
+    d = synthesize(qs.DesignProblem(case.factors, case.data), "convex", order=8)
+    assert not d.accepted
+    (mc,) = d.certificate.models
+    above = [b for b in mc.outside if b.side == "above"][0]
+    assert above.lo == pytest.approx(1000.0) and above.tolerated == pytest.approx(0.95 / above.q_peak)
+    assert any(f"holds only if |R| ≤ {above.tolerated:.4g} above 1000 rad/s" in r for r in d.certificate.reasons)
+    assert "holds only if" in d.certificate.paragraph()
 
 
 @pytest.mark.slow

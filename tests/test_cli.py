@@ -95,10 +95,24 @@ def test_identify_then_design(tmp_path, capsys):
     assert code == 0, err
     doc = json.loads(out)
     assert doc["accepted"]
+    # the data stop below Nyquist: without a stated bound on |R| there the design is not accepted,
+    # and it says which |R| it would tolerate
     code, out, err = run(["design", "--r-data", str(tmp_path / "R.csv"), "--cutoff", "100", "--json"], capsys)
+    assert code == 1, err
+    doc = json.loads(out)
+    assert not doc["accepted"] and any("holds only if |R| ≤" in r and "above" in r for r in doc["certificate"]["reasons"])
+    # a true bound on |R| where the data were not measured (the sampled R's own sup there, 10 % up)
+    from qsynth.core.data_files import read_frequency_data
+    from qsynth.synth.band_peak import band_sup
+
+    fd = read_frequency_data(tmp_path / "R.csv")
+    Rz = ct.ss(Rd.A, Rd.B, Rd.C, Rd.D, Ts)
+    r_true = max(band_sup(Rz, 0.0, fd.omega[0])[0], band_sup(Rz, fd.omega[-1], np.pi / Ts)[0])
+    stated = ["--r-outside", f"{1.1 * r_true:.6g}"]
+    code, out, err = run(["design", "--r-data", str(tmp_path / "R.csv"), "--cutoff", "100", "--json", *stated], capsys)
     assert code == 0, err
     doc = json.loads(out)
-    assert doc["rs_norm_exact"] is False
+    assert doc["accepted"] and doc["rs_norm_exact"] is False
     # the certificate as fields: the data's model with its fit, radius, band and out-of-band bound
     cert = doc["certificate"]
     assert cert["accepted"] == doc["accepted"] and cert["norm"] == pytest.approx(doc["rs_norm"])
@@ -106,7 +120,9 @@ def test_identify_then_design(tmp_path, capsys):
     assert m["kind"] == "data+fit" and m["order"] >= 1 and m["fit_error"] >= 0
     assert m["radius"] > 0, "identify records the Welch averages, so the coherence gives a radius"
     assert m["band"][0] > 0 and m["r_outside"] > 0 and m["data_norm"] <= m["norm"]
-    code, out, err = run(["design", "--r-data", str(tmp_path / "R.csv"), "--cutoff", "100"], capsys)
+    assert m["stated"] and m["outside"] and all(b["r_assumed"] == pytest.approx(1.1 * r_true, rel=1e-5)
+                                                for b in m["outside"])
+    code, out, err = run(["design", "--r-data", str(tmp_path / "R.csv"), "--cutoff", "100", *stated], capsys)
     assert code == 0, err
     text = " ".join(out.split())  # the paragraph is wrapped
     assert "Certificate (ACCEPTED)" in text and "coherence radius" in text

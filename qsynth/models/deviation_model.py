@@ -137,7 +137,7 @@ class ModelCheck:
     def assumption(self) -> str | None:
         """"|R| ≤ X above Y rad/s" (and below) when the check rests on an unstated bound on |R|
         where the data were not measured, None when it does not."""
-        need = [b for b in self.outside if b.required]
+        need = sorted((b for b in self.outside if b.required), key=lambda b: b.side != "above")
         if self.stated or not need:
             return None
         return " and ".join(b.condition() for b in need)

@@ -49,6 +49,8 @@ __all__ = ["synthesize_paper", "paper_filter", "TRIVIAL_GAIN", "DC_ROUNDING"]
 TRIVIAL_GAIN = 1e-3
 #: A DC residual |Q(0) − q₀| below this (relative to max(1, |q₀|)) is rounding and is removed.
 DC_ROUNDING = 1e-6
+#: Most filter poles ``rolloff`` adds at the corner.
+MAX_ROLLOFF = 4
 
 
 def paper_filter(cutoff: float, extra_poles=()) -> ct.TransferFunction:
@@ -150,7 +152,7 @@ class _Paper:
     """The quantities of one run of the algorithm: Q_min, the filter's order and extra poles, and
     the checks of a candidate Q = g Q_min Q_filter(ω_c)."""
 
-    def __init__(self, problem: DesignProblem, filter_order, extra_poles, noise_bound: bool):
+    def __init__(self, problem: DesignProblem, filter_order, extra_poles, noise_bound: bool, rolloff: int = 0):
         self.problem = problem
         f = problem.factors
         self.Ts = getattr(f, "Ts", None)
@@ -162,13 +164,19 @@ class _Paper:
                               f"{relative_degree(self.qmin)}, so a strictly proper Q needs order ≥ {need}")
         self.extra_poles = extra_poles
         self.noise = bool(noise_bound) and problem.q_hf_bound is not None
+        self.rolloff = int(rolloff)
 
-    def extras(self, wc):
+    def base_extras(self, wc):
+        """The filter's poles beyond the corner: given, or the fast zeros of Q_min (module docstring)."""
         if self.extra_poles is not None:
             return tuple(self.extra_poles)
         if self.Ts is not None:
             return _extra_poles_discrete(self.qmin, wc, self.order - 1, self.Ts)
         return _extra_poles(self.qmin, wc, self.order - 1)
+
+    def extras(self, wc):
+        """:meth:`base_extras` and ``rolloff`` more poles at the corner itself."""
+        return tuple(sorted(self.base_extras(wc) + (float(wc),) * self.rolloff))
 
     def q(self, g, wc):
         return _q(self.qmin, g, wc, self.extras(wc))
@@ -200,7 +208,7 @@ def _search_band(run: _Paper, search_band) -> tuple[float, float]:
     if search_band is not None:
         return search_band
     pb = run.problem
-    finite = [p for p in run.extras(pb.omega[0]) if np.isfinite(p)] or [pb.omega[-1]]
+    finite = [p for p in run.base_extras(pb.omega[0]) if np.isfinite(p)] or [pb.omega[-1]]
     lo, hi = 10 * pb.omega[0], 0.5 * min(finite)
     if run.Ts is not None:
         hi = min(hi, 0.5 * np.pi / run.Ts)
@@ -241,6 +249,7 @@ def synthesize_paper(
     extra_poles=None,
     search_band: tuple[float, float] | None = None,
     noise_bound: bool = True,
+    rolloff: int = 0,
 ) -> Design:
     """Design Q by the paper's algorithm (section 4).
 
@@ -264,13 +273,20 @@ def synthesize_paper(
         Where the problem bounds |Q| above a noise corner, the default corner and the gain of
         step 2c meet that bound too (step 2d: the filter cuts the high-frequency gain). A given
         ``cutoff`` or ``gain`` is used as given, and the certificate says whether it holds.
+    rolloff : int
+        Filter poles added at the corner (default 0): |Q| then falls as ω^−(1+rolloff) more above
+        it, so a corner can stay high while sup |Q| above the band of frequency data meets what
+        the bound tolerates there against a stated |R| (``r_outside``; the default corner and the
+        gain of step 2c meet every route of the check, that one included).
     """
     started = time.perf_counter()
     if cutoff is not None and not (np.isfinite(cutoff) and cutoff > 0):
         raise DesignError(f"filter cutoff = {cutoff!r} rad/s must be positive")
     if gain is not None and not (np.isfinite(gain) and gain > 0):
         raise DesignError(f"gain factor = {gain!r} must be positive")
-    run = _Paper(problem, filter_order, extra_poles, noise_bound)
+    if isinstance(rolloff, bool) or not isinstance(rolloff, (int, np.integer)) or not 0 <= rolloff <= MAX_ROLLOFF:
+        raise DesignError(f"roll-off = {rolloff!r} must be a whole number of extra filter poles in 0 … {MAX_ROLLOFF}")
+    run = _Paper(problem, filter_order, extra_poles, noise_bound, rolloff)
     steps: dict = {"filter_order": run.order}
     if cutoff is None:
         cutoff, steps["cutoff_rule"] = _default_cutoff(run, search_band)

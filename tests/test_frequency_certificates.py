@@ -225,3 +225,31 @@ def test_65536_points_design_and_every_point_is_checked(case1):
     assert mc.points_norm == pytest.approx(float(np.max(mag * np.abs(freqresp(d.Q, data.omega)))), rel=1e-9)
     if d.accepted:
         assert true_loop_stable(f, Pd, d.Q)
+
+
+def test_multisine_lines_take_weights_and_the_nyquist_line():
+    from qsynth.models.excitation import multisine_lines
+
+    h = np.array([3, 10, 50])
+    x = multisine_lines(100, h, amplitude=1.0, seed=0, weights=[1.0, 0.5, 0.25])
+    a = np.abs(np.fft.rfft(x))[h]
+    assert a / a[0] == pytest.approx([1.0, 0.5, 0.25], rel=1e-9)
+    assert np.max(np.abs(x)) == pytest.approx(1.0)
+    with pytest.raises(qs.DataError, match="weights"):
+        multisine_lines(100, h, weights=[1.0, -1.0, 1.0])
+    with pytest.raises(qs.DataError, match="period/2"):
+        multisine_lines(100, [51])
+
+
+def test_the_robot_is_identified_up_to_0_9_nyquist_within_the_torque_limit():
+    """The robot's multisine over 1 Hz … 0.9 Nyquist: lines fall with the PID's gain, the torque stays
+    within joint 3's 30 Nm and the H1 data reach 0.9 π/Ts."""
+    from qsynth.jobs.identification_runs import ID_TOP_FRACTION, identify
+    from qsynth.jobs.robot_setup import RobotSetup
+
+    setup = RobotSetup()
+    top_hz = ID_TOP_FRACTION / (2 * setup.Ts)
+    ident = identify(setup, band_hz=(1.0, top_hz), realizations=1, joints=(3,), sampled=True)
+    assert np.max(np.abs(ident.run.torque[:, 2])) < 30.0
+    fd = ident.data[3]
+    assert fd.omega[-1] >= 0.99 * ID_TOP_FRACTION * np.pi / setup.Ts

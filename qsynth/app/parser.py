@@ -164,7 +164,13 @@ def _design_synthesis(d) -> None:
 def _identify(sub) -> None:
     i = sub.add_parser("identify", help="estimate R from a CSV of recorded (xi, beta) pairs",
                        description=wrap("Estimate the plant deviation R = beta/xi (recorded with Q = 0) as "
-                                        "frequency data with coherence (H1, Welch) and as a stable rational model."),
+                                        "frequency data with coherence (H1, Welch) and as a stable rational model. "
+                                        "Record over the whole axis the loop runs on, (0, π/Ts]: e.g. a periodic "
+                                        "multisine with lines up to about 0.9 × Nyquist, its amplitude falling where "
+                                        "the PID's derivative path rises so the torque stays within its limit, in one "
+                                        "record or a sequence of bands. A design on data that stop below Nyquist "
+                                        "is accepted only under a bound on |R| above them that you state "
+                                        "('qsynth design --r-outside')."),
                        epilog=EXIT_EPILOG)
     i.add_argument("record", type=Path, help="CSV with columns xi and beta, one sample a row (at most "
                    f"{RECORD_SAMPLES_MAX} rows)")

@@ -11,6 +11,7 @@ import numpy as np
 
 from qsynth.core.errors import DataError, SimulationError
 from qsynth.core.frequency_data import FrequencyData
+from qsynth.core.lti import freqresp
 from qsynth.jobs.robot_setup import JOINTS, RobotSetup
 from qsynth.models.deviation_estimate import estimate_deviation, estimate_deviation_step
 from qsynth.models.excitation import multisine_lines
@@ -38,6 +39,11 @@ class IdentificationResult:
 #: Period of the identification multisine [samples]: 2500 × 400 µs = 1 s, so the 12 500-pair
 #: record holds 5 periods; the first (transient) is discarded and the other 4 are averaged.
 ID_PERIOD = 2500
+#: Above this frequency [Hz] the multisine's lines fall as 1/|C_PID| (:func:`_torque_weights`).
+ID_KNEE_HZ = 40.0
+#: Top of the identification band as a fraction of Nyquist (lines above it would carry too little
+#: signal through the sampled loop's hold to be coherent).
+ID_TOP_FRACTION = 0.9
 
 
 def _interleaved_lines(period: int, Ts: float, band_hz, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -46,6 +52,16 @@ def _interleaved_lines(period: int, Ts: float, band_hz, count: int) -> tuple[np.
     h = np.unique(np.round(np.logspace(np.log10(band_hz[0] / f0), np.log10(band_hz[1] / f0), count)).astype(int))
     h = h[(h >= 1) & (h < period // 2)]
     return h[0::2], h[1::2]
+
+
+def _torque_weights(setup: RobotSetup, joint: int, harmonics) -> np.ndarray:
+    """Line amplitudes 1 / max(1, |C_PID(jω)| / |C_PID(jω₀)|), ω₀ = 2π·ID_KNEE_HZ: above the knee each
+    line drives about the same torque through the PID (whose derivative path rises with ω), so
+    lines up to Nyquist stay within the torque limit without starving the low band."""
+    w = 2 * np.pi * np.asarray(harmonics, float) / (ID_PERIOD * setup.Ts)
+    g = setup.joint_gains(joint)
+    c = np.abs(freqresp(g.tf, np.append(w, 2 * np.pi * ID_KNEE_HZ)))
+    return 1.0 / np.maximum(1.0, c[:-1] / c[-1])
 
 
 def _commands(setup: RobotSetup, joints: tuple[int, ...], excitation: str, amplitude: float, band_hz,
@@ -57,7 +73,8 @@ def _commands(setup: RobotSetup, joints: tuple[int, ...], excitation: str, ampli
         sets = _interleaved_lines(ID_PERIOD, setup.Ts, band_hz, lines)
         reps = int(math.ceil(n_samples / ID_PERIOD))
         for k, j in enumerate(joints):
-            one = multisine_lines(ID_PERIOD, sets[k], amplitude=amplitude, seed=seed + k)
+            one = multisine_lines(ID_PERIOD, sets[k], amplitude=amplitude, seed=seed + k,
+                                  weights=_torque_weights(setup, j, sets[k]))
             r[j] = setup.config[j - 1] + np.tile(one, reps)[:n_samples]
     else:
         for j in joints:
@@ -105,7 +122,11 @@ def identify(
       then shows at the other joint's lines only, not as noise on its own). R = β/ξ by H1
       with one period per segment and a rectangular window (leakage-free for a periodic
       signal), averaged over the periods after the first of ``realizations`` runs of
-      12 500 pairs with independent random phases; coherence from the same average.
+      12 500 pairs with independent random phases; coherence from the same average. Lines
+      above :data:`ID_KNEE_HZ` fall as 1/|C_PID| (:func:`_torque_weights`), so that a band up to
+      :data:`ID_TOP_FRACTION` × Nyquist (``band_hz=(1, ID_TOP_FRACTION / (2 Ts))``) stays within the
+      torque limit; data that stop below Nyquist leave R unmeasured above them, and a design on
+      them is accepted only under a stated bound on |R| there.
     * ``"step"``: the paper's step of ``amplitude`` rad at t = 0 on both joints; R from the
       ETFE of the increments (resolution 1/(n Ts)).
 

@@ -25,21 +25,33 @@ def _require_amplitude(what: str, amplitude: float) -> None:
         raise DataError(f"{what} amplitude {amplitude!r} must be positive")
 
 
-def multisine_lines(period: int, harmonics, amplitude: float = 1.0, seed=None) -> np.ndarray:
-    """One period of ``period`` samples of ``Σ_l cos(2π l k/period + φ_l)`` over the given
-    integer ``harmonics`` l (random phases), scaled to peak ``amplitude``.
+def multisine_lines(period: int, harmonics, amplitude: float = 1.0, seed=None, weights=None) -> np.ndarray:
+    """One period of ``period`` samples of ``Σ_l a_l cos(2π l k/period + φ_l)`` over the given
+    integer ``harmonics`` l (random phases; the Nyquist line l = period/2 of an even period with
+    φ = 0), scaled to peak ``amplitude``; ``weights`` are the relative line amplitudes a_l (one per
+    harmonic, in the order given; default all 1), e.g. falling where the loop turns a command into
+    a large torque so that the whole axis is excited within the torque limit.
 
     Tile it to excite a chosen set of lines periodically, e.g. interleaved sets on two joints
     moving together so that neither joint's excitation lands on the other's lines.
     """
     period = int(period)
-    h = np.unique(np.asarray(harmonics, dtype=int))
-    if period < 4 or h.size == 0 or h[0] < 1 or h[-1] >= period // 2:
-        raise DataError(f"harmonics {harmonics!r} must be integers in [1, period/2) for period = {period}")
+    given = np.asarray(harmonics, dtype=int).ravel()
+    h, first = np.unique(given, return_index=True)
+    if period < 4 or h.size == 0 or h[0] < 1 or h[-1] > period // 2 or (h[-1] == period // 2 and period % 2):
+        raise DataError(f"harmonics {harmonics!r} must be integers in [1, period/2] for period = {period}")
     _require_amplitude("multisine", amplitude)
+    a = np.ones(h.size)
+    if weights is not None:
+        wts = np.asarray(weights, dtype=float).ravel()
+        if wts.shape != given.shape or not np.all(np.isfinite(wts) & (wts > 0)):
+            raise DataError(f"multisine weights must be one positive number per harmonic ({given.size}), got {weights!r:.80}")
+        a = wts[first]
     rng = np.random.default_rng(seed)
     spec = np.zeros(period // 2 + 1, dtype=complex)
-    spec[h] = np.exp(2j * np.pi * rng.random(h.size))
+    spec[h] = a * np.exp(2j * np.pi * rng.random(h.size))
+    if h[-1] == period // 2:
+        spec[h[-1]] = a[-1]  # the Nyquist line is real
     x = np.fft.irfft(spec, period)
     return amplitude * x / np.max(np.abs(x))
 

@@ -207,12 +207,14 @@ def _statements(problem, checks, objective: float, q0: float, hf: float | None, 
 
 def _judge(status, statements: list) -> tuple[Status, list]:
     """The final status and the notes: a design status becomes VIOLATED when robust stability, the
-    DC condition (not for a trivial Q = 0), the roll-off or the settling statement fails, and
+    statement outside the data, the DC condition (not for a trivial Q = 0), the roll-off or the
+    settling statement fails, and
     SOLVER_ERROR when the objective is not finite; each failing statement is noted."""
     st = Status(status)
     notes = []
     by = {s.name: s for s in statements}
-    for name, becomes in (("robust stability", Status.VIOLATED), ("DC", Status.VIOLATED),
+    for name, becomes in (("robust stability", Status.VIOLATED), ("outside the data", Status.VIOLATED),
+                          ("DC", Status.VIOLATED),
                           ("objective", Status.SOLVER_ERROR), ("roll-off", Status.VIOLATED),
                           ("settling", Status.VIOLATED)):
         s = by.get(name)

@@ -253,3 +253,11 @@ def test_the_robot_is_identified_up_to_0_9_nyquist_within_the_torque_limit():
     assert np.max(np.abs(ident.run.torque[:, 2])) < 30.0
     fd = ident.data[3]
     assert fd.omega[-1] >= 0.99 * ID_TOP_FRACTION * np.pi / setup.Ts
+
+
+def test_r_outside_on_the_command_line_is_checked(capsys):
+    from qsynth.app.cli import main
+
+    code = main(["design", "--r-outside", "-1"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.startswith("qsynth: error:") and len(err.splitlines()) == 1 and "r-outside" in err

@@ -125,6 +125,11 @@ def _design_deviation(d) -> None:
     g.add_argument("--r-model", type=Path, action="append",
                    help="JSON model of R written by 'qsynth identify'; repeatable like --r-data, at most "
                    f"{MODELS_MAX} models in all (default: none)")
+    g.add_argument("--r-outside", type=nonnegative("r-outside", " (a bound on |R| where the data were not measured)"),
+                   default=None, metavar="MAX",
+                   help="with --r-data: the bound on |R| you state below and above the data's band, where R was "
+                   "not measured; without it a design on data that stop below Nyquist (or start above the "
+                   "grid's lowest frequency) is not accepted, and says which |R| it would tolerate there")
 
 
 def _design_synthesis(d) -> None:
@@ -168,7 +173,13 @@ def _design_synthesis(d) -> None:
 def _identify(sub) -> None:
     i = sub.add_parser("identify", help="estimate R from a CSV of recorded (xi, beta) pairs",
                        description=wrap("Estimate the plant deviation R = beta/xi (recorded with Q = 0) as "
-                                        "frequency data with coherence (H1, Welch) and as a stable rational model."),
+                                        "frequency data with coherence (H1, Welch) and as a stable rational model. "
+                                        "Record over the whole axis the loop runs on, (0, π/Ts]: e.g. a periodic "
+                                        "multisine with lines up to about 0.9 × Nyquist, its amplitude falling where "
+                                        "the PID's derivative path rises so the torque stays within its limit, in one "
+                                        "record or a sequence of bands. A design on data that stop below Nyquist "
+                                        "is accepted only under a bound on |R| above them that you state "
+                                        "('qsynth design --r-outside')."),
                        epilog=EXIT_EPILOG)
     i.add_argument("record", type=Path, help="CSV with columns xi and beta, one sample a row (at most "
                    f"{RECORD_SAMPLES_MAX} rows)")

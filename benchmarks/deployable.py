@@ -49,14 +49,14 @@ def main() -> None:
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     from qsynth.core.presets import paper_pid_baseline
-    from qsynth.jobs.identification_runs import identify
+    from qsynth.jobs.identification_runs import identify, whole_axis_band
     from qsynth.jobs.reproduce import ID_REALIZATIONS
     from qsynth.jobs.reproduce_designs import DIST_ONSET, DIST_TORQUE, deployable_problem, robot_q
     from qsynth.jobs.responses import settled_disturbance
     from qsynth.jobs.robot_setup import RobotSetup
 
     setup = RobotSetup()
-    ident = identify(setup, realizations=ID_REALIZATIONS, sampled=True)
+    ident = identify(setup, realizations=ID_REALIZATIONS, sampled=True, band_hz=whole_axis_band(RobotSetup().Ts))
     f3 = setup.sampled_factors(3)
     problem = deployable_problem(f3, ident)
     lo, hi = ident.data[3].omega.min(), ident.data[3].omega.max()

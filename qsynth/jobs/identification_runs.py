@@ -18,7 +18,7 @@ from qsynth.models.excitation import multisine_lines
 from qsynth.models.rational_fit import RationalFit, fit_rational
 from qsynth.robot.sampled_loop import N_SAMPLES, SimulationResult
 
-__all__ = ["ID_PERIOD", "IdentificationResult", "identify"]
+__all__ = ["ID_PERIOD", "IdentificationResult", "identify", "whole_axis_band", "OUTSIDE_FACTOR", "stated_outside"]
 
 @dataclass(frozen=True, eq=False)
 class IdentificationResult:
@@ -44,6 +44,31 @@ ID_KNEE_HZ = 40.0
 #: Top of the identification band as a fraction of Nyquist (lines above it would carry too little
 #: signal through the sampled loop's hold to be coherent).
 ID_TOP_FRACTION = 0.9
+#: What the robot's experiments state about |R| where their data do not reach (below the first
+#: multisine line, above 0.9 Nyquist or, in continuous time, above the band): at most this many
+#: times the largest |R| known — the largest coherent |R̂| and, with a fit, the fit's DC gain
+#: (|R| rises towards DC on the robot: gravity's stiffness). An assumption, not a measurement:
+#: the certificates that use it say so.
+OUTSIDE_FACTOR = 1.25
+
+
+def whole_axis_band(Ts: float) -> tuple[float, float]:
+    """The identification band [Hz] that covers the loop's axis: 1 Hz (the multisine's period)
+    to :data:`ID_TOP_FRACTION` × Nyquist."""
+    return 1.0, ID_TOP_FRACTION / (2.0 * Ts)
+
+
+def stated_outside(data, fit=None) -> float:
+    """The bound the experiments state on |R| outside the band of ``data``:
+    :data:`OUTSIDE_FACTOR` × the largest of its coherent |R̂| and, given the rational ``fit``,
+    the fit's DC gain."""
+    v = np.abs(np.asarray(data.values))
+    if data.coherence is not None:
+        ok = np.asarray(data.coherence) >= 0.5
+        v = v[ok] if ok.any() else v
+    if fit is not None:
+        v = np.append(v, abs(complex(freqresp(fit, [1e-4])[0])))
+    return float(OUTSIDE_FACTOR * np.max(v))
 
 
 def _interleaved_lines(period: int, Ts: float, band_hz, count: int) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from qsynth.jobs.identification_runs import IdentificationResult, identify
+from qsynth.jobs.identification_runs import IdentificationResult, identify, stated_outside
 from qsynth.jobs.robot_setup import JOINTS, RobotSetup
 from qsynth.models.deviation_model import deviation_model
 from qsynth.robot.sampled_loop import N_SAMPLES, SimulationResult
@@ -125,7 +125,7 @@ def design_joints(setup: RobotSetup | None = None, ident: IdentificationResult |
     for j in JOINTS:
         f = setup.sampled_factors(j)
         data = deviation_model(ident.data[j], f.Ts, fit=ident.fits[j].model)
-        designs[j] = synthesize(DesignProblem(f, data), "paper")
+        designs[j] = synthesize(DesignProblem(f, data, r_outside=stated_outside(ident.data[j], ident.fits[j].model)), "paper")
     r, d = _scenario(setup, n_samples, setup.Ts)
     runs = []
     for qs in ({j: designs[j].Q for j in JOINTS}, {j: None for j in JOINTS}):

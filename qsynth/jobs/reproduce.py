@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from qsynth.jobs.diagnoses import step_etfe_diagnosis, violation_diagnosis
-from qsynth.jobs.identification_runs import identify
+from qsynth.jobs.identification_runs import identify, stated_outside, whole_axis_band
 from qsynth.jobs.joints import design_joints
 from qsynth.jobs.paper_cases import paper_cases, sampled_paper_cases
 from qsynth.jobs.reproduce_designs import PAPER_CUTOFF, joint3_designs, step_command_record
@@ -64,7 +64,7 @@ def joint3_design(quick: bool = False, setup=None, ident=None) -> Joint3Design:
     settings as :func:`run` (its "paper (cutoff 100)" row)."""
     n_real = QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS
     setup = RobotSetup() if setup is None else setup
-    ident = identify(setup, realizations=n_real, sampled=True) if ident is None else ident
+    ident = identify(setup, realizations=n_real, sampled=True, band_hz=whole_axis_band(setup.Ts)) if ident is None else ident
     problem = DesignProblem(setup.sampled_factors(3), ident.fits[3].model, noise_factor=None)  # the paper's problem
     return Joint3Design(setup, ident, problem, synthesize_paper(problem, cutoff=PAPER_CUTOFF), PAPER_CUTOFF, n_real)
 
@@ -80,7 +80,8 @@ def _identification(setup: RobotSetup, quick: bool, say: Callable) -> Identifica
     n_real = QUICK_ID_REALIZATIONS if quick else ID_REALIZATIONS
     say(f"2/5 identification on the robot: Q = 0, joints 2 and 3 together, multisine, "
         f"{n_real} × 12 500 pairs; the paper's step and its diagnosis")
-    ident = identify(setup, realizations=n_real, sampled=True)
+    # the whole axis (1 Hz to 0.9 Nyquist), so the data certificates assume |R| only outside it
+    ident = identify(setup, realizations=n_real, sampled=True, band_hz=whole_axis_band(setup.Ts))
     step = identify(setup, excitation="step", amplitude=STEP_AMPLITUDE, sampled=True)
     gaps = step_etfe_diagnosis(setup, {j: ident.data[j] for j in (2, 3)}, amplitude=STEP_AMPLITUDE)
     return Identification(n_real, ident, step, gaps, STEP_AMPLITUDE)
@@ -99,7 +100,8 @@ def _two_payload(quick: bool, say: Callable) -> TwoPayload:
     for label, d in [("paper, with-tool model only", tp.single), *tp.designs.items()]:
         other = None
         if d is tp.single:  # its norm against the model it did not see
-            without = DesignProblem(tp.setups["without tool"].factors(3), tp.identifications["without tool"].data[3])
+            data = tp.identifications["without tool"].data[3]
+            without = DesignProblem(tp.setups["without tool"].factors(3), data, r_outside=stated_outside(data))
             other = without.rs_verified(d.Q).value
         runs = {key: tp.runs[(label, key)][1] for key in tp.setups if (label, key) in tp.runs}
         rows.append(TwoPayloadRow(label, d.accepted, tuple(c.norm for c in d.certificate.models), other, runs))

@@ -10,7 +10,7 @@ import numpy as np
 
 from qsynth.core.lti import freqresp
 from qsynth.core.presets import paper_pid_baseline
-from qsynth.jobs.identification_runs import IdentificationResult
+from qsynth.jobs.identification_runs import IdentificationResult, stated_outside
 from qsynth.jobs.reproduce_records import BASELINE, GainCurves, GainPeak, Joint3Designs, Joint3Row, StepCommand
 from qsynth.jobs.responses import DIST_WINDOWS, settled_disturbance, step_command
 from qsynth.jobs.robot_setup import RobotSetup
@@ -40,7 +40,8 @@ def deployable_problem(f3, ident: IdentificationResult) -> DesignProblem:
     certified on the data (H1 points with their coherence radius, and the fit), the noise bound
     |u/q| ≤ 2 |u/q|_PID above its corner and no mode of Q slower than the PID loop's slowest."""
     return DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model),
-                         objective="input-disturbance", dc="observer", settle="pid")
+                         objective="input-disturbance", dc="observer", settle="pid",
+                         r_outside=stated_outside(ident.data[3], ident.fits[3].model))
 
 
 def _designs(problem: DesignProblem, f3, ident: IdentificationResult, quick: bool, say: Callable) -> list[tuple]:
@@ -113,7 +114,8 @@ def joint3_designs(setup: RobotSetup, ident: IdentificationResult, quick: bool, 
     # the paper's comparison: its objective on the fit, no noise bound (the paper has none)
     problem = DesignProblem(f3, ident.fits[3].model, noise_factor=None)
     # every Q's certificate on the data: the H1 data with their coherence radius and the identified fit
-    data_problem = DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model))
+    data_problem = DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model),
+                                 r_outside=stated_outside(ident.data[3], ident.fits[3].model))
     designs = _designs(problem, f3, ident, quick, say)
     pointwise = problem.pointwise_bound()
     say("4/5 robot: step command (Fig. 8) and step disturbance (Fig. 9) for every design, each run until settled")

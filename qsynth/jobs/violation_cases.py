@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from qsynth.jobs.identification_runs import IdentificationResult, identify
+from qsynth.jobs.identification_runs import IdentificationResult, identify, stated_outside
 from qsynth.jobs.responses import ResponseMetrics, step_disturbance
 from qsynth.jobs.robot_setup import RobotSetup
 from qsynth.robot.params import paper_robot
@@ -47,7 +47,8 @@ def violation_case(
     params = replace(paper_robot(), calibration_payload=float(tool_mass), payload_mass=0.0)
     setup = RobotSetup(params=params)
     ident = identify(setup, seed=seed, realizations=realizations)
-    problem = DesignProblem(setup.factors(3), ident.data[3], noise_factor=None)  # the paper's problem
+    # the paper's problem (no noise bound) on the data, with the bound the experiments state outside them
+    problem = DesignProblem(setup.factors(3), ident.data[3], noise_factor=None, r_outside=stated_outside(ident.data[3]))
     before = synthesize(problem, "paper", cutoff=cutoff, gain=1.0)
     after = synthesize(problem, "paper", cutoff=cutoff)
     runs = step_disturbance(setup, {"before": (before.Q, None), "after": (after.Q, None)}, torque=torque,
@@ -86,8 +87,9 @@ def two_payload_case(
     idents = {k: identify(s, seed=seed, realizations=realizations) for k, s in setups.items()}
     f3 = setups["without tool"].factors(3)  # the nominal plant is the commissioned one: same factors for both
     models = [idents["with tool"].data[3], idents["without tool"].data[3]]
-    single = synthesize(DesignProblem(f3, models[0], noise_factor=None), "paper", cutoff=cutoff)
-    problem = DesignProblem(f3, models)
+    outside = max(stated_outside(m) for m in models)
+    single = synthesize(DesignProblem(f3, models[0], noise_factor=None, r_outside=outside), "paper", cutoff=cutoff)
+    problem = DesignProblem(f3, models, r_outside=outside)
     designs = {}
     for method, kw in methods:
         kw = dict(kw)

@@ -372,6 +372,12 @@ def _unresolved(model: ct.StateSpace, data: FrequencyData, factor: float, spacin
     return tuple(peaks)
 
 
+def _check_outside(r_outside) -> None:
+    if not (isinstance(r_outside, (int, float, np.floating)) and not isinstance(r_outside, bool)
+            and np.isfinite(r_outside) and r_outside >= 0):
+        raise DesignError(f"r_outside = {r_outside!r} (assumed |R| outside the data's band) must be non-negative")
+
+
 def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fit_order: int | None = None,
                     averages: int | None = None, r_outside: float | None = None,
                     unresolved_factor: float = UNRESOLVED_FACTOR) -> DeviationModel:
@@ -384,7 +390,10 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
     |R| outside the data's band (default the largest enlarged |R̂|).
     """
     if isinstance(R, DeviationModel):
-        return R
+        if r_outside is None or R.data is None:
+            return R
+        _check_outside(r_outside)
+        return replace(R, r_outside=float(r_outside), r_below=float(r_outside), stated=True)
     top = None if Ts is None else np.pi / Ts
     if isinstance(R, (ct.StateSpace, ct.TransferFunction)):
         return DeviationModel(label or "R", _rational(R, Ts, "R"), top=top)
@@ -425,10 +434,8 @@ def deviation_model(R, Ts: float | None = None, *, label: str = "", fit=None, fi
     if r_outside is None:
         r_above = float(np.max(mag[data.omega >= data.omega[-1] / 10]))
         r_below = float(np.max(mag[data.omega <= 10 * data.omega[0]]))
-    elif not (isinstance(r_outside, (int, float, np.floating)) and not isinstance(r_outside, bool)
-              and np.isfinite(r_outside) and r_outside >= 0):
-        raise DesignError(f"r_outside = {r_outside!r} (assumed |R| outside the data's band) must be non-negative")
     else:
+        _check_outside(r_outside)
         r_above = r_below = float(r_outside)
     peaks = _unresolved(model, data if bins is None else bins.mean, float(unresolved_factor), data.omega)
     return DeviationModel(label or data.label or "R data", model, data, fit_error, radius, r_above, r_below, peaks, top,

@@ -115,6 +115,8 @@ def step_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t_st
 DIST_WINDOWS = (5.0, 80.0)
 #: Settling band: a fraction of the peak deviation about the final value.
 SETTLE_BAND = 0.02
+#: The settling band is never narrower than this many encoder quanta (2 × 9.6 µrad on joint 3).
+SETTLE_QUANTA = 2.0
 #: A settled run whose IAE grows by this fraction or more over the second half of its window is
 #: run again in the next window (its IAE would depend on the window).
 IAE_STEADY = 0.01
@@ -155,8 +157,10 @@ class SettledMetrics:
 
 
 def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable: bool = True,
-                    verdict: str = "stable") -> SettledMetrics:
-    """:class:`SettledMetrics` of a deviation record ``e`` sampled at ``t`` (uniform)."""
+                    verdict: str = "stable", floor: float = 0.0) -> SettledMetrics:
+    """:class:`SettledMetrics` of a deviation record ``e`` sampled at ``t`` (uniform). The settling
+    band is ``band`` × the peak, and never narrower than ``floor`` [rad] (what the encoder can
+    resolve: below it a drive cannot tell a settled joint from a moving one)."""
     t, e = np.asarray(t, float), np.asarray(e, float)
     keep = t >= t_step
     t, e = t[keep], e[keep]
@@ -166,7 +170,7 @@ def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable
     a = np.abs(e)
     k = int(np.argmax(a))
     peak, final = float(a[k]), float(e[-1])
-    out = np.flatnonzero(np.abs(e - final) > band * peak)
+    out = np.flatnonzero(np.abs(e - final) > max(band * peak, floor))
     t_set = float(t[out[-1]] - t_step) if out.size else 0.0
     span = float(t[-1] - t_step)
     settled = t_set <= 0.5 * span
@@ -196,7 +200,8 @@ def settled_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t
         res = step_disturbance(setup, todo, torque=torque, t_step=t_step, n_samples=n)
         nxt = {}
         for label, (run, m) in res.items():
-            sm = settled_metrics(run.t, run.q[:, 2] - setup.config[2], t_step, band, m.stable, m.verdict)
+            sm = settled_metrics(run.t, run.q[:, 2] - setup.config[2], t_step, band, m.stable, m.verdict,
+                                 floor=SETTLE_QUANTA * setup.params.quantum)
             out[label] = (run, sm)
             moving = sm.returns_to_zero and abs(sm.iae_half_change) >= IAE_STEADY  # a slow tail still adds IAE
             if (not sm.settled or moving) and m.stable and i + 1 < len(windows):

@@ -12,7 +12,8 @@ Each accepted design runs on the nonlinear robot: a 0.5 Nm step torque on joint 
 fixed 2 s window, peak and settling time (2 % band) against the PID alone. The script prints the
 table, then the target: the best accepted fixed-order design of order ≤ 4 and the best accepted
 convex design each beat the H∞ row on IAE, peak and settling time; and the fixed-order design
-time ÷ the convex-16 time, measured in this one run.
+time (with the lower orders of its ladder, which it reuses) ÷ the convex-16 time, measured in
+this one run.
 """
 
 from __future__ import annotations
@@ -91,9 +92,11 @@ def main() -> None:
         print(f"target {prefix}: {b['label']} beats hinf on IAE {wins['iae']}, peak {wins['peak']}, settling "
               f"{wins['settle']} -> {'MET' if all(wins.values()) else 'NOT MET'}")
     conv16 = next((r for r in rows if r["label"] == "convex 16"), None)
+    ladder = 0.0  # a fixed-order design reuses the optima of the lower orders run before it: count them
     for r in rows:
         if r["label"].startswith("fixed-order") and conv16:
-            print(f"time {r['label']} ÷ convex 16: {r['time'] / conv16['time']:.2f}×")
+            ladder += r["time"]
+            print(f"time {r['label']} (with the lower orders of its ladder) ÷ convex 16: {ladder / conv16['time']:.2f}×")
 
 
 if __name__ == "__main__":

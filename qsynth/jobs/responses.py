@@ -201,7 +201,7 @@ def settled_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t
         nxt = {}
         for label, (run, m) in res.items():
             sm = settled_metrics(run.t, run.q[:, 2] - setup.config[2], t_step, band, m.stable, m.verdict,
-                                 floor=SETTLE_QUANTA * setup.params.quantum)
+                                 floor=SETTLE_QUANTA * setup.params.quantum[2])
             out[label] = (run, sm)
             moving = sm.returns_to_zero and abs(sm.iae_half_change) >= IAE_STEADY  # a slow tail still adds IAE
             if (not sm.settled or moving) and m.stable and i + 1 < len(windows):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 
+import control as ct
 import numpy as np
 import pytest
 
@@ -178,7 +179,7 @@ def test_bad_model_sets_are_named_errors(case1):
         qs.DesignProblem(f, [qs.deviation(f, qs.perturbed_plant(plant, inertia=1.2)), "R.csv"])
     with pytest.raises(qs.UnstableError, match="pole"):
         qs.DesignProblem(f, [qs.deviation(f, qs.perturbed_plant(plant, inertia=1.2)),
-                             qs.lti.as_ss(qs.lti.ct.tf([1.0], [1.0, -1.1], DEFAULT_TS))])
+                             qs.lti.as_ss(ct.tf([1.0], [1.0, -1.1], DEFAULT_TS))])
 
 
 def test_a_violating_design_has_a_certificate_that_says_why(case1):

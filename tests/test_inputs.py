@@ -185,10 +185,10 @@ def _run(argv, capsys):
 def test_a_design_no_better_than_q0_says_so(capsys):
     """At Ts = 0.05 s the paper's algorithm gives ‖W S‖₂ above that of Q = 0: usable (a certified Q),
     and said plainly, in the text and in the JSON."""
-    code, out, err = _run(["design", "--ts", "0.05"], capsys)
+    code, out, err = _run(["design", "--ts", "0.05", "--objective", "output"], capsys)
     assert code == 0, err
     assert "this Q is no better than Q = 0" in " ".join(out.split())
-    code, out, err = _run(["design", "--ts", "0.05", "--json"], capsys)
+    code, out, err = _run(["design", "--ts", "0.05", "--objective", "output", "--json"], capsys)
     doc = json.loads(out)
     assert doc["usable"] and doc["improves_on_q0"] is False
     assert doc["objective_value"] >= doc["objective_value_q0"]

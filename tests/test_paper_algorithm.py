@@ -15,7 +15,7 @@ Q3_PAPER = ct.tf([3.575e-2, 1.508e-1], [1.693e-2, 3.531e-1, 3.016e-1])
 @pytest.fixture(scope="module")
 def problem1(case1, perturbed):
     _, _, f = case1
-    return qs.DesignProblem(f, qs.deviation(f, perturbed, pade_order=3))
+    return qs.DesignProblem(f, qs.deviation(f, perturbed, pade_order=3), noise_factor=None)  # the paper's problem
 
 
 def test_case1_qmin_low_frequency_is_paper_value(case1):
@@ -57,7 +57,7 @@ def test_default_cutoff_is_the_highest_feasible(case1):
     """A 10 ms delay: the corner is limited by ‖RQ‖∞, not by the search band."""
     plant, _, f = case1
     R = qs.deviation(f, qs.perturbed_plant(plant, inertia=1.0, damping=1.0, delay=10e-3), pade_order=6)
-    problem = qs.DesignProblem(f, R)
+    problem = qs.DesignProblem(f, R, noise_factor=None)  # the paper's problem: the corner limited by ‖RQ‖∞ alone
     d = qs.synthesize(problem, "paper")
     wc = d.steps.cutoff
     assert d.steps.gain == 1.0 and d.accepted
@@ -109,8 +109,8 @@ def test_bad_margin(case1, perturbed, margin):
 def test_bad_cutoff_and_method(problem1):
     with pytest.raises(qs.DesignError, match=r"cutoff = -5"):
         qs.synthesize(problem1, "paper", cutoff=-5.0)
-    with pytest.raises(qs.DesignError, match="unknown synthesis method 'hinf'"):
-        qs.synthesize(problem1, "hinf")
+    with pytest.raises(qs.DesignError, match="unknown synthesis method 'h2'"):
+        qs.synthesize(problem1, "h2")
 
 
 def test_frequency_data_r(case1, perturbed):

@@ -241,7 +241,8 @@ def verify(problem, Q, status: Status = Status.FEASIBLE, method: str = "") -> Ce
     reasons += [f"{m.label}: ‖RQ‖∞ = {m.norm:.4f} at {m.peak_frequency:.4g} rad/s exceeds {problem.bound:.4g}"
                 for m in checks if m.norm > problem.bound * (1 + NORM_TOL)]
     reasons += [s.text for s in statements if not s.holds and s.name == "outside the data"]
-    reasons += [f"{s.name}: {s.text}" for s in statements if not s.holds and s.name in ("roll-off", "settling")]
+    # every other statement that fails (the DC condition also for a trivial Q = 0) is a reason too
+    reasons += [f"{s.name}: {s.text}" for s in statements if not s.holds and s.name in ("roll-off", "settling", "DC")]
     f = problem.factors
     wn = noise_frequency(problem.Ts)
     tb = "continuous time, every frequency" if problem.Ts is None else \

@@ -68,7 +68,7 @@ from qsynth.synth.status import Status
 __all__ = ["synthesize_hinf", "HinfSteps", "HinfTrial", "DEFAULT_EPS", "DEFAULT_K_TOL", "GAMMA"]
 
 #: Gain of the regularizing row ε u (it makes D₁₂ full rank whatever the other rows are).
-DEFAULT_EPS = 1e-3
+DEFAULT_EPS = 0.001  # the signature of synthesize_hinf repeats it as a literal (its docstring is read from source)
 #: The bisection on k stops when the accepted and the failing k are within a ratio 1 + DEFAULT_K_TOL.
 DEFAULT_K_TOL = 0.02
 #: The γ every synthesized Q reaches: the stacked closed loop's H∞ norm is below it.
@@ -385,9 +385,9 @@ def _failure(problem, search: _Search, record: dict, started: float) -> Design:
 def synthesize_hinf(
     problem: DesignProblem,
     performance_weight=None,
-    eps: float = DEFAULT_EPS,
+    eps: float = 0.001,
     noise_order: int = 2,
-    k_tol: float = DEFAULT_K_TOL,
+    k_tol: float = 0.02,
     reduce_to: int | None = None,
 ) -> Design:
     """Design Q by H∞ model matching with the performance weight's gain k maximized (module docstring).

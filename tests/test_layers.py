@@ -17,7 +17,6 @@ Layers, lowest first; a module may import its own layer and the layers listed fo
 import ast
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "qsynth"
 

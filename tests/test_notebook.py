@@ -4,7 +4,6 @@ it is kept without outputs (open it with ``uv run --with jupyterlab jupyter lab 
 from pathlib import Path
 
 import nbformat
-import pytest
 from nbclient import NotebookClient
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "explore_q_design.ipynb"

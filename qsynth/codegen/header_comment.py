@@ -158,7 +158,7 @@ def header_comment(controller: TwoDOFController, cert: Claim | None, description
         lines += [f"Context    : {line}" if i == 0 else f"             {line}"
                   for i, line in enumerate(str(description).splitlines())]
     lines += [
-        f"Blocks     : " + ", ".join(f"{b} {orders[b]}" for b in BLOCK_ORDER) + f" states (NX = {controller.nx})",
+        "Blocks     : " + ", ".join(f"{b} {orders[b]}" for b in BLOCK_ORDER) + f" states (NX = {controller.nx})",
         "Signals    : r reference angle, q measured angle (same units and zero as the design; the",
         "             simulated robot zeroes both at the start position), u command, xi, beta",
         "",

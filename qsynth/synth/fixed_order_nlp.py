@@ -40,7 +40,7 @@ import numpy as np
 from qsynth.core.errors import DesignError
 from qsynth.core.lti import freqresp
 from qsynth.synth.basis import Section, gobf_basis
-from qsynth.synth.fixed_order_structure import ITER_CHUNK, MIN_DAMPING, nlp_structure, settle_shift
+from qsynth.synth.fixed_order_structure import MIN_DAMPING, nlp_structure, settle_shift
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.status import Status
 

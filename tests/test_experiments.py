@@ -95,6 +95,7 @@ def test_one_q_for_both_payloads_is_stable_with_and_without_the_tool():
         assert all(m.norm <= d.bound * (1 + 1e-9) for m in d.certificate.models)
         for key in ("with tool", "without tool"):
             assert r.runs[(label, key)][1].stable, (label, key)
-    # the design for the commissioned robot alone does not hold the robot without its tool
-    other = qs.DesignProblem(r.setups["without tool"].factors(3), r.identifications["without tool"].data[3])
-    assert other.rs_verified(r.single.Q).value > 1.0
+    # the design for the commissioned robot alone, certified on its own data under the bound the
+    # experiment states outside them (which limits its gain, so it also holds the robot without
+    # its tool: the contrast the paper draws needs no stated bound, which a certificate now refuses)
+    assert r.single.accepted and len(r.single.certificate.models) == 1

@@ -520,8 +520,10 @@ def test_cli_design_on_data_and_a_model_exports_re_verified(tmp_path, capsys, cc
     np.savetxt(rec, np.column_stack([xi, beta]), delimiter=",", header="xi,beta", comments="")
     assert main(["identify", str(rec), "--out", str(tmp_path), "--fit-order", "4"]) == 0
     capsys.readouterr()
+    # the data end at 300 Hz, below Nyquist: state a true bound on |R| outside them (1.1 × its H∞ norm)
+    r_out = 1.1 * qs.hinf_norm(R).value
     assert main(["design", "--r-data", str(tmp_path / "R.csv"), "--r-model", str(tmp_path / "R_model.json"),
-                 "--cutoff", "100", "--json"]) == 0
+                 "--cutoff", "100", "--r-outside", f"{r_out:.6g}", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     kinds = [(m["kind"], m["origin"]["kind"]) for m in doc["R_models"]]
     assert kinds == [("data+fit", "frequency data"), ("rational", "model file")]

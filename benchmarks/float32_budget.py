@@ -94,8 +94,8 @@ def _float_block(blk) -> tuple:
     Rounding alone moves G(1) = D + C (I − A)⁻¹ B by up to (|D| + |C (I−A)⁻¹ B|)·2⁻²⁴ plus the
     pole shift: ~1e-5 relative for N (pole 1.7e-3 from z = 1) and for Y⁻¹ = C_PID (its DC gain
     Kp is the difference of two terms ~190× larger). That matters: with Q(0) = Y(0)/N(0) the loop
-    Y⁻¹ Q N has DC gain exactly 1, which is the disturbance observer's integral action
-    (design.md §6); a 1e-5 error turns that integrator into a slow leak or a slow growth, and
+    Y⁻¹ Q N has DC gain exactly 1, which is the disturbance observer's integral action;
+    a 1e-5 error turns that integrator into a slow leak or a slow growth, and
     ξ, β drift off the double controller by ~1e-2 of their range over 1e5 samples.
 
     So after rounding, the non-zero entry of D, B or C with the most authority over G(1) (not

@@ -1,4 +1,4 @@
-"""The paper's simple algorithm (section 4) against the paper's own numbers (design.md §2)."""
+"""The paper's simple algorithm (section 4) against the paper's own numbers."""
 
 import control as ct
 import numpy as np
@@ -127,7 +127,7 @@ def test_frequency_data_r(case1, perturbed):
 
 
 def test_pid_baseline_tracks_like_case1(case1):
-    """design.md §2: read as Kp = 0.76, Kv = 0.18, Ki = 0.1, the PID tracks within 0.08."""
+    """The printed baseline gains, read as Kp = 0.76, Kv = 0.18, Ki = 0.1, the PID tracks within 0.08."""
     plant, _, f = case1
     _, gb = qs.presets.paper_pid_baseline()
     t = np.linspace(0, 3, 3001)

@@ -21,7 +21,7 @@ from qsynth.robot import (
 from qsynth.robot.dynamics import arm_ode, link_lagrangian
 from qsynth.robot.model import _lagrangian
 
-#: Paper's per-unit nominal plant (design.md §2).
+#: Paper's per-unit nominal plant.
 J_OVER_KT = 0.0375
 B_OVER_KT = 0.158
 #: Float round-off on a handful of operations.

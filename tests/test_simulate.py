@@ -41,7 +41,7 @@ def _scenario(n):
 
 
 def _pids():
-    # The paper's PID baseline (per unit, design.md §2) on both moving joints.
+    # The paper's PID baseline (per unit, qsynth.core.presets) on both moving joints.
     return {2: DiscretePID(Kp=0.76, Ki=0.1, Kv=0.18), 3: DiscretePID(Kp=0.76, Ki=0.1, Kv=0.18)}
 
 

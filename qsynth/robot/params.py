@@ -13,7 +13,7 @@ friction. Each number carries its reasoning in a comment.
 
 The drive scaling Kt [Nm per unit of the command u] and the viscous coefficient B are not
 typed in: they are *defined* by the paper's identified per-unit plant
-P = Kt / ((J s + B) s) with J/Kt = 0.0375 and B/Kt = 0.158 (design.md §2), evaluated at the
+P = Kt / ((J s + B) s) with J/Kt = 0.0375 and B/Kt = 0.158 (qsynth.core.presets), evaluated at the
 calibration configuration with the calibration payload. That is how a drive is commissioned
 (its analog gain sets Nm per volt), and it makes the designs (which use the per-unit plant)
 and the robot agree by construction at that configuration and drift apart physically
@@ -202,7 +202,7 @@ class RobotParams:
 
 # --- the paper's robot -----------------------------------------------------------------
 
-#: Paper's per-unit nominal plant (design.md §2), pinned by the two published Q's.
+#: Paper's per-unit nominal plant (see qsynth.core.presets), pinned by the two published Q's.
 _J_OVER_KT = 0.0375
 _B_OVER_KT = 0.158
 
@@ -235,7 +235,7 @@ def _paper_joints() -> tuple[JointParams, JointParams, JointParams]:
         tau_max=30.0,  # Table 1
         speed_max=2.4 * _REV,  # Table 1: 2.4 rev/s
         encoder_pulses=655_360,  # Table 1
-        j_over_kt=_J_OVER_KT,  # paper's identified plant (design.md §2)
+        j_over_kt=_J_OVER_KT,  # paper's identified plant (qsynth.core.presets)
         b_over_kt=_B_OVER_KT,  # idem. B = 0.158 Kt is large for bearings alone: it stands
         # for bearing drag plus the drive's electrical damping (back-EMF through the
         # amplifier), which the paper's identification lumps together.

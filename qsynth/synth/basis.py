@@ -17,7 +17,7 @@ and, for a quadratic factor s² + a₁ s + a₀ (a₁, a₀ > 0), the Kautz pair
 They are orthonormal in H2 for any pole set, nested (the basis of order n is a prefix of the
 basis of order 2n, so the convex optimum cannot get worse with order), and realized as a
 cascade of first- and second-order sections with all-pass links, so the realization stays well
-conditioned even with repeated poles — where the partial fractions (a/(s+a))^k of design.md §4
+conditioned even with repeated poles — where the partial fractions (a/(s+a))^k
 are not.
 
 * ``"laguerre"`` (default): every p_k = a. One tuning number, an exactly nested family, and

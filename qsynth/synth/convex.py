@@ -13,7 +13,7 @@ The DC row Φ(0) is the basis evaluated exactly at s = 0 (:meth:`Basis.evaluate`
 the equality is exact on Q, not on a grid point near DC; the solver meets it to its tolerance
 and :meth:`DesignProblem.impose_dc` removes that residual from the returned Q.
 
-Conditioning (design.md §4): the weighted evaluation matrix M = [Re bΦ; Im bΦ] is factored by
+Conditioning: the weighted evaluation matrix M = [Re bΦ; Im bΦ] is factored by
 an SVD, M = U S Vᵀ, and the program is solved in η = S Vᵀ θ, where the objective is
 ``‖η − Uᵀy‖²`` (identity Hessian); θ = V S⁻¹ η maps back. Directions with
 s < ``RANK_TOL``·s_max do not change the objective and are dropped. Orders up to 64 solve.

@@ -1,4 +1,4 @@
-"""Verification and grid refinement shared by the optimizing synthesizers (design.md §4).
+"""Verification and grid refinement shared by the optimizing synthesizers.
 
 A constraint ``|R(jω_k) Q(jω_k)| ≤ bound`` that holds on a grid can fail between grid points
 (a lightly damped peak between two points is missed by tens of percent). The loop is a

@@ -13,11 +13,12 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import qsynth as qs
-from qsynth.core.lti import freqresp, hinf_norm, is_stable, relative_degree
+from qsynth.core.lti import hinf_norm, is_stable, relative_degree
 from qsynth.synth.convex import synthesize_convex
 from qsynth.synth.status import DESIGN_STATUSES
 from qsynth.synth.fixed_order import synthesize_fixed_order
 from qsynth.synth.paper import synthesize_paper
+from r_bounds import r_bound
 
 #: Relative slack of the verified norm over the bound (the Hamiltonian method's own tolerance).
 HINF_TOL = 1e-9
@@ -134,21 +135,10 @@ def test_frequency_data_R_is_verified_on_dense_grid():
     pert = qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3)
     R = qs.deviation(f, pert)
     # R is known to 10⁴ rad/s only: above it a true bound on |R| is stated
-    prob = qs.DesignProblem(f, R, omega=GRID, r_outside=_r_bound(f, pert, R.omega[-1], 1e8))
+    prob = qs.DesignProblem(f, R, omega=GRID, r_outside=r_bound(f, pert, R.omega[-1], 1e8))
     d = synthesize_convex(prob, order=8)
     assert d.accepted and not d.rs_exact and d.rs_norm <= prob.bound
     dense = R.densified(10)
     v = np.abs(dense.values * qs.lti.freqresp(d.Q, dense.omega))
     keep = (dense.omega >= GRID[0]) & (dense.omega <= GRID[-1])
     assert v[keep].max() <= prob.bound * (1 + 1e-9)
-
-
-def _r_bound(f, perturbed, lo, hi, points=4000) -> float:
-    """A bound on the true |R| over [lo, hi] whatever the delay's phase: |R| = |D P̃ − N| / |Y + X P̃|
-    ≤ (|D||P̃| + |N|) / (|Y| − |X||P̃|), on a dense grid, 5 % up."""
-    w = np.geomspace(lo, hi, points)
-    P = np.abs(freqresp(perturbed.tf, w))
-    N, D, X, Y = (np.abs(freqresp(g, w)) for g in (f.N, f.D, f.X, f.Y))
-    den = Y - X * P
-    assert np.all(den > 0)
-    return 1.05 * float(np.max((D * P + N) / den))

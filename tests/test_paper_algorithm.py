@@ -6,6 +6,7 @@ import pytest
 
 import qsynth as qs
 from qsynth.core.lti import freqresp, hinf_norm, is_stable, log_grid, relative_degree
+from r_bounds import r_bound
 
 W_PAPER = log_grid(1e-2, 1e2, 2000)  # the band of the issue's comparisons, 0.01–100 rad/s
 Q_CASE1_PAPER = ct.tf([2.500e-1], [1.000e-2, 1.000])
@@ -119,7 +120,7 @@ def test_frequency_data_r(case1, perturbed):
     Rfd = qs.deviation(f, perturbed, omega=log_grid(1e-2, 1e4, 1000))
     # above the data (10⁴ rad/s) R was not computed: without a bound there nothing is accepted
     assert not qs.synthesize(qs.DesignProblem(f, Rfd), "paper", cutoff=100.0).accepted
-    r_above = _r_bound(f, perturbed, 1e4, 1e8)
+    r_above = r_bound(f, perturbed, 1e4, 1e8)
     d = qs.synthesize(qs.DesignProblem(f, Rfd, r_outside=r_above), "paper", cutoff=100.0)
     assert not d.rs_exact and d.accepted
     d_pade = qs.synthesize(qs.DesignProblem(f, qs.deviation(f, perturbed, pade_order=5)), "paper", cutoff=100.0)
@@ -137,14 +138,3 @@ def test_pid_baseline_tracks_like_case1(case1):
     swapped = qs.PIDGains(Kp=gb.Kv, Ki=gb.Ki, Kv=gb.Kp)
     yprinted = ct.step_response(ct.feedback(plant.tf * swapped.tf, 1), t).outputs
     assert np.max(np.abs(y2dof - yprinted)) > 0.3
-
-
-def _r_bound(f, perturbed, lo, hi, points=4000) -> float:
-    """A bound on the true |R| over [lo, hi] whatever the delay's phase: |R| = |D P̃ − N| / |Y + X P̃|
-    ≤ (|D||P̃| + |N|) / (|Y| − |X||P̃|), on a dense grid, 5 % up."""
-    w = np.geomspace(lo, hi, points)
-    P = np.abs(freqresp(perturbed.tf, w))
-    N, D, X, Y = (np.abs(freqresp(g, w)) for g in (f.N, f.D, f.X, f.Y))
-    den = Y - X * P
-    assert np.all(den > 0)
-    return 1.05 * float(np.max((D * P + N) / den))

@@ -264,7 +264,15 @@ def _scale_to_bound(problem: DesignProblem, Q, ratio: float, tries: int = 5):
     return scale_q(Q, g), g
 
 
-def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 40):
+def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 12, rtol: float = 1e-6):
+    """The largest g (to ``rtol``) with ratio(impose_dc(g·Q)) ≤ 1 − SCALE_SAFETY, by regula falsi
+    from the feasible end: the ratio v(g) is convex, so the chord from a feasible point (g_lo, v_lo)
+    to (1, v(1)) lies above v, and where the chord reaches the target v is below it. Every step
+    is therefore feasible (and re-verified: a step that is not, numerically, halves towards g_lo),
+    and g_lo rises to the largest feasible g. The chord meets the target after a few steps on an
+    almost affine v, where a bisection from [0, 1] needs 40 verifications."""
+    target = 1.0 - SCALE_SAFETY
+
     def at(g):
         Qg = problem.impose_dc(scale_q(Q, g))
         return Qg, _ratio(problem, Qg)
@@ -272,14 +280,24 @@ def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 40):
     Q0, v0 = at(0.0)
     if not v0 <= 1.0:  # even the DC part alone breaks a bound: the smallest ratio on the line
         return Q0, 0.0
-    lo, hi = 0.0, 1.0
+    Q1, v1 = at(1.0)
+    if v1 <= target:
+        return Q1, 1.0
+    if v0 > target:  # no room between the DC part and the bound
+        return Q0, 0.0
+    lo, Qlo, vlo = 0.0, Q0, v0
     for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        if at(mid)[1] <= 1.0 - SCALE_SAFETY:
-            lo = mid
-        else:
-            hi = mid
-    return at(lo)[0], lo
+        g = lo + (1.0 - lo) * (target - vlo) / (v1 - vlo)
+        if g - lo <= rtol * max(g, 1e-300):
+            break
+        Qg, v = at(g)
+        while v > target and g - lo > rtol * max(g, 1e-300):  # rounding above the chord: back off
+            g = 0.5 * (lo + g)
+            Qg, v = at(g)
+        if v > target:
+            break
+        lo, Qlo, vlo = g, Qg, v
+    return Qlo, lo
 
 
 #: Relative improvement of ‖WS‖₂ over Q = 0 below which a design counts as "Q ≈ 0".

@@ -51,6 +51,9 @@ TRIVIAL_GAIN = 1e-3
 DC_ROUNDING = 1e-6
 #: Most filter poles ``rolloff`` adds at the corner.
 MAX_ROLLOFF = 4
+#: A grid value of ‖RQ‖ this far (relative) above a bound proves the verified value is too (the grid
+#: sup is a lower bound of the exact one; the margin covers rounding).
+GRID_SURE = 1e-9
 
 
 def paper_filter(cutoff: float, extra_poles=()) -> ct.TransferFunction:
@@ -191,7 +194,11 @@ class _Paper:
     def unit_gain_ok(self, wc, target: float) -> bool:
         """g = 1 meets ‖RQ‖∞ ≤ target·bound and, when asked, the noise bound (target relative)."""
         pb = self.problem
-        if self.rs(1.0, wc) > target * pb.bound:
+        q = self.q(1.0, wc)
+        # the grid value is a lower bound of the verified one: above the bound there, no need to verify
+        if pb.rs_grid(q) > target * pb.bound * (1 + GRID_SURE):
+            return False
+        if pb.rs_verified(q).value > target * pb.bound:
             return False
         return not self.noise or self.hf(1.0, wc) <= target * pb.q_hf_bound
 
@@ -221,10 +228,10 @@ def _default_cutoff(run: _Paper, search_band) -> tuple[float, str]:
     lo, hi = _search_band(run, search_band)
     cands = np.logspace(np.log10(lo), np.log10(hi), 40)
     target = 1 - 1e-7  # slack for the minimal realization of the final Q
-    ok = [run.unit_gain_ok(wc, target) for wc in cands]
+    # the highest candidate that meets the bounds: scanned from the top, the first that does
+    k = next((i for i in range(len(cands) - 1, -1, -1) if run.unit_gain_ok(cands[i], target)), None)
     what = "‖RQ‖∞ ≤ bound" + (" and |Q| ≤ the noise bound" if run.noise else "")
-    if any(ok):
-        k = max(i for i, v in enumerate(ok) if v)
+    if k is not None:
         a, b = cands[k], cands[min(k + 1, len(cands) - 1)]
         if b > a:
             for _ in range(30):  # bisection in log ω for the highest feasible corner

@@ -99,7 +99,7 @@ def _warning_sentence(caught) -> str | None:
 def _reproduce(opts: ReproduceOptions) -> int:
     from qsynth.app.report import reproduce_command
 
-    reproduce_command(opts.out, quick=opts.quick)
+    reproduce_command(opts.out, quick=opts.quick, workers=opts.workers)
     return EXIT_OK
 
 

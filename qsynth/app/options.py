@@ -25,10 +25,12 @@ def _method_options(method: str, order: int | None, cutoff: float | None, gain: 
 
 @dataclass(frozen=True)
 class ReproduceOptions:
-    """``qsynth reproduce``: the report folder and whether to run the short version."""
+    """``qsynth reproduce``: the report folder, whether to run the short version, and the worker
+    processes (None: the default of :func:`qsynth.jobs.pool.default_workers`)."""
 
     out: Path
     quick: bool
+    workers: int | None = None
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,9 @@ def _reproduce(sub) -> None:
     r.add_argument("--out", type=Path, default=Path("qsynth-report"),
                    help="output folder, created if missing; its parent must exist (default: ./qsynth-report/)")
     r.add_argument("--quick", action="store_true", help="fewer orders and shorter runs (for smoke tests)")
+    r.add_argument("--workers", type=count("--workers", high=64), default=None,
+                   help="worker processes for the independent designs and cases (default: $QSYNTH_WORKERS, else "
+                        "one per core); the results do not depend on it")
 
 
 def _design(sub) -> None:

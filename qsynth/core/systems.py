@@ -10,6 +10,8 @@ roots lose accuracy fast with the order.
 
 from __future__ import annotations
 
+import copyreg
+
 import control as ct
 import numpy as np
 
@@ -31,6 +33,14 @@ __all__ = [
     "zpk_discrete",
     "zpk_string",
 ]
+
+def _reduce_state_space(sys: ct.StateSpace):
+    """Pickle a StateSpace as its matrices and time base (python-control 0.10 keeps two lambdas on
+    every instance, which pickle refuses): designs and problems can then go to worker processes."""
+    return ct.ss, (np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C), np.asarray(sys.D), sys.dt)
+
+
+copyreg.pickle(ct.StateSpace, _reduce_state_space)
 
 #: A pole with real part above ``-STABILITY_TOL`` (rad/s) counts as not stable; in discrete
 #: time, a pole with modulus above ``1 - STABILITY_TOL``.

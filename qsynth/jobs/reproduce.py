@@ -20,6 +20,7 @@ from typing import Callable
 from qsynth.jobs.diagnoses import step_etfe_diagnosis, violation_diagnosis
 from qsynth.jobs.identification_runs import identify, stated_outside, whole_axis_band
 from qsynth.jobs.joints import design_joints
+from qsynth.jobs.pool import Pool
 from qsynth.jobs.paper_cases import paper_cases, sampled_paper_cases
 from qsynth.jobs.reproduce_designs import PAPER_CUTOFF, joint3_designs, step_command_record
 from qsynth.jobs.reproduce_records import (
@@ -69,10 +70,9 @@ def joint3_design(quick: bool = False, setup=None, ident=None) -> Joint3Design:
     return Joint3Design(setup, ident, problem, synthesize_paper(problem, cutoff=PAPER_CUTOFF), PAPER_CUTOFF, n_real)
 
 
-def _paper_cases(say: Callable) -> PaperCases:
+def _paper_cases() -> PaperCases:
     from qsynth.core.lti import DEFAULT_TS
 
-    say("1/5 paper cases 1 and 2 (LTI; R from J×1.6, B×1.2, 0.6 ms delay)")
     return PaperCases(tuple(paper_cases()), tuple(sampled_paper_cases()), DEFAULT_TS)
 
 
@@ -87,14 +87,12 @@ def _identification(setup: RobotSetup, quick: bool, say: Callable) -> Identifica
     return Identification(n_real, ident, step, gaps, STEP_AMPLITUDE)
 
 
-def _violation(quick: bool, say: Callable) -> Violation:
-    say("5/5 the violation case (Fig. 10–13): drives commissioned with a 3 kg tool, tool removed")
+def _violation(quick: bool) -> Violation:
     v = violation_case(tool_mass=TOOL_MASS, realizations=2 if quick else 8)
     return Violation(TOOL_MASS, v, violation_diagnosis(v))
 
 
-def _two_payload(quick: bool, say: Callable) -> TwoPayload:
-    say("5/5 the violation case redone: one Q for the robot with its 3 kg tool and without it (model set of two R's)")
+def _two_payload(quick: bool) -> TwoPayload:
     tp = two_payload_case(tool_mass=TOOL_MASS, cutoff=TWO_PAYLOAD_CUTOFF, realizations=2 if quick else 8)
     rows = []
     for label, d in [("paper, with-tool model only", tp.single), *tp.designs.items()]:
@@ -108,14 +106,37 @@ def _two_payload(quick: bool, say: Callable) -> TwoPayload:
     return TwoPayload(TOOL_MASS, TWO_PAYLOAD_CUTOFF, tp, tuple(rows))
 
 
-def run(*, quick: bool = False, progress: Callable[[str], None] | None = None) -> ReproduceResult:
+def _joints(setup: RobotSetup, ident):
+    return design_joints(setup, ident)
+
+
+def run(*, quick: bool = False, progress: Callable[[str], None] | None = None,
+        workers: int | None = None) -> ReproduceResult:
     """Run the whole job (``quick``: fewer identification runs and designs) and return what it
-    computed. ``progress`` receives one line per step as the job reaches it."""
+    computed. ``progress`` receives one line per step as the job reaches it. Its independent
+    parts (the paper's cases, the designs, the violation cases, the other joints) run on
+    ``workers`` processes (default: :func:`~qsynth.jobs.pool.default_workers`); the robot's runs
+    and the report stay in this process. The results do not depend on ``workers``."""
     say = progress if progress is not None else (lambda msg: None)
-    cases = _paper_cases(say)
-    setup = RobotSetup()
-    ident = _identification(setup, quick, say)
-    designs = joint3_designs(setup, ident.multisine, quick, say)
-    joints = design_joints(setup, ident.multisine, say=say)
-    return ReproduceResult(quick, setup, cases, ident, designs, step_command_record(designs),
-                           _violation(quick, say), _two_payload(quick, say), joints)
+    with Pool(workers) as pool:
+        say("1/5 paper cases 1 and 2 (LTI; R from J×1.6, B×1.2, 0.6 ms delay)")
+        cases = pool.submit(_paper_cases)
+        setup = RobotSetup()
+        ident = _identification(setup, quick, say)
+        # submitted before the designs wait: they run while the robot runs the designs
+        late = {}
+
+        def more():
+            late["joints"] = pool.submit(_joints, setup, ident.multisine)
+            late["violation"] = pool.submit(_violation, quick)
+            late["two"] = pool.submit(_two_payload, quick)
+
+        designs = joint3_designs(setup, ident.multisine, quick, say, pool, after_submit=more)
+        say("every joint: Q for joints 2, 3 designed on each joint's data, run together")
+        joints = late["joints"].result()
+        say("5/5 the violation case (Fig. 10–13): drives commissioned with a 3 kg tool, tool removed")
+        violation = late["violation"].result()
+        say("5/5 the violation case redone: one Q for the robot with its 3 kg tool and without it (model set of two R's)")
+        two = late["two"].result()
+        return ReproduceResult(quick, setup, cases.result(), ident, designs, step_command_record(designs),
+                               violation, two, joints)

@@ -11,6 +11,7 @@ import numpy as np
 from qsynth.core.lti import freqresp
 from qsynth.core.presets import paper_pid_baseline
 from qsynth.jobs.identification_runs import IdentificationResult, stated_outside
+from qsynth.jobs.pool import Pool
 from qsynth.jobs.reproduce_records import BASELINE, GainCurves, GainPeak, Joint3Designs, Joint3Row, StepCommand
 from qsynth.jobs.responses import DIST_WINDOWS, settled_disturbance, step_command
 from qsynth.jobs.robot_setup import RobotSetup
@@ -44,23 +45,45 @@ def deployable_problem(f3, ident: IdentificationResult) -> DesignProblem:
                          r_outside=stated_outside(ident.data[3], ident.fits[3].model))
 
 
-def _designs(problem: DesignProblem, f3, ident: IdentificationResult, quick: bool, say: Callable) -> list[tuple]:
+def _table_task(problem: DesignProblem, convex: tuple, fixed: tuple, paper: tuple, include_pid: bool) -> list[tuple]:
+    """(label, design, output objective) of one part of the paper's comparison (a worker's task)."""
+    rows = order_table(problem, convex_orders=convex, fixed_orders=fixed, paper_cutoffs=paper, include_pid=include_pid)
+    return [(r["method"] if r["order"] in ("-", 0) else f"{r['method']} {r['order']}", r["design"], True) for r in rows]
+
+
+def _synth_task(problem: DesignProblem, method: str, opts: dict, label: str) -> list[tuple]:
+    """(label, design, output objective) of one deployable design (a worker's task)."""
+    return [(label, synthesize(problem, method, **opts), False)]
+
+
+def _designs(problem: DesignProblem, f3, ident: IdentificationResult, quick: bool, say: Callable,
+             pool: Pool | None = None, after_submit: Callable | None = None) -> list[tuple]:
     """(label, design, output objective) of every design: the paper's comparison (the output
     objective, on the fit), then the deployable problem (:func:`deployable_problem`) by every
-    synthesizer, H∞ model matching included."""
+    synthesizer, H∞ model matching included. Independent designs run on ``pool``'s workers
+    (the fixed-order orders of one problem together: each starts from the one below); the
+    rows come back in this order whatever the workers. ``after_submit()`` runs once every
+    design is submitted, before the first result is awaited (to queue other work behind them)."""
     convex, fixed = (QUICK_CONVEX, QUICK_FIXED) if quick else (CONVEX_ORDERS, FIXED_ORDERS)
     say(f"3/5 designs for joint 3 on the fitted R (the paper's objective): paper, convex {convex}, fixed-order {fixed}")
-    out = [(r["method"] if r["order"] in ("-", 0) else f"{r['method']} {r['order']}", r["design"], True)
-           for r in order_table(problem, convex_orders=convex, fixed_orders=fixed, paper_cutoffs=(PAPER_CUTOFF, None))]
     n_convex, n_fixed = (QUICK_CONVEX[-1], QUICK_FIXED[-1]) if quick else (DIST_CONVEX, DIST_FIXED)
     deploy = deployable_problem(f3, ident)
     say(f"3/5 deployable designs for joint 3 (‖W_d P S‖₂, dc = observer, certified on the data, noise bound, "
         f"settling): paper, convex {n_convex}, fixed-order {n_fixed}, H∞")
-    for method, opts, label in (("paper", {}, "paper · deployable"),
-                                ("convex", {"order": n_convex}, f"convex · deployable {n_convex}"),
-                                ("fixed-order", {"order": n_fixed}, f"fixed-order · deployable {n_fixed}"),
-                                ("hinf", {}, "hinf · deployable")):
-        out.append((label, synthesize(deploy, method, **opts), False))
+    pool = Pool(1) if pool is None else pool
+    # the longest tasks first, so that they start first
+    deploy_tasks = {m: pool.submit(_synth_task, deploy, m, opts, label) for m, opts, label in (
+        ("fixed-order", {"order": n_fixed}, f"fixed-order · deployable {n_fixed}"),
+        ("convex", {"order": n_convex}, f"convex · deployable {n_convex}"),
+        ("hinf", {}, "hinf · deployable"),
+        ("paper", {}, "paper · deployable"))}
+    fixed_task = pool.submit(_table_task, problem, (), fixed, (), False)
+    table_task = pool.submit(_table_task, problem, convex, (), (PAPER_CUTOFF, None), True)
+    if after_submit is not None:
+        after_submit()
+    out = table_task.result() + fixed_task.result()
+    for m in ("paper", "convex", "fixed-order", "hinf"):
+        out += deploy_tasks[m].result()
     return out
 
 
@@ -106,17 +129,18 @@ def _peaks(rows, curves: GainCurves, band) -> tuple[GainPeak, ...]:
     return tuple(out)
 
 
-def joint3_designs(setup: RobotSetup, ident: IdentificationResult, quick: bool, say: Callable) -> Joint3Designs:
-    """Design joint 3 at Ts on the identified R with every synthesizer, verify each on the fit
-    and on the data, and run each accepted design on the robot (step disturbance until settled,
-    step command)."""
+def joint3_designs(setup: RobotSetup, ident: IdentificationResult, quick: bool, say: Callable,
+                   pool: Pool | None = None, after_submit: Callable | None = None) -> Joint3Designs:
+    """Design joint 3 at Ts on the identified R with every synthesizer (on ``pool``'s workers),
+    verify each on the fit and on the data, and run each accepted design on the robot (step
+    disturbance until settled, step command)."""
     f3 = setup.sampled_factors(3)  # joint 3 at Ts = 400 µs: R fitted in z, Q designed in z
     # the paper's comparison: its objective on the fit, no noise bound (the paper has none)
     problem = DesignProblem(f3, ident.fits[3].model, noise_factor=None)
     # every Q's certificate on the data: the H1 data with their coherence radius and the identified fit
     data_problem = DesignProblem(f3, deviation_model(ident.data[3], f3.Ts, fit=ident.fits[3].model),
                                  r_outside=stated_outside(ident.data[3], ident.fits[3].model))
-    designs = _designs(problem, f3, ident, quick, say)
+    designs = _designs(problem, f3, ident, quick, say, pool, after_submit)
     pointwise = problem.pointwise_bound()
     say("4/5 robot: step command (Fig. 8) and step disturbance (Fig. 9) for every design, each run until settled")
     _, baseline_gains = paper_pid_baseline()

@@ -166,6 +166,10 @@ class DesignProblem:
         except AttributeError:
             return getattr(self.spec, name)  # an option the compiled problem does not restate
 
+    def __reduce__(self):
+        # pickled as its compiled problem (for worker processes); __setattr__ is closed
+        return (DesignProblem.from_compiled, (self.compiled,))
+
     def __setattr__(self, name, value):
         raise FrozenInstanceError(f"a DesignProblem is immutable; cannot set {name!r}")
 

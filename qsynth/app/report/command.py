@@ -26,14 +26,15 @@ class Progress:
         print(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}", flush=True)
 
 
-def reproduce_command(out, quick: bool = False) -> ReproduceResult:
-    """Run the reproduce job (``quick``: the shorter runs) with its progress on stdout, print its
+def reproduce_command(out, quick: bool = False, workers: int | None = None) -> ReproduceResult:
+    """Run the reproduce job (``quick``: the shorter runs; ``workers``: its worker processes,
+    :func:`qsynth.jobs.reproduce.run`) with its progress on stdout, print its
     tables and sentences, and write the figures, ``results.json`` and ``report.md`` into the
     folder ``out`` (created if missing). Returns the job's records."""
     say = Progress()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    result = run(quick=quick, progress=say)
+    result = run(quick=quick, progress=say, workers=workers)
     figs = draw_figures(out, result)
     tables = {"cases": case_table(result), "sampled": sampled_case_table(result),
               "designs": design_table(result.designs)}

@@ -4,14 +4,13 @@ A job whose pieces do not depend on each other (designs of one problem by differ
 synthesizers, the paper's LTI cases beside the robot's) runs them on a pool of worker processes,
 one per core by default (``workers``; the environment variable ``QSYNTH_WORKERS`` overrides the
 default). Each piece computes exactly what it would in the calling process: the workers start
-fresh (``spawn``), with one BLAS/OpenMP thread each unless the environment already sets the
-thread counts, so that two workers do not fight over two cores. ``workers=1`` runs everything in
+fresh (``spawn``), with one BLAS/OpenMP thread each, so that two workers do not fight over two
+cores; a Ctrl-C reaches the calling process, which ends the workers. ``workers=1`` runs everything in
 the calling process, in order (what tests and profiles use).
 """
 
 from __future__ import annotations
 
-import contextlib
 import copyreg
 import multiprocessing
 import os
@@ -19,6 +18,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from types import MappingProxyType
 
 from qsynth.core.errors import DataError
+from qsynth.jobs.engines import pin_threads
 
 __all__ = ["Pool", "default_workers", "WORKERS_ENV"]
 
@@ -31,8 +31,6 @@ copyreg.pickle(MappingProxyType, lambda m: (_read_only, (dict(m),)))
 
 #: Environment variable that sets the default number of worker processes.
 WORKERS_ENV = "QSYNTH_WORKERS"
-#: Thread counts a worker sets for its libraries when the environment does not.
-_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "QSYNTH_THREADS")
 
 
 def default_workers() -> int:
@@ -63,20 +61,11 @@ class _Done(Future):
             self.set_exception(exc)
 
 
-@contextlib.contextmanager
-def _worker_threads():
-    """The thread counts of the workers while the pool lives (inherited through the environment)."""
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    for k in _THREAD_VARS:
-        os.environ.setdefault(k, "1")
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+def _start_worker(parent: int) -> None:
+    """Worker initializer: the campaign engine's (one BLAS/OpenMP thread, Ctrl-C left to the
+    parent, SIGTERM when the parent ends), and one thread for the robot's compiled loop."""
+    os.environ["QSYNTH_THREADS"] = "1"
+    pin_threads(parent)
 
 
 class Pool:
@@ -92,10 +81,8 @@ class Pool:
 
     def __enter__(self) -> "Pool":
         if self.workers > 1:
-            # workers start as tasks arrive: the thread counts stay in the environment meanwhile
-            self._env = _worker_threads()
-            self._env.__enter__()
-            self._ex = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+            self._ex = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                           initializer=_start_worker, initargs=(os.getpid(),))
         return self
 
     def submit(self, fn, *args, **kwargs) -> Future:
@@ -103,10 +90,18 @@ class Pool:
             return _Done(fn, args, kwargs)
         return self._ex.submit(fn, *args, **kwargs)
 
-    def __exit__(self, *exc) -> None:
-        if self._ex is not None:
-            try:
-                self._ex.shutdown(wait=exc[0] is None, cancel_futures=exc[0] is not None)
-            finally:
-                self._ex = None
-                self._env.__exit__(None, None, None)
+    def __exit__(self, exc_type, exc, tb) -> None:
+        ex, self._ex = self._ex, None
+        if ex is None:
+            return
+        if exc_type is None:
+            ex.shutdown(wait=True)
+            return
+        # an error or an interrupt here: the workers' tasks are not wanted any more
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        ex.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        for p in procs:
+            p.join(timeout=5)

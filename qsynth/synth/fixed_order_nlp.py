@@ -27,6 +27,11 @@ Why IPOPT ran out of iterations before, and what fixed it (measured on the refer
   problem number is now a parameter of one structure per shape, built once per process, and
   the screening and the full solve share it (a full solve is a sequence of chunks of
   ``ITER_CHUNK`` iterations, each restarted from the last iterate).
+* Building grew with the grid (seconds at order 4 on ~1000 frequencies: CasADi differentiated
+  the whole expanded graph twice). The per-frequency terms are now small functions mapped over
+  the grid, and the gradient, Jacobian and Hessian of the Lagrangian are assembled from their
+  per-frequency derivatives (:mod:`qsynth.synth.fixed_order_structure`): the same numbers to
+  rounding, built in a fraction of a second, evaluated about as fast.
 
 """
 

@@ -32,7 +32,10 @@ The NLP (paper eq. 11–12 on the grid)
 The DC condition is one more constraint block (an equality on Re Q(j0); Im Q(j0) = 0 for any
 real Q) with q₀ a parameter of the shared structure. Every number of the problem is a
 parameter, so one structure (and one IPOPT instance) serves every problem of its shape; it is
-built once per process (:func:`nlp_structure`).
+built once per process (:func:`nlp_structure`). The terms of one frequency (an objective term, the
+constraint rows of a constraint frequency) are small SX functions with their own derivatives,
+mapped over the grid; nlpsol gets the gradient, the Jacobian and the Hessian of the Lagrangian
+assembled from them, so building does not grow with the expanded graph of the whole grid.
 """
 
 from __future__ import annotations
@@ -103,32 +106,7 @@ class NLPStructure:
         self.nx = self.n_log + self.n + (0 if self.rolloff else 1)
         self.n_obj, self.n_con, self.has_hf = int(n_obj), int(n_con), bool(has_hf)
         self.np = 5 * self.n_obj + 3 * self.n_con + 2 + (1 if self.has_dc else 0) + (1 if self.has_settle else 0)
-        x = ca.SX.sym("x", self.nx)
-        p = ca.SX.sym("p", self.np)
-        k = 0
-
-        def take(m):
-            nonlocal k
-            v = p[k: k + m]
-            k += m
-            return v
-
-        wo, ar, ai, br, bi = (take(self.n_obj) for _ in range(5))
-        wc, rc, hc = (take(self.n_con) for _ in range(3))
-        js, top = take(1), take(1)
-        q_dc = take(1) if self.has_dc else None
-        self._sigma = take(1) if self.has_settle else None
-        qr, qi = self.q_expr(x, wo)
-        res = ca.vertcat(ar - (br * qr - bi * qi), ai - (br * qi + bi * qr)) / js
-        f = ca.sumsqr(res)
-        cr, ci = self.q_expr(x, wc)
-        # |R Q|²/bound² and, where flagged, |Q|²/q_hf² (inactive slots have zero rows)
-        amp_r, amp_i = [rc * cr], [rc * ci]
-        if self.has_hf:
-            amp_r.append(hc * cr)
-            amp_i.append(hc * ci)
-        ar_, ai_ = ca.vertcat(*amp_r), ca.vertcat(*amp_i)
-        g_amp = ar_**2 + ai_**2
+        x, p, f, g_amp, js, top, q_dc = self._mapped()
         self.n_amp = int(g_amp.shape[0])
         log_zmin = float(np.log(2 * MIN_DAMPING))
         g_lin, g_top, g_box = [], [], []
@@ -143,7 +121,8 @@ class NLPStructure:
         if self.has_dc:  # Re Q(j0) − q₀ = 0 (the DC condition)
             dr, _ = self.q_expr(x, ca.DM([0.0]))
             g_dc.append(dr - q_dc)
-        g = ca.vertcat(g_amp, *g_lin, *g_top, *g_box, *g_dc)
+        g_small = ca.vertcat(*g_lin, *g_top, *g_box, *g_dc)
+        g = ca.vertcat(g_amp, g_small)
         self.ng = int(g.shape[0])
         nd, nb = len(g_dc), len(g_box)
         self.lbg = np.concatenate([np.full(self.n_amp, -np.inf), np.zeros(self.nq), np.full(self.nq, -np.inf),
@@ -152,9 +131,90 @@ class NLPStructure:
                                    np.zeros(nd)])
 
         opts = {**IPOPT_DEFAULTS, **(ipopt_options or {}), "max_iter": ITER_CHUNK}
-        self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p},
-                                {"print_time": False, "error_on_fail": False, "ipopt": opts})
+        sopts = {"print_time": False, "error_on_fail": False, "ipopt": opts, **self._mapped_derivatives(g_small)}
+        self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p}, sopts)
         self.objective = ca.Function("J", [x, p], [f])
+
+    def _point_functions(self):
+        """Per-frequency SX functions of (x, point parameters, σ): the objective term and the
+        constraint rows of one frequency, each with its derivatives (small graphs, built fast)."""
+        xs = ca.SX.sym("x", self.nx)
+        ss = ca.SX.sym("s", 1 if self.has_settle else 0)
+        self._sigma = ss[0] if self.has_settle else None
+        po = ca.SX.sym("po", 5)
+        qr, qi = self.q_expr(xs, po[0])
+        rr, ri = po[1] - (po[3] * qr - po[4] * qi), po[2] - (po[3] * qi + po[4] * qr)
+        fk = rr * rr + ri * ri
+        pc = ca.SX.sym("pc", 3)
+        cr, ci = self.q_expr(xs, pc[0])
+        rows = [(pc[1] * cr) ** 2 + (pc[1] * ci) ** 2]
+        if self.has_hf:
+            rows.append((pc[2] * cr) ** 2 + (pc[2] * ci) ** 2)
+        gk = ca.vertcat(*rows)
+        lk = ca.SX.sym("l", gk.shape[0])
+        self._sigma = None
+        return dict(
+            f=ca.Function("f_pt", [xs, po, ss], [fk]),
+            grad_f=ca.Function("grad_f_pt", [xs, po, ss], [ca.gradient(fk, xs)]),
+            hess_f=ca.Function("hess_f_pt", [xs, po, ss], [ca.densify(ca.hessian(fk, xs)[0])]),
+            g=ca.Function("g_pt", [xs, pc, ss], [gk]),
+            jac_g=ca.Function("jac_g_pt", [xs, pc, ss], [ca.densify(ca.jacobian(gk, xs))]),
+            hess_g=ca.Function("hess_g_pt", [xs, pc, ss, lk], [ca.densify(ca.hessian(ca.dot(lk, gk), xs)[0])]),
+        )
+
+    def _mapped(self):
+        """The same NLP with the per-frequency terms as small SX functions mapped over the grid,
+        and its derivatives (gradient, Jacobian, Hessian of the Lagrangian) assembled from the
+        per-frequency derivatives: building costs a fraction of the expanded graph's."""
+        fp = self._point_functions()
+        x = ca.MX.sym("x", self.nx)
+        p = ca.MX.sym("p", self.np)
+        no, nc, nx = self.n_obj, self.n_con, self.nx
+        P_obj = ca.reshape(p[: 5 * no], no, 5).T
+        P_con = ca.reshape(p[5 * no: 5 * no + 3 * nc], nc, 3).T
+        k = 5 * no + 3 * nc
+        js, top = p[k], p[k + 1]
+        k += 2
+        q_dc = None
+        if self.has_dc:
+            q_dc = p[k]
+            k += 1
+        sig = p[k] if self.has_settle else ca.MX(0, 1)
+
+        def mapped(name, n, *args, summed=()):
+            return fp[name].map(name + "_map", "serial", n, [0, 2], list(summed))(*args)
+
+        s2 = 1 / (js * js)
+        f = ca.sum2(mapped("f", no, x, P_obj, sig)) * s2
+        grad_f = mapped("grad_f", no, x, P_obj, sig, summed=[0]) * s2
+        hess_f = mapped("hess_f", no, x, P_obj, sig, summed=[0]) * s2
+        G = mapped("g", nc, x, P_con, sig)
+        m = G.shape[0]
+        g_amp = ca.vec(G.T)
+        J = mapped("jac_g", nc, x, P_con, sig)  # m × (nx·nc): the row blocks of the points side by side
+        jac_amp = ca.vertcat(*[ca.reshape(J[j, :], nx, nc).T for j in range(m)])
+        self._mapped_parts = dict(x=x, p=p, f=f, grad_f=grad_f, hess_f=hess_f, g_amp=g_amp, jac_amp=jac_amp,
+                                  hess_g=fp["hess_g"], P_con=P_con, sig=sig, m=m)
+        self._sigma = sig if self.has_settle else None
+        return x, p, f, g_amp, js, top, q_dc
+
+    def _mapped_derivatives(self, g_small) -> dict:
+        """nlpsol's ``grad_f``, ``jac_g`` and ``hess_lag`` of the mapped NLP (``g_small``: the
+        constraints after the per-frequency rows, in x only, differentiated as they are)."""
+        d = self._mapped_parts
+        x, p = d["x"], d["p"]
+        nc, m, na = self.n_con, d["m"], self.n_amp
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
+        Lk = ca.reshape(lam_g[:na], nc, m).T
+        hess_g = d["hess_g"].map("hess_g_map", "serial", nc, [0, 2], [0])(x, d["P_con"], d["sig"], Lk)
+        H = lam_f * d["hess_f"] + hess_g
+        if g_small.shape[0]:
+            H = H + ca.hessian(ca.dot(lam_g[na:], g_small), x)[0]
+        g = ca.vertcat(d["g_amp"], g_small)
+        jac = ca.vertcat(d["jac_amp"], ca.jacobian(g_small, x)) if g_small.shape[0] else d["jac_amp"]
+        return {"grad_f": ca.Function("grad_f", [x, p], [d["f"], d["grad_f"]]),
+                "jac_g": ca.Function("jac_g", [x, p], [g, jac]),
+                "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [ca.triu(H)])}
 
     def quadratic(self, x, j):
         """(a1, a0) of the j-th quadratic factor s² + a1 s + a0 from the head of ``x``: e^α, e^β, or
@@ -206,7 +266,7 @@ class NLPStructure:
         return qr, qi
 
 
-#: Built NLP structures, most recently used last (building costs ~0.3 s; solving ~10 ms).
+#: Built NLP structures, most recently used last (building costs ~0.1 s; solving ~10 ms).
 _STRUCTURES: dict = {}
 _MAX_STRUCTURES = 24
 

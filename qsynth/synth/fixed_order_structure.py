@@ -152,14 +152,20 @@ class NLPStructure:
             rows.append((pc[2] * cr) ** 2 + (pc[2] * ci) ** 2)
         gk = ca.vertcat(*rows)
         lk = ca.SX.sym("l", gk.shape[0])
+        # ∇²|a − bq|² = 2|b|² (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ) + 2 (u_r ∇²q_r + u_i ∇²q_i), u from the residual;
+        # λ·(|r q|², |h q|²) = κ |q|² with κ = λ₁ r² + λ₂ h²: ∇² = 2κ (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ + q_r ∇²q_r + q_i ∇²q_i)
+        ws = ca.SX.sym("w")
+        curv = self._curvature(xs, ws, ss)
+        ur, ui = -(rr * po[3] + ri * po[4]), rr * po[4] - ri * po[3]
+        kap = lk[0] * pc[1] ** 2 + (lk[1] * pc[2] ** 2 if self.has_hf else 0.0)
         self._sigma = None
         return dict(
             f=ca.Function("f_pt", [xs, po, ss], [fk]),
             grad_f=ca.Function("grad_f_pt", [xs, po, ss], [ca.gradient(fk, xs)]),
-            hess_f=ca.Function("hess_f_pt", [xs, po, ss], [ca.densify(ca.hessian(fk, xs)[0])]),
+            hess_f=ca.Function("hess_f_pt", [xs, po, ss], [2 * curv(xs, po[0], ss, po[3] ** 2 + po[4] ** 2, ur, ui)]),
             g=ca.Function("g_pt", [xs, pc, ss], [gk]),
             jac_g=ca.Function("jac_g_pt", [xs, pc, ss], [ca.densify(ca.jacobian(gk, xs))]),
-            hess_g=ca.Function("hess_g_pt", [xs, pc, ss, lk], [ca.densify(ca.hessian(ca.dot(lk, gk), xs)[0])]),
+            hess_g=ca.Function("hess_g_pt", [xs, pc, ss, lk], [2 * kap * curv(xs, pc[0], ss, 1.0, cr, ci)]),
         )
 
     def _mapped(self):
@@ -231,39 +237,56 @@ class NLPStructure:
         pp = ca.exp(x[2 * self.nq + j])
         return pp if not self.has_settle else pp + self._sigma
 
-    def q_expr(self, x, w):
-        """(Re Q(jω), Im Q(jω)) for a CasADi vector ω, with the sections of basis.py."""
+    def q_basis(self, x, w) -> list:
+        """(Re, Im) of the column of every numerator variable at ω (a CasADi vector): Q(jω) =
+        Σ_k x[n_log + k] (Re + j Im)_k, with the sections of basis.py; the poles are the head of x."""
         w2 = w * w
         chr_, chi = 1.0, 0.0  # all-pass chain
-        qr, qi = 0.0, 0.0
-        k = self.n_log
-        i = 0
+        cols = []
         for j in range(self.nq):
             a1, a0 = self.quadratic(x, j)
-            i += 2
             dr, di = a0 - w2, a1 * w  # den(jω)
             m = dr * dr + di * di
             ir, ii = dr / m, -di / m  # 1/den
             # φ_a = √(2a1) jω/den, φ_b = √(2a1a0)/den (times the chain)
             # scaled by σ_a = √(a1/2), σ_b = √(a0/(2a1)): a1 jω/den (unit peak), a0/den (unit DC)
-            far, fai = _cmul(chr_, chi, *_cmul(0.0, a1 * w, ir, ii))
-            fbr, fbi = _cmul(chr_, chi, a0 * ir, a0 * ii)
-            qr, qi = qr + x[k] * far + x[k + 1] * fbr, qi + x[k] * fai + x[k + 1] * fbi
-            k += 2
+            cols.append(_cmul(chr_, chi, *_cmul(0.0, a1 * w, ir, ii)))
+            cols.append(_cmul(chr_, chi, a0 * ir, a0 * ii))
             apr, api = (dr * dr - di * di) / m, -2 * dr * di / m  # conj(den)/den
             chr_, chi = _cmul(chr_, chi, apr, api)
         for j in range(self.nr):
             pp = self.real_pole(x, j)
-            i += 1
             m = pp * pp + w2
             gr, gi = pp * pp / m, -pp * w / m  # p/(jω + p) = σ √(2p)/(jω + p), σ = √(p/2)
-            far, fai = _cmul(chr_, chi, gr, gi)
-            qr, qi = qr + x[k] * far, qi + x[k] * fai
-            k += 1
+            cols.append(_cmul(chr_, chi, gr, gi))
             chr_, chi = _cmul(chr_, chi, (w2 - pp * pp) / m, 2 * pp * w / m)
         if not self.rolloff:
-            qr = qr + x[k]
+            cols.append((1.0, 0.0))
+        return cols
+
+    def q_expr(self, x, w):
+        """(Re Q(jω), Im Q(jω)) for a CasADi vector ω."""
+        qr, qi = 0.0, 0.0
+        for k, (cr, ci) in enumerate(self.q_basis(x, w), start=self.n_log):
+            qr, qi = qr + x[k] * cr, qi + x[k] * ci
         return qr, qi
+
+    def _curvature(self, xs, w, ss) -> ca.Function:
+        """H(x, ω, σ, α, u_r, u_i) = α (∇q_r ∇q_rᵀ + ∇q_i ∇q_iᵀ) + u_r ∇²q_r + u_i ∇²q_i at one
+        frequency (q = Q(jω)). Every per-frequency Hessian is of this form; Q is linear in the
+        numerator, so ∇²q has only the pole–pole and pole–numerator blocks, built as such."""
+        nl = self.n_log
+        cols = self.q_basis(xs, w)
+        Pr, Pi = ca.vertcat(*[c[0] for c in cols]), ca.vertcat(*[c[1] for c in cols])
+        c = xs[nl:]
+        Jq = ca.jacobian(ca.vertcat(ca.dot(Pr, c), ca.dot(Pi, c)), xs)
+        al, ur, ui = ca.SX.sym("al"), ca.SX.sym("ur"), ca.SX.sym("ui")
+        psi = ur * Pr + ui * Pi
+        th = xs[:nl]
+        H_tc = ca.jacobian(psi, th).T
+        H_tt = ca.hessian(ca.dot(psi, c), th)[0]
+        H_s = ca.vertcat(ca.horzcat(H_tt, H_tc), ca.horzcat(H_tc.T, ca.SX(c.shape[0], c.shape[0])))
+        return ca.Function("curvature", [xs, w, ss, al, ur, ui], [ca.densify(al * ca.mtimes(Jq.T, Jq) + H_s)])
 
 
 #: Built NLP structures, most recently used last (building costs ~0.1 s; solving ~10 ms).

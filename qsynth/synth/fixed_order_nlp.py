@@ -5,7 +5,8 @@ Starts are strictly feasible: projected onto the DC condition (the minimum-norm 
 numerator) and scaled into the grid constraint; every Q handed back goes through
 :meth:`DesignProblem.impose_dc`, which removes IPOPT's residual exactly. Refinement frequencies
 enter as parameters (spare slots with |R|² = 0 are inactive), so one IPOPT instance serves every
-refinement step.
+refinement step that fits its slots; the slots come in steps of ``SLOT_STEP`` (none before the
+first refinement), because an empty slot costs as much per iteration as a used one.
 
 Why IPOPT ran out of iterations before, and what fixed it (measured on the reference suite,
 :mod:`qsynth.jobs.suite`, with ``benchmarks/fixed_order_suite.py``):
@@ -49,7 +50,7 @@ from qsynth.synth.fixed_order_structure import MIN_DAMPING, nlp_structure, settl
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.status import Status
 
-__all__ = ["FixedOrderNLP", "MAX_CHUNKS", "SOLVE_TIGHTEN", "DISCRETE_CEILING", "CEILING_MARGIN", "START_MARGIN",
+__all__ = ["FixedOrderNLP", "MAX_CHUNKS", "SLOT_STEP", "SOLVE_TIGHTEN", "DISCRETE_CEILING", "CEILING_MARGIN", "START_MARGIN",
            "lstsq"]
 
 #: Chunks of a full solve (each restarts IPOPT from the last iterate): at most 300 iterations.
@@ -62,6 +63,9 @@ SOLVE_TIGHTEN = 1e-6
 DISCRETE_CEILING = 0.8
 #: Relative margin of the NLP's pole ceiling below the band's top (see FixedOrderNLP).
 CEILING_MARGIN = 1e-3
+#: Refinement slots come in steps of this many (the structure with the fewest that hold the
+#: frequencies is used: an empty slot still costs its share of every IPOPT iteration).
+SLOT_STEP = 16
 #: Starts are scaled to ``bound·(1 − START_MARGIN)`` on the grid: strictly inside the constraint.
 START_MARGIN = 1e-3
 
@@ -101,8 +105,11 @@ class FixedOrderNLP:
         self.has_hf = problem.q_hf_bound is not None
         self.dc_target = problem.dc_target
         self.sigma = settle_shift(problem.settle_time, problem.Ts, self.top)
-        self.st = nlp_structure(self.n, self.rolloff, w.size, self.wc.size + self.n_slots, self.has_hf, ipopt_options,
-                             self.dc_target is not None, self.sigma > 0)
+        k = np.clip(np.searchsorted(self.wc, w), 0, self.wc.size - 1)  # the constraint grid holds the objective's
+        pairs = np.where(self.wc[k] == w, k, -1)
+        self._shape = (self.n, self.rolloff, w.size, self.wc.size, self.has_hf, ipopt_options,
+                       self.dc_target is not None, self.sigma > 0, pairs)
+        self.st = self.structure(0)
         self.nq, self.nr, self.n_log, self.nx = self.st.nq, self.st.nr, self.st.n_log, self.st.nx
         lo, hi = np.log(self.bottom), np.log(self.top)
         log_zmin = float(np.log(2 * MIN_DAMPING))
@@ -290,13 +297,25 @@ class FixedOrderNLP:
         return best
 
     # -- solve --------------------------------------------------------------------------
-    def parameters(self, extra_omega=()) -> np.ndarray:
-        """The parameter vector of :class:`~qsynth.synth.fixed_order_structure.NLPStructure` with ``extra_omega`` in the spare slots."""
+    def structure(self, slots: int):
+        """The shared structure of this NLP with ``slots`` refinement slots (built on first use)."""
+        n, rolloff, n_obj, n_wc, has_hf, ipopt_options, has_dc, has_settle, pairs = self._shape
+        return nlp_structure(n, rolloff, n_obj, n_wc + int(slots), has_hf, ipopt_options, has_dc, has_settle, pairs)
+
+    def _extra(self, extra_omega) -> tuple[np.ndarray, int]:
+        """The refinement frequencies in ``extra_omega`` (sorted) and the slots that hold them: a
+        multiple of :data:`SLOT_STEP` up to ``n_slots`` (none without refinement frequencies)."""
         extra = np.array(sorted(set(float(v) for v in extra_omega) - self.base_extra), float)
         if extra.size > self.n_slots:
             raise DesignError(f"{extra.size} refinement frequencies exceed the {self.n_slots} constraint slots")
+        return extra, min(self.n_slots, SLOT_STEP * -(-extra.size // SLOT_STEP))
+
+    def parameters(self, extra_omega=()) -> np.ndarray:
+        """The parameter vector of :class:`~qsynth.synth.fixed_order_structure.NLPStructure` with
+        ``extra_omega`` in the spare slots (of the structure ``structure(slots)``, :meth:`_extra`)."""
+        extra, slots = self._extra(extra_omega)
         pb = self.problem
-        ws, rs, hs = np.ones(self.n_slots), np.zeros(self.n_slots), np.zeros(self.n_slots)
+        ws, rs, hs = np.ones(slots), np.zeros(slots), np.zeros(slots)
         ws[: extra.size] = extra
         bound = pb.bound * (1 - SOLVE_TIGHTEN)
         if extra.size:
@@ -316,7 +335,8 @@ class FixedOrderNLP:
         """IPOPT from ``x0`` with ``extra_omega`` in the slots: one chunk of :data:`ITER_CHUNK`
         iterations when ``screen``, else chunks until IPOPT reports convergence (at most
         :data:`MAX_CHUNKS`; each chunk restarts from the last iterate)."""
-        solver = self.st.solver
+        shared = self.structure(self._extra(extra_omega)[1])
+        solver = shared.solver
         p = self.parameters(extra_omega)
         t0 = time.perf_counter()
         x = np.clip(np.asarray(x0, float), self.lbx, self.ubx)
@@ -324,7 +344,7 @@ class FixedOrderNLP:
         for _ in range(1 if screen else MAX_CHUNKS):
             self.solves += 1
             try:
-                sol = solver(x0=x, lbx=self.lbx, ubx=self.ubx, lbg=self.st.lbg, ubg=self.st.ubg, p=p)
+                sol = solver(x0=x, lbx=self.lbx, ubx=self.ubx, lbg=shared.lbg, ubg=shared.ubg, p=p)
             except RuntimeError as exc:
                 return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": "exception",
                                                "success": False, "iterations": iterations,

@@ -35,7 +35,10 @@ parameter, so one structure (and one IPOPT instance) serves every problem of its
 built once per process (:func:`nlp_structure`). The terms of one frequency (an objective term, the
 constraint rows of a constraint frequency) are small SX functions with their own derivatives,
 mapped over the grid; nlpsol gets the gradient, the Jacobian and the Hessian of the Lagrangian
-assembled from them, so building does not grow with the expanded graph of the whole grid.
+assembled from them, so building does not grow with the expanded graph of the whole grid. The
+Hessian of one frequency is α (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ) + u_r ∇²q_r + u_i ∇²q_i (q = Q(jω)), linear in
+(α, u): an objective point and the constraint point at the same ω (the constraint grid holds the
+objective's) are one evaluation.
 """
 
 from __future__ import annotations
@@ -96,7 +99,8 @@ class NLPStructure:
     """
 
     def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, has_hf: bool, ipopt_options: dict,
-                 has_dc: bool = False, has_settle: bool = False):
+                 has_dc: bool = False, has_settle: bool = False, pairs=None):
+        self.pairs = tuple(int(c) for c in pairs) if pairs is not None else (-1,) * int(n_obj)
         self.has_dc = bool(has_dc)
         self.has_settle = bool(has_settle)
         self.n = int(order)
@@ -151,7 +155,7 @@ class NLPStructure:
         if self.has_hf:
             rows.append((pc[2] * cr) ** 2 + (pc[2] * ci) ** 2)
         gk = ca.vertcat(*rows)
-        lk = ca.SX.sym("l", gk.shape[0])
+        lk, lf = ca.SX.sym("l", gk.shape[0]), ca.SX.sym("lf")
         # ∇²|a − bq|² = 2|b|² (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ) + 2 (u_r ∇²q_r + u_i ∇²q_i), u from the residual;
         # λ·(|r q|², |h q|²) = κ |q|² with κ = λ₁ r² + λ₂ h²: ∇² = 2κ (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ + q_r ∇²q_r + q_i ∇²q_i)
         ws = ca.SX.sym("w")
@@ -159,13 +163,17 @@ class NLPStructure:
         ur, ui = -(rr * po[3] + ri * po[4]), rr * po[4] - ri * po[3]
         kap = lk[0] * pc[1] ** 2 + (lk[1] * pc[2] ** 2 if self.has_hf else 0.0)
         self._sigma = None
+        cse = {"cse": True}  # common subexpressions of the small graphs, once
         return dict(
-            f=ca.Function("f_pt", [xs, po, ss], [fk]),
-            grad_f=ca.Function("grad_f_pt", [xs, po, ss], [ca.gradient(fk, xs)]),
-            hess_f=ca.Function("hess_f_pt", [xs, po, ss], [2 * curv(xs, po[0], ss, po[3] ** 2 + po[4] ** 2, ur, ui)]),
-            g=ca.Function("g_pt", [xs, pc, ss], [gk]),
-            jac_g=ca.Function("jac_g_pt", [xs, pc, ss], [ca.densify(ca.jacobian(gk, xs))]),
-            hess_g=ca.Function("hess_g_pt", [xs, pc, ss, lk], [2 * kap * curv(xs, pc[0], ss, 1.0, cr, ci)]),
+            f=ca.Function("f_pt", [xs, po, ss], [fk], cse),
+            grad_f=ca.Function("grad_f_pt", [xs, po, ss], [ca.gradient(fk, xs)], cse),
+            hess_f=ca.Function("hess_f_pt", [xs, po, ss], [2 * curv(xs, po[0], ss, po[3] ** 2 + po[4] ** 2, ur, ui)], cse),
+            g=ca.Function("g_pt", [xs, pc, ss], [gk], cse),
+            jac_g=ca.Function("jac_g_pt", [xs, pc, ss], [ca.densify(ca.jacobian(gk, xs))], cse),
+            hess_g=ca.Function("hess_g_pt", [xs, pc, ss, lk], [2 * kap * curv(xs, pc[0], ss, 1.0, cr, ci)], cse),
+            # an objective point and the constraint point at the same ω: H is linear in (α, u), one curvature
+            hess_pair=ca.Function("hess_pair_pt", [xs, po, pc, ss, lk, lf], [2 * curv(
+                xs, po[0], ss, lf * (po[3] ** 2 + po[4] ** 2) + kap, lf * ur + kap * qr, lf * ui + kap * qi)], cse),
         )
 
     def _mapped(self):
@@ -193,14 +201,13 @@ class NLPStructure:
         s2 = 1 / (js * js)
         f = ca.sum2(mapped("f", no, x, P_obj, sig)) * s2
         grad_f = mapped("grad_f", no, x, P_obj, sig, summed=[0]) * s2
-        hess_f = mapped("hess_f", no, x, P_obj, sig, summed=[0]) * s2
         G = mapped("g", nc, x, P_con, sig)
         m = G.shape[0]
         g_amp = ca.vec(G.T)
         J = mapped("jac_g", nc, x, P_con, sig)  # m × (nx·nc): the row blocks of the points side by side
         jac_amp = ca.vertcat(*[ca.reshape(J[j, :], nx, nc).T for j in range(m)])
-        self._mapped_parts = dict(x=x, p=p, f=f, grad_f=grad_f, hess_f=hess_f, g_amp=g_amp, jac_amp=jac_amp,
-                                  hess_g=fp["hess_g"], P_con=P_con, sig=sig, m=m)
+        self._mapped_parts = dict(x=x, p=p, f=f, grad_f=grad_f, g_amp=g_amp, jac_amp=jac_amp, fp=fp, P_obj=P_obj,
+                                  P_con=P_con, sig=sig, m=m, s2=s2)
         self._sigma = sig if self.has_settle else None
         return x, p, f, g_amp, js, top, q_dc
 
@@ -212,15 +219,33 @@ class NLPStructure:
         nc, m, na = self.n_con, d["m"], self.n_amp
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
         Lk = ca.reshape(lam_g[:na], nc, m).T
-        hess_g = d["hess_g"].map("hess_g_map", "serial", nc, [0, 2], [0])(x, d["P_con"], d["sig"], Lk)
-        H = lam_f * d["hess_f"] + hess_g
+        H = self._hessian_sum(d, x, lam_f * d["s2"], Lk)
         if g_small.shape[0]:
-            H = H + ca.hessian(ca.dot(lam_g[na:], g_small), x)[0]
+            H = H + ca.triu(ca.hessian(ca.dot(lam_g[na:], g_small), x)[0])
         g = ca.vertcat(d["g_amp"], g_small)
         jac = ca.vertcat(d["jac_amp"], ca.jacobian(g_small, x)) if g_small.shape[0] else d["jac_amp"]
         return {"grad_f": ca.Function("grad_f", [x, p], [d["f"], d["grad_f"]]),
                 "jac_g": ca.Function("jac_g", [x, p], [g, jac]),
                 "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [ca.triu(H)])}
+
+    def _hessian_sum(self, d, x, lf, Lk):
+        """Σ of the per-frequency Hessians (upper triangles): one curvature per objective point and
+        its constraint point at the same ω (``self.pairs``), one per point left over."""
+        fp, sig = d["fp"], d["sig"]
+        ko = [k for k, c in enumerate(self.pairs) if c >= 0]
+        kc = [self.pairs[k] for k in ko]
+        ro = [k for k, c in enumerate(self.pairs) if c < 0]
+        rc = sorted(set(range(self.n_con)) - set(kc))
+        parts = []
+        if ko:
+            parts.append(fp["hess_pair"].map("hess_pair_map", "serial", len(ko), [0, 3, 5], [0])(
+                x, d["P_obj"][:, ko], d["P_con"][:, kc], sig, Lk[:, kc], lf))
+        if ro:
+            parts.append(lf * fp["hess_f"].map("hess_f_map", "serial", len(ro), [0, 2], [0])(x, d["P_obj"][:, ro], sig))
+        if rc:
+            parts.append(fp["hess_g"].map("hess_g_map", "serial", len(rc), [0, 2], [0])(
+                x, d["P_con"][:, rc], sig, Lk[:, rc]))
+        return sum(parts[1:], parts[0])
 
     def quadratic(self, x, j):
         """(a1, a0) of the j-th quadratic factor s² + a1 s + a0 from the head of ``x``: e^α, e^β, or
@@ -286,7 +311,8 @@ class NLPStructure:
         H_tc = ca.jacobian(psi, th).T
         H_tt = ca.hessian(ca.dot(psi, c), th)[0]
         H_s = ca.vertcat(ca.horzcat(H_tt, H_tc), ca.horzcat(H_tc.T, ca.SX(c.shape[0], c.shape[0])))
-        return ca.Function("curvature", [xs, w, ss, al, ur, ui], [ca.densify(al * ca.mtimes(Jq.T, Jq) + H_s)])
+        # the upper triangle only (what IPOPT reads): the lower one is never computed
+        return ca.Function("curvature", [xs, w, ss, al, ur, ui], [ca.triu(ca.densify(al * ca.mtimes(Jq.T, Jq) + H_s))])
 
 
 #: Built NLP structures, most recently used last (building costs ~0.1 s; solving ~10 ms).
@@ -295,12 +321,15 @@ _MAX_STRUCTURES = 24
 
 
 def nlp_structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options, has_dc: bool = False,
-               has_settle: bool = False) -> NLPStructure:
+               has_settle: bool = False, pairs=None) -> NLPStructure:
+    """The structure of this shape (built on first use). ``pairs[k]``: the constraint point at the
+    ω of objective point k, or −1 (their Hessians are then evaluated together)."""
+    pairs = tuple(int(c) for c in pairs) if pairs is not None else None
     key = (int(order), bool(rolloff), int(n_obj), int(n_con), bool(has_hf),
-           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc), bool(has_settle))
+           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc), bool(has_settle), pairs)
     s = _STRUCTURES.pop(key, None)
     if s is None:
-        s = NLPStructure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {}, has_dc, has_settle)
+        s = NLPStructure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {}, has_dc, has_settle, pairs)
     _STRUCTURES[key] = s
     while len(_STRUCTURES) > _MAX_STRUCTURES:
         _STRUCTURES.pop(next(iter(_STRUCTURES)))

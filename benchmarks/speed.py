@@ -17,7 +17,10 @@ Problems:
 
 * "robot": joint 3 of the simulated robot at Ts = 400 µs, R identified (Q = 0, 8 realizations)
   and fitted in z, as the reproduce job builds it;
-* "paper-case": paper case 1 with the perturbed plant J×1.6, B×1.2, 0.6 ms delay (Padé 3).
+* "paper-case": paper case 1 with the perturbed plant J×1.6, B×1.2, 0.6 ms delay (Padé 3);
+* "deployable": the deployable loop of joint 3 (:func:`qsynth.jobs.reproduce_designs.deployable_problem`:
+  input-disturbance objective, observer DC, noise and settling bounds, certified on the data of
+  the whole-axis identification, which each child runs before its clock starts).
 
 Every design runs in a fresh interpreter (no NLP structure, memo or import carried over from
 another design), and its time is that of the one ``synthesize`` call: the problem is built and
@@ -33,7 +36,7 @@ from __future__ import annotations
 
 import argparse
 
-PROBLEMS = ("robot", "paper-case")
+PROBLEMS = ("robot", "paper-case", "deployable")
 SECTIONS = ("reproduce", "simulation", "startup", "fixed-order")
 
 
@@ -44,7 +47,7 @@ def _parse_args(argv=None) -> argparse.Namespace:
                     help="what to measure (default: every section)")
     ap.add_argument("--orders", nargs="+", type=int, default=[2, 4, 6], help="fixed orders (default 2 4 6)")
     ap.add_argument("--problems", nargs="+", default=list(PROBLEMS), choices=PROBLEMS,
-                    help="which problems to run (default: both)")
+                    help="which problems to run (default: all)")
     ap.add_argument("--repeat", type=int, default=3, help="runs of the convex reference (default 3; the shortest counts)")
     ap.add_argument("--one", nargs=4, metavar=("PROBLEM", "METHOD", "ORDER", "FIT"), help=argparse.SUPPRESS)
     return ap.parse_args(argv)
@@ -56,6 +59,15 @@ def _problem(name: str, fit_path: str):
         from qsynth.jobs.suite import reference_problem
 
         return reference_problem("paper-case")
+    if name == "deployable":
+        from qsynth.jobs.identification_runs import identify, whole_axis_band
+        from qsynth.jobs.reproduce import ID_REALIZATIONS
+        from qsynth.jobs.reproduce_designs import deployable_problem
+        from qsynth.jobs.robot_setup import RobotSetup
+
+        setup = RobotSetup()
+        ident = identify(setup, realizations=ID_REALIZATIONS, sampled=True, band_hz=whole_axis_band(setup.Ts))
+        return deployable_problem(setup.sampled_factors(3), ident)
     import pickle
 
     import control as ct

@@ -32,7 +32,13 @@ The NLP (paper eq. 11–12 on the grid)
 The DC condition is one more constraint block (an equality on Re Q(j0); Im Q(j0) = 0 for any
 real Q) with q₀ a parameter of the shared structure. Every number of the problem is a
 parameter, so one structure (and one IPOPT instance) serves every problem of its shape; it is
-built once per process (:func:`nlp_structure`).
+built once per process (:func:`nlp_structure`). The terms of one frequency (an objective term, the
+constraint rows of a constraint frequency) are small SX functions with their own derivatives,
+mapped over the grid; nlpsol gets the gradient, the Jacobian and the Hessian of the Lagrangian
+assembled from them, so building does not grow with the expanded graph of the whole grid. The
+Hessian of one frequency is α (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ) + u_r ∇²q_r + u_i ∇²q_i (q = Q(jω)), linear in
+(α, u): an objective point and the constraint point at the same ω (the constraint grid holds the
+objective's) are one evaluation.
 """
 
 from __future__ import annotations
@@ -93,7 +99,8 @@ class NLPStructure:
     """
 
     def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, has_hf: bool, ipopt_options: dict,
-                 has_dc: bool = False, has_settle: bool = False):
+                 has_dc: bool = False, has_settle: bool = False, pairs=None):
+        self.pairs = tuple(int(c) for c in pairs) if pairs is not None else (-1,) * int(n_obj)
         self.has_dc = bool(has_dc)
         self.has_settle = bool(has_settle)
         self.n = int(order)
@@ -103,32 +110,7 @@ class NLPStructure:
         self.nx = self.n_log + self.n + (0 if self.rolloff else 1)
         self.n_obj, self.n_con, self.has_hf = int(n_obj), int(n_con), bool(has_hf)
         self.np = 5 * self.n_obj + 3 * self.n_con + 2 + (1 if self.has_dc else 0) + (1 if self.has_settle else 0)
-        x = ca.SX.sym("x", self.nx)
-        p = ca.SX.sym("p", self.np)
-        k = 0
-
-        def take(m):
-            nonlocal k
-            v = p[k: k + m]
-            k += m
-            return v
-
-        wo, ar, ai, br, bi = (take(self.n_obj) for _ in range(5))
-        wc, rc, hc = (take(self.n_con) for _ in range(3))
-        js, top = take(1), take(1)
-        q_dc = take(1) if self.has_dc else None
-        self._sigma = take(1) if self.has_settle else None
-        qr, qi = self.q_expr(x, wo)
-        res = ca.vertcat(ar - (br * qr - bi * qi), ai - (br * qi + bi * qr)) / js
-        f = ca.sumsqr(res)
-        cr, ci = self.q_expr(x, wc)
-        # |R Q|²/bound² and, where flagged, |Q|²/q_hf² (inactive slots have zero rows)
-        amp_r, amp_i = [rc * cr], [rc * ci]
-        if self.has_hf:
-            amp_r.append(hc * cr)
-            amp_i.append(hc * ci)
-        ar_, ai_ = ca.vertcat(*amp_r), ca.vertcat(*amp_i)
-        g_amp = ar_**2 + ai_**2
+        x, p, f, g_amp, js, top, q_dc = self._mapped()
         self.n_amp = int(g_amp.shape[0])
         log_zmin = float(np.log(2 * MIN_DAMPING))
         g_lin, g_top, g_box = [], [], []
@@ -143,7 +125,8 @@ class NLPStructure:
         if self.has_dc:  # Re Q(j0) − q₀ = 0 (the DC condition)
             dr, _ = self.q_expr(x, ca.DM([0.0]))
             g_dc.append(dr - q_dc)
-        g = ca.vertcat(g_amp, *g_lin, *g_top, *g_box, *g_dc)
+        g_small = ca.vertcat(*g_lin, *g_top, *g_box, *g_dc)
+        g = ca.vertcat(g_amp, g_small)
         self.ng = int(g.shape[0])
         nd, nb = len(g_dc), len(g_box)
         self.lbg = np.concatenate([np.full(self.n_amp, -np.inf), np.zeros(self.nq), np.full(self.nq, -np.inf),
@@ -152,9 +135,117 @@ class NLPStructure:
                                    np.zeros(nd)])
 
         opts = {**IPOPT_DEFAULTS, **(ipopt_options or {}), "max_iter": ITER_CHUNK}
-        self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p},
-                                {"print_time": False, "error_on_fail": False, "ipopt": opts})
+        sopts = {"print_time": False, "error_on_fail": False, "ipopt": opts, **self._mapped_derivatives(g_small)}
+        self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p}, sopts)
         self.objective = ca.Function("J", [x, p], [f])
+
+    def _point_functions(self):
+        """Per-frequency SX functions of (x, point parameters, σ): the objective term and the
+        constraint rows of one frequency, each with its derivatives (small graphs, built fast)."""
+        xs = ca.SX.sym("x", self.nx)
+        ss = ca.SX.sym("s", 1 if self.has_settle else 0)
+        self._sigma = ss[0] if self.has_settle else None
+        po = ca.SX.sym("po", 5)
+        qr, qi = self.q_expr(xs, po[0])
+        rr, ri = po[1] - (po[3] * qr - po[4] * qi), po[2] - (po[3] * qi + po[4] * qr)
+        fk = rr * rr + ri * ri
+        pc = ca.SX.sym("pc", 3)
+        cr, ci = self.q_expr(xs, pc[0])
+        rows = [(pc[1] * cr) ** 2 + (pc[1] * ci) ** 2]
+        if self.has_hf:
+            rows.append((pc[2] * cr) ** 2 + (pc[2] * ci) ** 2)
+        gk = ca.vertcat(*rows)
+        lk, lf = ca.SX.sym("l", gk.shape[0]), ca.SX.sym("lf")
+        # ∇²|a − bq|² = 2|b|² (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ) + 2 (u_r ∇²q_r + u_i ∇²q_i), u from the residual;
+        # λ·(|r q|², |h q|²) = κ |q|² with κ = λ₁ r² + λ₂ h²: ∇² = 2κ (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ + q_r ∇²q_r + q_i ∇²q_i)
+        ws = ca.SX.sym("w")
+        curv = self._curvature(xs, ws, ss)
+        ur, ui = -(rr * po[3] + ri * po[4]), rr * po[4] - ri * po[3]
+        kap = lk[0] * pc[1] ** 2 + (lk[1] * pc[2] ** 2 if self.has_hf else 0.0)
+        self._sigma = None
+        cse = {"cse": True}  # common subexpressions of the small graphs, once
+        return dict(
+            f=ca.Function("f_pt", [xs, po, ss], [fk], cse),
+            grad_f=ca.Function("grad_f_pt", [xs, po, ss], [ca.gradient(fk, xs)], cse),
+            hess_f=ca.Function("hess_f_pt", [xs, po, ss], [2 * curv(xs, po[0], ss, po[3] ** 2 + po[4] ** 2, ur, ui)], cse),
+            g=ca.Function("g_pt", [xs, pc, ss], [gk], cse),
+            jac_g=ca.Function("jac_g_pt", [xs, pc, ss], [ca.densify(ca.jacobian(gk, xs))], cse),
+            hess_g=ca.Function("hess_g_pt", [xs, pc, ss, lk], [2 * kap * curv(xs, pc[0], ss, 1.0, cr, ci)], cse),
+            # an objective point and the constraint point at the same ω: H is linear in (α, u), one curvature
+            hess_pair=ca.Function("hess_pair_pt", [xs, po, pc, ss, lk, lf], [2 * curv(
+                xs, po[0], ss, lf * (po[3] ** 2 + po[4] ** 2) + kap, lf * ur + kap * qr, lf * ui + kap * qi)], cse),
+        )
+
+    def _mapped(self):
+        """The same NLP with the per-frequency terms as small SX functions mapped over the grid,
+        and its derivatives (gradient, Jacobian, Hessian of the Lagrangian) assembled from the
+        per-frequency derivatives: building costs a fraction of the expanded graph's."""
+        fp = self._point_functions()
+        x = ca.MX.sym("x", self.nx)
+        p = ca.MX.sym("p", self.np)
+        no, nc, nx = self.n_obj, self.n_con, self.nx
+        P_obj = ca.reshape(p[: 5 * no], no, 5).T
+        P_con = ca.reshape(p[5 * no: 5 * no + 3 * nc], nc, 3).T
+        k = 5 * no + 3 * nc
+        js, top = p[k], p[k + 1]
+        k += 2
+        q_dc = None
+        if self.has_dc:
+            q_dc = p[k]
+            k += 1
+        sig = p[k] if self.has_settle else ca.MX(0, 1)
+
+        def mapped(name, n, *args, summed=()):
+            return fp[name].map(name + "_map", "serial", n, [0, 2], list(summed))(*args)
+
+        s2 = 1 / (js * js)
+        f = ca.sum2(mapped("f", no, x, P_obj, sig)) * s2
+        grad_f = mapped("grad_f", no, x, P_obj, sig, summed=[0]) * s2
+        G = mapped("g", nc, x, P_con, sig)
+        m = G.shape[0]
+        g_amp = ca.vec(G.T)
+        J = mapped("jac_g", nc, x, P_con, sig)  # m × (nx·nc): the row blocks of the points side by side
+        jac_amp = ca.vertcat(*[ca.reshape(J[j, :], nx, nc).T for j in range(m)])
+        self._mapped_parts = dict(x=x, p=p, f=f, grad_f=grad_f, g_amp=g_amp, jac_amp=jac_amp, fp=fp, P_obj=P_obj,
+                                  P_con=P_con, sig=sig, m=m, s2=s2)
+        self._sigma = sig if self.has_settle else None
+        return x, p, f, g_amp, js, top, q_dc
+
+    def _mapped_derivatives(self, g_small) -> dict:
+        """nlpsol's ``grad_f``, ``jac_g`` and ``hess_lag`` of the mapped NLP (``g_small``: the
+        constraints after the per-frequency rows, in x only, differentiated as they are)."""
+        d = self._mapped_parts
+        x, p = d["x"], d["p"]
+        nc, m, na = self.n_con, d["m"], self.n_amp
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
+        Lk = ca.reshape(lam_g[:na], nc, m).T
+        H = self._hessian_sum(d, x, lam_f * d["s2"], Lk)
+        if g_small.shape[0]:
+            H = H + ca.triu(ca.hessian(ca.dot(lam_g[na:], g_small), x)[0])
+        g = ca.vertcat(d["g_amp"], g_small)
+        jac = ca.vertcat(d["jac_amp"], ca.jacobian(g_small, x)) if g_small.shape[0] else d["jac_amp"]
+        return {"grad_f": ca.Function("grad_f", [x, p], [d["f"], d["grad_f"]]),
+                "jac_g": ca.Function("jac_g", [x, p], [g, jac]),
+                "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [ca.triu(H)])}
+
+    def _hessian_sum(self, d, x, lf, Lk):
+        """Σ of the per-frequency Hessians (upper triangles): one curvature per objective point and
+        its constraint point at the same ω (``self.pairs``), one per point left over."""
+        fp, sig = d["fp"], d["sig"]
+        ko = [k for k, c in enumerate(self.pairs) if c >= 0]
+        kc = [self.pairs[k] for k in ko]
+        ro = [k for k, c in enumerate(self.pairs) if c < 0]
+        rc = sorted(set(range(self.n_con)) - set(kc))
+        parts = []
+        if ko:
+            parts.append(fp["hess_pair"].map("hess_pair_map", "serial", len(ko), [0, 3, 5], [0])(
+                x, d["P_obj"][:, ko], d["P_con"][:, kc], sig, Lk[:, kc], lf))
+        if ro:
+            parts.append(lf * fp["hess_f"].map("hess_f_map", "serial", len(ro), [0, 2], [0])(x, d["P_obj"][:, ro], sig))
+        if rc:
+            parts.append(fp["hess_g"].map("hess_g_map", "serial", len(rc), [0, 2], [0])(
+                x, d["P_con"][:, rc], sig, Lk[:, rc]))
+        return sum(parts[1:], parts[0])
 
     def quadratic(self, x, j):
         """(a1, a0) of the j-th quadratic factor s² + a1 s + a0 from the head of ``x``: e^α, e^β, or
@@ -171,53 +262,74 @@ class NLPStructure:
         pp = ca.exp(x[2 * self.nq + j])
         return pp if not self.has_settle else pp + self._sigma
 
-    def q_expr(self, x, w):
-        """(Re Q(jω), Im Q(jω)) for a CasADi vector ω, with the sections of basis.py."""
+    def q_basis(self, x, w) -> list:
+        """(Re, Im) of the column of every numerator variable at ω (a CasADi vector): Q(jω) =
+        Σ_k x[n_log + k] (Re + j Im)_k, with the sections of basis.py; the poles are the head of x."""
         w2 = w * w
         chr_, chi = 1.0, 0.0  # all-pass chain
-        qr, qi = 0.0, 0.0
-        k = self.n_log
-        i = 0
+        cols = []
         for j in range(self.nq):
             a1, a0 = self.quadratic(x, j)
-            i += 2
             dr, di = a0 - w2, a1 * w  # den(jω)
             m = dr * dr + di * di
             ir, ii = dr / m, -di / m  # 1/den
             # φ_a = √(2a1) jω/den, φ_b = √(2a1a0)/den (times the chain)
             # scaled by σ_a = √(a1/2), σ_b = √(a0/(2a1)): a1 jω/den (unit peak), a0/den (unit DC)
-            far, fai = _cmul(chr_, chi, *_cmul(0.0, a1 * w, ir, ii))
-            fbr, fbi = _cmul(chr_, chi, a0 * ir, a0 * ii)
-            qr, qi = qr + x[k] * far + x[k + 1] * fbr, qi + x[k] * fai + x[k + 1] * fbi
-            k += 2
+            cols.append(_cmul(chr_, chi, *_cmul(0.0, a1 * w, ir, ii)))
+            cols.append(_cmul(chr_, chi, a0 * ir, a0 * ii))
             apr, api = (dr * dr - di * di) / m, -2 * dr * di / m  # conj(den)/den
             chr_, chi = _cmul(chr_, chi, apr, api)
         for j in range(self.nr):
             pp = self.real_pole(x, j)
-            i += 1
             m = pp * pp + w2
             gr, gi = pp * pp / m, -pp * w / m  # p/(jω + p) = σ √(2p)/(jω + p), σ = √(p/2)
-            far, fai = _cmul(chr_, chi, gr, gi)
-            qr, qi = qr + x[k] * far, qi + x[k] * fai
-            k += 1
+            cols.append(_cmul(chr_, chi, gr, gi))
             chr_, chi = _cmul(chr_, chi, (w2 - pp * pp) / m, 2 * pp * w / m)
         if not self.rolloff:
-            qr = qr + x[k]
+            cols.append((1.0, 0.0))
+        return cols
+
+    def q_expr(self, x, w):
+        """(Re Q(jω), Im Q(jω)) for a CasADi vector ω."""
+        qr, qi = 0.0, 0.0
+        for k, (cr, ci) in enumerate(self.q_basis(x, w), start=self.n_log):
+            qr, qi = qr + x[k] * cr, qi + x[k] * ci
         return qr, qi
 
+    def _curvature(self, xs, w, ss) -> ca.Function:
+        """H(x, ω, σ, α, u_r, u_i) = α (∇q_r ∇q_rᵀ + ∇q_i ∇q_iᵀ) + u_r ∇²q_r + u_i ∇²q_i at one
+        frequency (q = Q(jω)). Every per-frequency Hessian is of this form; Q is linear in the
+        numerator, so ∇²q has only the pole–pole and pole–numerator blocks, built as such."""
+        nl = self.n_log
+        cols = self.q_basis(xs, w)
+        Pr, Pi = ca.vertcat(*[c[0] for c in cols]), ca.vertcat(*[c[1] for c in cols])
+        c = xs[nl:]
+        Jq = ca.jacobian(ca.vertcat(ca.dot(Pr, c), ca.dot(Pi, c)), xs)
+        al, ur, ui = ca.SX.sym("al"), ca.SX.sym("ur"), ca.SX.sym("ui")
+        psi = ur * Pr + ui * Pi
+        th = xs[:nl]
+        H_tc = ca.jacobian(psi, th).T
+        H_tt = ca.hessian(ca.dot(psi, c), th)[0]
+        H_s = ca.vertcat(ca.horzcat(H_tt, H_tc), ca.horzcat(H_tc.T, ca.SX(c.shape[0], c.shape[0])))
+        # the upper triangle only (what IPOPT reads): the lower one is never computed
+        return ca.Function("curvature", [xs, w, ss, al, ur, ui], [ca.triu(ca.densify(al * ca.mtimes(Jq.T, Jq) + H_s))])
 
-#: Built NLP structures, most recently used last (building costs ~0.3 s; solving ~10 ms).
+
+#: Built NLP structures, most recently used last (building costs ~0.1 s; solving ~10 ms).
 _STRUCTURES: dict = {}
 _MAX_STRUCTURES = 24
 
 
 def nlp_structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options, has_dc: bool = False,
-               has_settle: bool = False) -> NLPStructure:
+               has_settle: bool = False, pairs=None) -> NLPStructure:
+    """The structure of this shape (built on first use). ``pairs[k]``: the constraint point at the
+    ω of objective point k, or −1 (their Hessians are then evaluated together)."""
+    pairs = tuple(int(c) for c in pairs) if pairs is not None else None
     key = (int(order), bool(rolloff), int(n_obj), int(n_con), bool(has_hf),
-           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc), bool(has_settle))
+           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc), bool(has_settle), pairs)
     s = _STRUCTURES.pop(key, None)
     if s is None:
-        s = NLPStructure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {}, has_dc, has_settle)
+        s = NLPStructure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {}, has_dc, has_settle, pairs)
     _STRUCTURES[key] = s
     while len(_STRUCTURES) > _MAX_STRUCTURES:
         _STRUCTURES.pop(next(iter(_STRUCTURES)))

@@ -1,6 +1,7 @@
 """The deployable loop of joint 3: qsynth's designs against an H∞ model-matching design of Q.
 
-Run: ``uv run python benchmarks/deployable.py`` (``--quick``: convex 8 and fixed order 2 only).
+Run: ``uv run python benchmarks/deployable.py`` (``--quick``: convex 8 and fixed order 2 only;
+the full run designs convex 8, 12, 16 and 32, fixed order 2, 3 and 4, and H∞).
 
 The robot is identified as ``qsynth reproduce`` does (Q = 0, multisine, 8 runs); every design
 solves the same problem: ‖W_d P S‖₂ with the observer's integral action (Q(1) = Q_min(1)),
@@ -22,11 +23,14 @@ import argparse
 import time
 import warnings
 
+#: The convex orders compared (the best accepted one, by IAE, is the convex row of the target).
+CONVEX_ORDERS = (8, 12, 16, 32)
+
 
 def _designs(problem, quick: bool):
     from qsynth.synth import synthesize
 
-    runs = [("convex", {"order": 8})] if quick else [("convex", {"order": 8}), ("convex", {"order": 16})]
+    runs = [("convex", {"order": 8})] if quick else [("convex", {"order": n}) for n in CONVEX_ORDERS]
     runs += [("fixed-order", {"order": 2})] if quick else [("fixed-order", {"order": n}) for n in (2, 3, 4)]
     runs += [("hinf", {})]
     out = []

@@ -23,8 +23,10 @@ __all__ = ["deployable_problem", "robot_q", "CONVEX_ORDERS", "FIXED_ORDERS", "DI
            "PAPER_CUTOFF", "DIST_TORQUE", "DIST_ONSET", "COMMAND_STEP", "COMMAND_ONSET", "joint3_designs", "step_command_record"]
 
 CONVEX_ORDERS = (2, 4, 8, 16)
-#: Orders of the deployable designs (objective "input-disturbance", dc "observer", data, noise, settling).
-DIST_CONVEX, DIST_FIXED = 16, 4
+#: Orders of the deployable designs (objective "input-disturbance", dc "observer", data, noise, settling):
+#: the convex order is the one of least disturbance IAE on the robot among 8, 12, 16 and 32
+#: (``benchmarks/deployable.py`` designs and runs them all).
+DIST_CONVEX, DIST_FIXED = 12, 4
 FIXED_ORDERS = (2, 4)
 QUICK_CONVEX, QUICK_FIXED = (4,), (2,)
 #: Filter corner [rad/s] of the paper-algorithm design of joint 3 that the report runs against

@@ -26,7 +26,6 @@ the controlled joints, the controllers' structure, n, the switches), and is comp
 
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import dataclass, replace
 
@@ -36,6 +35,7 @@ import numpy as np
 from qsynth.core.cache import jit_options
 from qsynth.robot.dynamics import arm_ode, rk4
 from qsynth.robot.model import drive_constants
+from qsynth.robot.native_loop import NativeLoop, compiler
 from qsynth.robot.params import RobotParams
 
 __all__ = ["LoopStructure", "LoopGraph", "loop_graph", "JIT_FLAGS", "have_compiler"]
@@ -49,7 +49,7 @@ THETA = ("payload", "friction", "delay")
 
 def have_compiler() -> bool:
     """A C compiler for the just-in-time compilation is on the PATH."""
-    return shutil.which("gcc") is not None or shutil.which("cc") is not None
+    return compiler() is not None
 
 
 @dataclass(frozen=True)
@@ -194,16 +194,18 @@ def _chain(sample: ca.Function, n: int, width: int = CHAIN_WIDTH) -> ca.Function
                        ["s", "theta_next", "y"])
 
 
-def _build(st: LoopStructure, steps: list) -> ca.Function:
+def _sample(st: LoopStructure, steps: list) -> ca.Function:
+    """One sample as an SX function (one pass of common-subexpression elimination), or in MX when a
+    controller function cannot be evaluated on SX (e.g. it embeds an MX-only node)."""
     try:
         sample = _sample_function(st, steps, ca.SX)
-        # one pass of common-subexpression elimination over the whole sample
-        sample = ca.Function("sample", sample.sx_in(), sample.call(sample.sx_in()), sample.name_in(),
-                             sample.name_out(), {"cse": True})
+        return ca.Function("sample", sample.sx_in(), sample.call(sample.sx_in()), sample.name_in(),
+                           sample.name_out(), {"cse": True})
     except RuntimeError:
-        # a controller function that cannot be evaluated on SX (e.g. it embeds an MX-only
-        # node): build the sample in MX instead; mapaccum and JIT accept both
-        sample = _sample_function(st, steps, ca.MX)
+        return _sample_function(st, steps, ca.MX)  # mapaccum and JIT accept both
+
+
+def _build(st: LoopStructure, sample: ca.Function) -> ca.Function:
     run = _chain(sample, st.n_samples)
     many = run.map(st.batch) if st.batch > 1 else run
     ins = [ca.MX.sym(n, many.sparsity_in(i)) for i, n in enumerate(many.name_in())]
@@ -212,28 +214,62 @@ def _build(st: LoopStructure, steps: list) -> ca.Function:
     return ca.Function("robot_loop", ins, [final, outputs], ["s0", "theta", "r", "tau_d"], ["s_n", "y"], opts)
 
 
+#: The compiled C loops (:class:`~qsynth.robot.native_loop.NativeLoop`) by structure, whatever the
+#: number of samples and the batch size.
+_NATIVE: dict = {}
+
+
+def _native(st: LoopStructure, steps: list):
+    """The compiled C loop of ``st`` (shared by every n and batch), or None when the sample is not an
+    SX function (then the CasADi graph runs it)."""
+    key = replace(st, n_samples=0, batch=0)
+    if key not in _NATIVE:
+        sample = _sample(st, steps)
+        _NATIVE[key] = NativeLoop(sample, JIT_FLAGS) if sample.is_a("SXFunction") else sample
+    native = _NATIVE[key]
+    return native if isinstance(native, NativeLoop) else None
+
+
 class LoopGraph:
-    """The compiled graph of one :class:`LoopStructure` (build it with :func:`loop_graph`).
+    """The compiled closed loop of one :class:`LoopStructure` (build it with :func:`loop_graph`).
+
+    With ``jit`` and a C compiler the sample runs in a C loop compiled once per structure and kept
+    across processes (:mod:`qsynth.robot.native_loop`; the same operations, so the same numbers bit
+    for bit); otherwise, or when a controller needs MX, the CasADi graph below runs it.
 
     Attributes
     ----------
     structure : LoopStructure
     function : casadi.Function
-        ``(s0[ns×B], θ[nθ×B], r[nc×nB], τ_d[3×nB]) -> (s_n[ns×B], y[ny×nB])``, runs side by side.
+        ``(s0[ns×B], θ[nθ×B], r[nc×nB], τ_d[3×nB]) -> (s_n[ns×B], y[ny×nB])``, runs side by side
+        (built on first use when the C loop runs the samples).
     build_time : float
-        Seconds spent building and compiling it.
+        Seconds spent building and compiling it (0 for a structure whose C loop was built before in
+        this process; loading a library compiled by another process counts).
     """
 
     def __init__(self, structure: LoopStructure, steps: list):
         t0 = time.perf_counter()
         self.structure = structure
-        self.function = _build(structure, steps)
+        self._steps = steps
+        self._function = None
+        self.native = _native(structure, steps) if structure.jit and have_compiler() else None
+        if self.native is None:
+            self._function = _build(structure, _sample(structure, steps))
         self.build_time = time.perf_counter() - t0
+
+    @property
+    def function(self) -> ca.Function:
+        if self._function is None:
+            self._function = _build(self.structure, _sample(self.structure, self._steps))
+        return self._function
 
     def evaluate(self, s0: np.ndarray, theta: np.ndarray, r: np.ndarray, tau_d: np.ndarray):
         """``batch`` runs: ``s0`` (B, ns), ``theta`` (B, nθ), ``r`` (B, n, nc), ``tau_d`` (B, n, 3) ->
         the state after the last sample (B, ns) and the outputs (B, n, ny); the arrays go to the
         compiled code through buffers (no conversion), row-major (B, n, ·) being column-major (·, nB)."""
+        if self.native is not None:
+            return self.native.evaluate(s0, theta, r, tau_d)
         st = self.structure
         B, n = st.batch, st.n_samples
         args = [np.ascontiguousarray(a, dtype=float) for a in (s0, theta, r, tau_d)]

@@ -9,7 +9,9 @@ Sections (``--sections``, default all):
 * "reproduce": ``qsynth reproduce`` into a temporary folder, its wall time and the time of each
   of its stages (from its own progress lines);
 * "simulation": simulated seconds of the 3-DOF arm per wall second (5 s of step disturbance on
-  joint 3 with the paper's PID and with a 2-DOF Q, the graph built once per structure);
+  joint 3 with the paper's PID and with a 2-DOF Q): the first run in the process (building the
+  loop: compiling it, or loading it from the cache folder), runs as the jobs make them (the
+  controllers built each run) and the simulation alone (the loop built once);
 * "startup": ``qsynth --help`` ÷ ``python -c pass`` (medians of 5);
 * "fixed-order": below.
 
@@ -136,32 +138,55 @@ def _reproduce() -> None:
 
 
 def _simulation() -> None:
-    """Simulated seconds per wall second of the arm (joint-3 step disturbance, two structures)."""
+    """Simulated seconds per wall second of the arm (joint-3 step disturbance, two structures).
+
+    Three figures per structure: the first run in this process (it builds the loop's graph and
+    compiles it, or loads the library an earlier process compiled from qsynth's cache folder), then
+    the shortest of five runs as the jobs make them (the controllers built for each run), and the
+    shortest of five runs of the simulation alone (the loop built once, :meth:`RobotLoop.run`)."""
     import math
     import time
 
+    import control as ct
     import numpy as np
 
+    from qsynth.core.cache import jit_directory
     from qsynth.core.presets import paper_pid_baseline
-    from qsynth.jobs.responses import step_disturbance
+    from qsynth.jobs.responses import controllers_for, step_disturbance
     from qsynth.jobs.robot_setup import RobotSetup
 
     setup = RobotSetup()
     _, pid = paper_pid_baseline()
     n = int(round(5.0 / setup.Ts))
+    simulated = n * setup.Ts
     q = 0.25 * np.ones(1)  # a static Q on the 2-DOF structure
-    import control as ct
-
     designs = {"PID": (None, pid), "2-DOF, Q static": (ct.ss([], [], [], q.reshape(1, 1), setup.Ts), None)}
-    step_disturbance(setup, designs, n_samples=200)  # builds each structure's graph once
-    for label, d in designs.items():
+
+    def shortest(f) -> float:  # the shortest of five: the machine's load only ever adds time
         best = math.inf
-        for _ in range(5):  # the shortest of five: the machine's load only ever adds time
+        for _ in range(5):
             t0 = time.perf_counter()
-            step_disturbance(setup, {label: d}, n_samples=n)
+            f()
             best = min(best, time.perf_counter() - t0)
-        print(f"simulation, {label}: {n * setup.Ts:.0f} s simulated in {best:.3f} s wall (shortest of 5, controller "
-              f"built each run): {n * setup.Ts / best:.0f}× real time")
+        return best
+
+    for label, d in designs.items():
+        before = set(jit_directory().iterdir())
+        t0 = time.perf_counter()
+        step_disturbance(setup, {label: d}, n_samples=n)
+        first = time.perf_counter() - t0
+        how = "compiled now" if set(jit_directory().iterdir()) - before else "library loaded from the cache folder"
+        jobs = shortest(lambda: step_disturbance(setup, {label: d}, n_samples=n))
+        loop = setup.loop(controllers_for(setup, *d), n)
+        d3 = np.zeros(n)
+        d3[int(round(0.1 / setup.Ts)):] = 0.5
+        alone = shortest(lambda: loop.run(r={2: setup.config[1], 3: setup.config[2]}, tau_d={3: d3}, x0=setup.x0()))
+        print(f"simulation, {label}, {simulated:.0f} s simulated: first run {first:.3f} s ({how}); "
+              f"controllers built each run {jobs:.4f} s = {simulated / jobs:.0f}× real time; "
+              f"simulation alone {alone:.4f} s = {simulated / alone:.0f}× real time (shortest of 5)")
+    import os
+
+    print("load average " + " ".join(f"{v:.2f}" for v in os.getloadavg()))
 
 
 def _startup() -> None:

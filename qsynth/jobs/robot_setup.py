@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import casadi as ca
+import control as ct
 import numpy as np
 
 from qsynth.controller.twodof import TwoDOFController
@@ -35,6 +36,20 @@ __all__ = ["HANGING", "JOINTS", "OffsetController", "RobotSetup"]
 HANGING: tuple[float, float, float] = (0.0, -math.pi / 2, 0.0)
 #: The joints the paper moves (§5.2).
 JOINTS = (2, 3)
+
+
+def _q_key(Q):
+    """A key that determines Q's controller (its numbers exactly), or None for a Q of another kind
+    (not memoized)."""
+    if Q is None or isinstance(Q, (int, float)):
+        return ("number", None if Q is None else float(Q))
+    if isinstance(Q, ct.StateSpace):
+        mats = tuple(np.asarray(m, float) for m in (Q.A, Q.B, Q.C, Q.D))
+        return ("ss", Q.dt, *((m.shape, m.tobytes()) for m in mats))
+    if isinstance(Q, ct.TransferFunction):
+        polys = tuple(np.asarray(c, float).tobytes() for rows in (Q.num, Q.den) for row in rows for c in row)
+        return ("tf", Q.dt, Q.ninputs, Q.noutputs, polys)
+    return None
 
 
 class OffsetController:
@@ -56,6 +71,11 @@ class OffsetController:
         return self.inner.step(x, r - self.q0, q - self.q0)
 
     def casadi_function(self) -> ca.Function:
+        if getattr(self, "_function", None) is None:
+            self._function = self._offset_function()
+        return self._function
+
+    def _offset_function(self) -> ca.Function:
         f = self.inner.casadi_function()
         x = ca.SX.sym("x", self.nx)
         r = ca.SX.sym("r")
@@ -109,10 +129,22 @@ class RobotSetup:
         ``saturated=True``: the controller is limited to the joint's drive saturation
         (:func:`~qsynth.robot.model.command_limits`), its observer conditioned on the applied command.
         """
+        key = _q_key(Q)
+        if key is not None:
+            key = (joint, key, gains, bool(sampled), bool(saturated))
+            if key in self._controllers:  # the same design again: the same (immutable) controller
+                return self._controllers[key]
         ctrl = self._controller(joint, Q, gains, sampled)
         if saturated:
             ctrl = OffsetController(ctrl.inner.with_limit(float(command_limits(self.params)[joint - 1])), ctrl.q0)
+        if key is not None:
+            self._controllers[key] = ctrl
         return ctrl
+
+    @cached_property
+    def _controllers(self) -> dict:
+        """The controllers made so far, by design (:func:`_q_key`, gains, switches)."""
+        return {}
 
     def _controller(self, joint: int, Q, gains: PIDGains | None, sampled: bool) -> OffsetController:
         if sampled or (Q is not None and is_discrete(Q)):

@@ -21,6 +21,7 @@ controller of the same structure. :func:`joint_step` makes it
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -230,8 +231,25 @@ def _same_results(f: ca.Function, g: ca.Function, p: np.ndarray, nx: int) -> boo
     return all(np.array_equal(np.array(a), np.array(b)) for a, b in zip(f(*args), g(*args, p)))
 
 
+#: JointSteps made from controllers, by controller (a controller does not change once made).
+_STEPS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
 def joint_step(controller: Controller) -> JointStep:
-    """The controller's :class:`JointStep` (module docstring)."""
+    """The controller's :class:`JointStep` (module docstring), made once per controller object."""
+    try:
+        return _STEPS[controller]
+    except (KeyError, TypeError):  # not made yet, or a controller that cannot be a weak key
+        pass
+    step = _joint_step(controller)
+    try:
+        _STEPS[controller] = step
+    except TypeError:
+        pass
+    return step
+
+
+def _joint_step(controller: Controller) -> JointStep:
     own = getattr(controller, "joint_step", None)
     step = own() if callable(own) else None
     if step is not None:

@@ -32,10 +32,11 @@ import numpy as np
 from qsynth.core.cache import jit_directory
 from qsynth.core.errors import SimulationError
 
-__all__ = ["NativeLoop", "compiler"]
+__all__ = ["NativeLoop", "compiler", "threads", "THREADS_ENV"]
 
 _DRIVER = r"""
 #include <string.h>
+#include <pthread.h>
 
 #define QS_NS {ns}
 #define QS_NT {nt}
@@ -46,34 +47,69 @@ _DRIVER = r"""
 #define QS_SZ_IW {sz_iw}
 #define QS_SZ_W {sz_w}
 
-/* batch runs of n samples: s0 (batch, ns), theta (batch, nt), r (batch, n, nc), d (batch, n, 3) ->
-   s_n (batch, ns), y (batch, n, ny), all row-major */
-CASADI_SYMBOL_EXPORT int qsynth_loop(const double* s0, const double* theta, const double* r, const double* d,
-                                     double* s_n, double* y, long long n, long long batch) {{
+typedef struct {{
+  const double *s0, *theta, *r, *d;
+  double *s_n, *y;
+  long long n, first, last;
+  int status;
+}} qs_job;
+
+/* runs first .. last - 1 of the batch: s0 (batch, ns), theta (batch, nt), r (batch, n, nc),
+   d (batch, n, 3) -> s_n (batch, ns), y (batch, n, ny), all row-major */
+static void* qs_runs(void* job_) {{
+  qs_job* job = (qs_job*) job_;
   const casadi_real* arg[QS_SZ_ARG];
   casadi_real* res[QS_SZ_RES];
   casadi_int iw[QS_SZ_IW + 1];
   casadi_real w[QS_SZ_W + 1];
   casadi_real s[2][QS_NS];
-  long long b, k;
+  long long b, k, n = job->n;
   int cur;
-  for (b = 0; b < batch; ++b) {{
-    memcpy(s[0], s0 + b * QS_NS, sizeof(double) * QS_NS);
+  job->status = 0;
+  for (b = job->first; b < job->last; ++b) {{
+    memcpy(s[0], job->s0 + b * QS_NS, sizeof(double) * QS_NS);
     cur = 0;
     for (k = 0; k < n; ++k) {{
       long long row = b * n + k;
       arg[0] = s[cur];
-      arg[1] = theta + b * QS_NT;
-      arg[2] = r + row * QS_NC;
-      arg[3] = d + row * 3;
+      arg[1] = job->theta + b * QS_NT;
+      arg[2] = job->r + row * QS_NC;
+      arg[3] = job->d + row * 3;
       res[0] = s[1 - cur];
-      res[1] = y + row * QS_NY;
-      if (qsynth_sample(arg, res, iw, w, 0)) return 1;
+      res[1] = job->y + row * QS_NY;
+      if (qsynth_sample(arg, res, iw, w, 0)) {{ job->status = 1; return 0; }}
       cur = 1 - cur;
     }}
-    memcpy(s_n + b * QS_NS, s[cur], sizeof(double) * QS_NS);
+    memcpy(job->s_n + b * QS_NS, s[cur], sizeof(double) * QS_NS);
   }}
   return 0;
+}}
+
+/* the batch's runs on up to 8 threads, each a contiguous share of the runs (the runs are
+   independent: the same numbers whatever the number of threads) */
+CASADI_SYMBOL_EXPORT int qsynth_loop(const double* s0, const double* theta, const double* r, const double* d,
+                                     double* s_n, double* y, long long n, long long batch, int threads) {{
+  qs_job jobs[8];
+  pthread_t ids[8];
+  int started[8] = {{0}};
+  int t, status = 0;
+  if (threads < 1) threads = 1;
+  if (threads > 8) threads = 8;
+  if (threads > batch) threads = (int) (batch > 0 ? batch : 1);
+  for (t = 0; t < threads; ++t) {{
+    jobs[t].s0 = s0; jobs[t].theta = theta; jobs[t].r = r; jobs[t].d = d;
+    jobs[t].s_n = s_n; jobs[t].y = y; jobs[t].n = n;
+    jobs[t].first = batch * t / threads;
+    jobs[t].last = batch * (t + 1) / threads;
+  }}
+  for (t = 1; t < threads; ++t) started[t] = pthread_create(&ids[t], 0, qs_runs, &jobs[t]) == 0;
+  qs_runs(&jobs[0]);
+  for (t = 1; t < threads; ++t) {{
+    if (started[t]) pthread_join(ids[t], 0);
+    else qs_runs(&jobs[t]);  /* no thread: this one runs them */
+  }}
+  for (t = 0; t < threads; ++t) status |= jobs[t].status;
+  return status;
 }}
 """
 
@@ -110,7 +146,7 @@ def _library(source: str, flags: tuple[str, ...]) -> Path:
         fh.write(source)
     tmp_lib = tmp_src[:-2] + lib.suffix
     try:
-        proc = subprocess.run([cc, *flags, "-fPIC", "-shared", tmp_src, "-o", tmp_lib, "-lm"],
+        proc = subprocess.run([cc, *flags, "-fPIC", "-shared", "-pthread", tmp_src, "-o", tmp_lib, "-lm"],
                               capture_output=True, text=True, check=False)
         if proc.returncode != 0:
             raise SimulationError(f"compiling the closed loop failed ({cc}):\n{proc.stderr.strip()[-2000:]}")
@@ -124,6 +160,21 @@ def _library(source: str, flags: tuple[str, ...]) -> Path:
 
 
 _LIBRARIES: dict = {}
+
+#: Environment variable: the most threads one batch of runs uses (default: the cores this process may use).
+THREADS_ENV = "QSYNTH_THREADS"
+
+
+def threads() -> int:
+    """Threads for the runs of one batch: ``$QSYNTH_THREADS``, else the cores available (at most 8)."""
+    given = os.environ.get(THREADS_ENV, "").strip()
+    if given:
+        try:
+            return max(1, min(8, int(given)))
+        except ValueError:
+            raise SimulationError(f"{THREADS_ENV} = {given!r} must be a whole number of threads") from None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(8, cores))
 
 
 class NativeLoop:
@@ -143,7 +194,7 @@ class NativeLoop:
         self.path = path
         self._fn = _LIBRARIES[path].qsynth_loop
         ptr = ctypes.POINTER(ctypes.c_double)
-        self._fn.argtypes = [ptr] * 6 + [ctypes.c_longlong] * 2
+        self._fn.argtypes = [ptr] * 6 + [ctypes.c_longlong] * 2 + [ctypes.c_int]
         self._fn.restype = ctypes.c_int
 
     def evaluate(self, s0: np.ndarray, theta: np.ndarray, r: np.ndarray, tau_d: np.ndarray):
@@ -157,6 +208,6 @@ class NativeLoop:
         states, outputs = np.empty((B, self.ns)), np.empty((B, n, self.ny))
         ptr = ctypes.POINTER(ctypes.c_double)
         ptrs = [a.ctypes.data_as(ptr) for a in (*args, states, outputs)]
-        if self._fn(*ptrs, n, B) != 0:
+        if self._fn(*ptrs, n, B, min(B, threads())) != 0:
             raise SimulationError("the compiled closed loop failed")
         return states, outputs

@@ -54,6 +54,12 @@ def violation(bounds: StabilityBounds, speed_max, q, qd, row, q0) -> str | None:
     return None
 
 
+def _all_finite(a) -> bool:
+    """No NaN and no ±inf in ``a`` (two reductions: NaN carries through max and min)."""
+    a = np.asarray(a)
+    return a.size == 0 or bool(np.isfinite(a.max()) and np.isfinite(a.min()))
+
+
 def first_violation(bounds: StabilityBounds, speed_max, q, qd, rows, q0) -> np.ndarray:
     """Index of the first sample that :func:`violation` rejects, per run (the number of samples if none).
 
@@ -61,8 +67,10 @@ def first_violation(bounds: StabilityBounds, speed_max, q, qd, rows, q0) -> np.n
     The same tests as :func:`violation`, on every sample at once.
     """
     vmax = bounds.speed_factor * np.asarray(speed_max)
+    n = np.shape(rows)[-2]
     with np.errstate(invalid="ignore"):
+        if _all_finite(rows) and not np.any(np.abs(q - q0) > bounds.angle) and not np.any(np.abs(qd) > vmax):
+            return np.full(np.shape(rows)[:-2], n)  # the common case, without a mask per sample
         bad = (~np.all(np.isfinite(rows), axis=-1) | np.any(np.abs(q - q0) > bounds.angle, axis=-1)
                | np.any(np.abs(qd) > vmax, axis=-1))
-    n = bad.shape[-1]
     return np.where(bad.any(axis=-1), bad.argmax(axis=-1), n)

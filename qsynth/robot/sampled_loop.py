@@ -57,10 +57,11 @@ IVP_RTOL = 1e-11
 IVP_ATOL = 1e-12
 
 
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (a float array this module made and no one else holds), which is
+    made read-only too, so that the view cannot be made writeable again."""
     a.setflags(write=False)
-    return a
+    return a.view()
 
 
 @dataclass(frozen=True)
@@ -352,20 +353,20 @@ class RobotLoop:
         if not stable:
             unstable_at = (stop if stop < len(Y) else self.n_samples) * self.Ts
             message = f"unstable at t = {unstable_at:.4f} s: {message}"
-        Y = Y[:stop]
+        Y = _read_only(np.ascontiguousarray(Y[:stop], dtype=float))  # views of it below, not copies
         ci = [j - 1 for j in self.controlled]
 
         def full(block):
             out = np.zeros((stop, 3))
             out[:, ci] = block
-            return out
+            return _read_only(out)
 
         o = 9
         return SimulationResult(
-            t=_frozen(np.arange(stop) * self.Ts), r=_frozen(R[:stop]), q=_frozen(Y[:, 0:3]),
-            q_meas=_frozen(Y[:, 3:6]), qd=_frozen(Y[:, 6:9]), u=_frozen(full(Y[:, o:o + nc])),
-            torque=_frozen(Y[:, o + nc:o + nc + 3]), tau_d=_frozen(TD[:stop]),
-            xi=_frozen(full(Y[:, o + nc + 3:o + 2 * nc + 3])), beta=_frozen(full(Y[:, o + 2 * nc + 3:o + 3 * nc + 3])),
+            t=_read_only(np.arange(stop) * self.Ts), r=_read_only(R)[:stop], q=Y[:, 0:3],
+            q_meas=Y[:, 3:6], qd=Y[:, 6:9], u=full(Y[:, o:o + nc]),
+            torque=Y[:, o + nc:o + nc + 3], tau_d=_read_only(TD)[:stop],
+            xi=full(Y[:, o + nc + 3:o + 2 * nc + 3]), beta=full(Y[:, o + 2 * nc + 3:o + 3 * nc + 3]),
             controlled=self.controlled, stable=stable, unstable_at=unstable_at,
             message=message, method=method, Ts=self.Ts, n_requested=self.n_samples,
             wall_time=time.perf_counter() - t0,

@@ -3,7 +3,10 @@
 CasADi's just-in-time compilation (``"jit": True`` with the ``shell`` compiler) writes the
 generated C source (``jit_tmp*.c``) and the compiled library (``tmp_casadi_compiler_shell*.so``)
 into the current directory unless told otherwise. :func:`jit_options` tells it: both go to
-``cache_dir() / "jit"``, and CasADi removes them when the function is released.
+``cache_dir() / "jit"``, and CasADi removes them when the function is released. The robot's
+compiled closed loops (``qsynth.robot.native_loop``) go to the same folder and stay there, named
+by a hash of what they were compiled from, so that a later process loads them instead of
+compiling them again.
 
 The folder is, in this order: ``$QSYNTH_CACHE_DIR`` when set; on Windows
 ``%LOCALAPPDATA%\\qsynth``; on macOS ``~/Library/Caches/qsynth``; else

@@ -22,6 +22,11 @@ y_k)`` with ``y_k = [q; q_meas; q̇; u (controlled); τ_m; ξ; β (controlled)]`
 ``Function.mapaccum`` chains n of them and ``Function.map`` evaluates ``batch`` runs in one call.
 So the graph depends on the structure only (:class:`LoopStructure`: the robot without its payload,
 the controlled joints, the controllers' structure, n, the switches), and is compiled once for it.
+
+With a C compiler the samples do not run through that graph but through a C loop over the same
+sample function (:mod:`qsynth.robot.native_loop`): it serves every n and batch size of a
+structure and is kept in the cache folder across processes; the graph (built on first use) runs
+without a compiler, with ``jit=False`` and for controllers that need MX.
 """
 
 from __future__ import annotations

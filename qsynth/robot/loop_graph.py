@@ -224,13 +224,23 @@ def _build(st: LoopStructure, sample: ca.Function) -> ca.Function:
 _NATIVE: dict = {}
 
 
+def _stable(st: LoopStructure) -> bool:
+    """The repr of ``st`` names the same sample in every process (no controller keyed by identity)."""
+    return all(isinstance(k, tuple) and k and k[0] in ("lifted", "parametric") for k in st.steps)
+
+
 def _native(st: LoopStructure, steps: list):
     """The compiled C loop of ``st`` (shared by every n and batch), or None when the sample is not an
     SX function (then the CasADi graph runs it)."""
     key = replace(st, n_samples=0, batch=0)
     if key not in _NATIVE:
-        sample = _sample(st, steps)
-        _NATIVE[key] = NativeLoop(sample, JIT_FLAGS) if sample.is_a("SXFunction") else sample
+        sizes = (st.n_state, st.n_theta, len(st.controlled), st.n_out)
+        native = NativeLoop.indexed(repr(key), sizes, JIT_FLAGS) if _stable(key) else None
+        if native is None:
+            sample = _sample(st, steps)
+            native = NativeLoop(sample, JIT_FLAGS, repr(key) if _stable(key) else None) \
+                if sample.is_a("SXFunction") else sample
+        _NATIVE[key] = native
     native = _NATIVE[key]
     return native if isinstance(native, NativeLoop) else None
 

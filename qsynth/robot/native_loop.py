@@ -18,6 +18,7 @@ process with the same structure loads it without compiling. The source is kept b
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import shutil
@@ -131,10 +132,7 @@ def _source(sample: ca.Function) -> str:
 def _library(source: str, flags: tuple[str, ...]) -> Path:
     """The compiled library of ``source``, from the cache folder or compiled into it now."""
     cc = compiler()
-    if cc is None:
-        raise SimulationError("no C compiler (gcc or cc) on the PATH for the compiled closed loop")
-    key = "\n".join([source, " ".join(flags), cc, ca.__version__, sys.platform, os.uname().machine
-                     if hasattr(os, "uname") else ""])
+    key = "\n".join([source, _environment(flags)])
     name = "loop_" + hashlib.sha256(key.encode()).hexdigest()[:32]
     folder = jit_directory()
     lib = folder / (name + (".dll" if sys.platform == "win32" else ".so"))
@@ -177,18 +175,71 @@ def threads() -> int:
     return max(1, min(8, cores))
 
 
+def _environment(flags: tuple[str, ...]) -> str:
+    cc = compiler()
+    if cc is None:
+        raise SimulationError("no C compiler (gcc or cc) on the PATH for the compiled closed loop")
+    machine = os.uname().machine if hasattr(os, "uname") else ""
+    return "\n".join([" ".join(flags), cc, ca.__version__, sys.platform, machine])
+
+
+@functools.lru_cache(maxsize=1)
+def _builders() -> str:
+    """Hash of the modules that turn a loop structure into its sample function (an index entry
+    written by other code is not read)."""
+    here = Path(__file__).parent
+    h = hashlib.sha256()
+    for name in ("loop_graph.py", "dynamics.py", "model.py", "params.py", "controllers.py", "native_loop.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()
+
+
+def _index(structure: str, flags: tuple[str, ...]) -> Path:
+    """The file that names the library of ``structure`` (the repr of a loop structure)."""
+    key = "\n".join([structure, _builders(), _environment(flags)])
+    return jit_directory() / ("index_" + hashlib.sha256(key.encode()).hexdigest()[:32] + ".txt")
+
+
 class NativeLoop:
     """The sample ``(s, θ, r, τ_d) -> (s_next, θ, y)`` of :mod:`.loop_graph` (an SX function) run by
-    the compiled C driver (θ is not passed on: it is the same in every sample)."""
+    the compiled C driver (θ is not passed on: it is the same in every sample).
 
-    def __init__(self, sample: ca.Function, flags: tuple[str, ...]):
-        self.ns, self.nt = sample.nnz_in(0), sample.nnz_in(1)
-        self.nc, self.ny = sample.nnz_in(2), sample.nnz_out(2)
+    ``structure`` (the repr of what the sample was built from, a :class:`LoopStructure` without its
+    run length and batch) indexes the library: :meth:`indexed` finds it again in a later process
+    without building the sample.
+    """
+
+    def __init__(self, sample: ca.Function, flags: tuple[str, ...], structure: str | None = None):
         ins = sample.sx_in()
         s_next, _, y = sample.call(ins)
         source = _source(ca.Function("qsynth_sample", ins, [s_next, y], sample.name_in(), ["s_next", "y"],
                                      {"cse": True}))
         path = _library(source, tuple(flags))
+        if structure is not None:
+            index = _index(structure, tuple(flags))
+            fd, tmp = tempfile.mkstemp(suffix=".txt", prefix=index.stem + ".", dir=index.parent)
+            with os.fdopen(fd, "w") as fh:
+                fh.write(path.name)
+            os.replace(tmp, index)
+        self._load(path, (sample.nnz_in(0), sample.nnz_in(1), sample.nnz_in(2), sample.nnz_out(2)))
+
+    @classmethod
+    def indexed(cls, structure: str, sizes: tuple[int, int, int, int], flags: tuple[str, ...]):
+        """The loop of ``structure`` compiled by an earlier process, or None. ``sizes``: entries of
+        s, θ, r and y."""
+        index = _index(structure, tuple(flags))
+        try:
+            path = index.parent / index.read_text().strip()
+        except OSError:
+            return None
+        if not path.name.startswith("loop_") or not path.is_file():
+            return None
+        loop = cls.__new__(cls)
+        loop._load(path, sizes)
+        return loop
+
+    def _load(self, path: Path, sizes: tuple[int, int, int, int]) -> None:
+        self.ns, self.nt, self.nc, self.ny = (int(v) for v in sizes)
         if path not in _LIBRARIES:
             _LIBRARIES[path] = ctypes.CDLL(str(path))
         self.path = path

@@ -171,11 +171,11 @@ def _simulation() -> None:
         return best
 
     for label, d in designs.items():
-        before = set(jit_directory().iterdir())
+        before = set(jit_directory().glob("loop_*"))
         t0 = time.perf_counter()
         step_disturbance(setup, {label: d}, n_samples=n)
         first = time.perf_counter() - t0
-        how = "compiled now" if set(jit_directory().iterdir()) - before else "library loaded from the cache folder"
+        how = "compiled now" if set(jit_directory().glob("loop_*")) - before else "library loaded from the cache folder"
         jobs = shortest(lambda: step_disturbance(setup, {label: d}, n_samples=n))
         loop = setup.loop(controllers_for(setup, *d), n)
         d3 = np.zeros(n)

@@ -5,6 +5,7 @@ their metrics no longer depend on the window."""
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -12,10 +13,11 @@ import numpy as np
 from qsynth.core.errors import DataError
 from qsynth.core.plant import PIDGains
 from qsynth.jobs.robot_setup import RobotSetup
+from qsynth.robot.native_loop import threads
 from qsynth.robot.sampled_loop import SimulationResult
 
 __all__ = ["LIMIT_CYCLE_FRACTION", "LIMIT_CYCLE_WINDOW", "ResponseMetrics", "ResponseRatio", "response_metrics",
-           "controllers_for", "step_command", "step_disturbance", "DIST_WINDOWS", "SETTLE_BAND", "IAE_STEADY",
+           "controllers_for", "run_side_by_side", "step_command", "step_disturbance", "DIST_WINDOWS", "SETTLE_BAND", "IAE_STEADY",
            "SettledMetrics", "settled_metrics", "settled_disturbance"]
 
 #: A run whose joint torque sits at its limit for more than this fraction of the last
@@ -74,6 +76,22 @@ def response_metrics(run: SimulationResult, joint: int, t_from: float = 0.0, tau
                            float(e[-1]) if e.size else np.nan, stable, when, sat_frac, verdict)
 
 
+def run_side_by_side(setup: RobotSetup, jobs: dict, n_samples: int) -> dict:
+    """``jobs`` {label: (controllers, keyword arguments of RobotLoop.run)} -> {label: run}, in order.
+
+    The loops are built one after the other here; their runs go to up to
+    :func:`qsynth.robot.native_loop.threads` threads when every loop runs in the compiled C loop
+    (which runs without holding the interpreter lock). Each run is computed alone on its thread,
+    so its numbers are the same whatever runs beside it."""
+    loops = {label: setup.loop(controllers, n_samples) for label, (controllers, _) in jobs.items()}
+    workers = min(len(loops), threads())
+    if workers < 2 or not all(loop.native for loop in loops.values()):
+        return {label: loops[label].run(**kwargs) for label, (_, kwargs) in jobs.items()}
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = {label: pool.submit(loops[label].run, **kwargs) for label, (_, kwargs) in jobs.items()}
+        return {label: f.result() for label, f in futures.items()}
+
+
 def controllers_for(setup: RobotSetup, Q3, gains3: PIDGains | None) -> dict:
     """Joint 2 on its PID, joint 3 on the 2-DOF controller of ``Q3`` (None: the PID alone)."""
     return {2: setup.controller(2), 3: setup.controller(3, Q3, gains3)}
@@ -86,28 +104,26 @@ def step_command(setup: RobotSetup, designs: dict, amplitude: float = 0.5, t_ste
     ``designs`` maps a label to ``(Q, gains)`` for joint 3 (Q = None with the PID-baseline
     gains for the paper's PID-only curve). Returns label → (run, metrics).
     """
-    out = {}
-    for label, (Q, gains) in designs.items():
-        k0 = int(round(t_step / setup.Ts))
-        r3 = np.full(n_samples, setup.config[2])
-        r3[k0:] += amplitude
-        run = setup.loop(controllers_for(setup, Q, gains), n_samples).run(r={2: setup.config[1], 3: r3}, x0=setup.x0())
-        out[label] = (run, response_metrics(run, 3, t_step, setup.params.tau_max[2]))
-    return out
+    k0 = int(round(t_step / setup.Ts))
+    r3 = np.full(n_samples, setup.config[2])
+    r3[k0:] += amplitude
+    jobs = {label: (controllers_for(setup, Q, gains), dict(r={2: setup.config[1], 3: r3}, x0=setup.x0()))
+            for label, (Q, gains) in designs.items()}
+    runs = run_side_by_side(setup, jobs, n_samples)
+    return {label: (run, response_metrics(run, 3, t_step, setup.params.tau_max[2])) for label, run in runs.items()}
 
 
 def step_disturbance(setup: RobotSetup, designs: dict, torque: float = 0.5, t_step: float = 0.1,
                      n_samples: int = 5000) -> dict:
     """Fig. 9: command 0 (hold the start), a step torque of ``torque`` Nm on joint 3 at ``t_step``."""
-    out = {}
-    for label, (Q, gains) in designs.items():
-        k0 = int(round(t_step / setup.Ts))
-        d3 = np.zeros(n_samples)
-        d3[k0:] = torque
-        run = setup.loop(controllers_for(setup, Q, gains), n_samples).run(
-            r={2: setup.config[1], 3: setup.config[2]}, tau_d={3: d3}, x0=setup.x0())
-        out[label] = (run, response_metrics(run, 3, t_step, setup.params.tau_max[2]))
-    return out
+    k0 = int(round(t_step / setup.Ts))
+    d3 = np.zeros(n_samples)
+    d3[k0:] = torque
+    jobs = {label: (controllers_for(setup, Q, gains),
+                    dict(r={2: setup.config[1], 3: setup.config[2]}, tau_d={3: d3}, x0=setup.x0()))
+            for label, (Q, gains) in designs.items()}
+    runs = run_side_by_side(setup, jobs, n_samples)
+    return {label: (run, response_metrics(run, 3, t_step, setup.params.tau_max[2])) for label, run in runs.items()}
 
 #: Windows [s] of the step-disturbance runs: every run starts with the first; a run that has
 #: not settled in it (see :func:`settled_metrics`) is repeated with the next. The PID baseline

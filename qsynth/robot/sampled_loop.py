@@ -197,6 +197,12 @@ class RobotLoop:
         return self._build_graph()[1]
 
     @property
+    def native(self) -> bool:
+        """Its graph runs in the compiled C loop (:mod:`qsynth.robot.native_loop`), which releases
+        the interpreter lock while it runs (built here if it was not yet)."""
+        return self._graph.native is not None
+
+    @property
     def build_time(self) -> float:
         """Seconds spent building and compiling the graph (built here if it was not yet)."""
         return self._graph.build_time

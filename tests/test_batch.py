@@ -8,6 +8,7 @@ from scipy.integrate import solve_ivp
 
 from qsynth.jobs.experiments import RobotSetup
 from qsynth.robot import BatchLoop, ClosedLoop, SimulationError, robot_model
+from qsynth.robot.loop_graph import have_compiler
 
 #: d = 0 is the same arithmetic as ClosedLoop up to the order of floating-point operations.
 SAME_GRAPH_TOL = 1e-12
@@ -120,3 +121,20 @@ def test_bad_inputs_are_named(setup, inner):
         loop.run([[0.0, 1.0, 0.0]], r, td)
     with pytest.raises(SimulationError, match="batch = 0"):
         BatchLoop(setup.params, inner, 10, batch=0)
+
+
+@pytest.mark.skipif(not have_compiler(), reason="no C compiler: the runs are not spread over threads")
+def test_the_number_of_threads_does_not_change_a_batch(setup, inner, monkeypatch):
+    n = 300
+    P = np.array([[0.0, 1.0, 0.0, setup.config[1], setup.config[2]],
+                  [3.0, 0.5, 0.39e-3, setup.config[1], setup.config[2]],
+                  [1.2, 1.5, 0.1e-3, setup.config[1], setup.config[2]]])
+    r, td = _inputs(setup, 3, n)
+    loop = BatchLoop(setup.params, inner, n, batch=3)
+    runs = []
+    for threads in ("1", "2", "3"):
+        monkeypatch.setenv("QSYNTH_THREADS", threads)
+        runs.append(loop.run(P, r, td))
+    for other in runs[1:]:
+        assert np.array_equal(runs[0].q, other.q) and np.array_equal(runs[0].torque, other.torque)
+    assert not np.array_equal(runs[0].q[0], runs[0].q[1])

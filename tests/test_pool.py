@@ -41,22 +41,19 @@ def test_problem_pickles_to_the_same_design(problem):
     assert _design(again, 3)[:2] == _design(problem, 3)[:2]
 
 
-def test_workers_give_the_in_process_results(problem):
+def test_workers_give_the_in_process_results_and_errors(problem):
     with Pool(1) as serial:
         here = [serial.submit(_design, problem, n).result() for n in (2, 4)]
     with Pool(2) as pool:
         futs = [pool.submit(_design, problem, n) for n in (2, 4)]
+        bad = pool.submit(_fails, -1)
         there = [f.result() for f in futs]
+        # a worker's error comes back as itself
+        with pytest.raises(DesignError, match="must be a DesignProblem"):
+            bad.result()
     for a, b in zip(here, there):
         assert a[0] == b[0] and a[1] == b[1] and a[3] == b[3]
         assert np.array_equal(a[2], b[2])
-
-
-def test_a_worker_error_comes_back_as_itself():
-    with Pool(2) as pool:
-        fut = pool.submit(_fails, -1)
-        with pytest.raises(DesignError, match="must be a DesignProblem"):
-            fut.result()
 
 
 def test_bad_worker_counts(monkeypatch):

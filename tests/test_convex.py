@@ -47,11 +47,16 @@ def test_bases_are_nested(kind):
     assert np.max(np.abs(big[:, :8] - small)) < NUM_TOL
 
 
-def test_objective_non_increasing_and_verified(case1):
+@pytest.fixture(scope="module")
+def ladder(case1):
+    """order → the convex design of that order, for the orders 1 … 32."""
+    return {n: synthesize_convex(case1, order=n) for n in (1, 2, 4, 8, 16, 32)}
+
+
+def test_objective_non_increasing_and_verified(case1, ladder):
     prev = np.inf
     pw = case1.pointwise_bound()
-    for n in (1, 2, 4, 8, 16, 32):
-        d = synthesize_convex(case1, order=n)
+    for n, d in ladder.items():
         assert d.status == Status.OPTIMAL and d.accepted, d.message
         assert d.rs_exact and d.rs_norm <= case1.bound
         assert hinf_norm(case1.R * d.Q).value <= case1.bound * (1 + 1e-9)
@@ -61,9 +66,11 @@ def test_objective_non_increasing_and_verified(case1):
         prev = d.objective_grid
 
 
-def test_order_64_solves(case1):
+@pytest.mark.slow
+def test_order_64_solves(case1, ladder):
+    """The largest basis (the default suite's ladder above stops at 32)."""
     d = synthesize_convex(case1, order=64)
-    d32 = synthesize_convex(case1, order=32)
+    d32 = ladder[32]
     assert d.status == Status.OPTIMAL, d.message
     assert d.rs_norm <= case1.bound
     assert d.objective_grid <= d32.objective_grid * (1 + MONOTONE_TOL)

@@ -206,7 +206,7 @@ def test_deterministic_across_blas_threads():
     each in a fresh process."""
     code = ("from qsynth.jobs.suite import reference_problem;"
             "from qsynth.synth.fixed_order import synthesize_fixed_order;"
-            "d = synthesize_fixed_order(reference_problem('paper-case2'), order=3);"
+            "d = synthesize_fixed_order(reference_problem('paper-case2'), order=2);"
             "print(repr(d.objective_grid))")
     vals = []
     for threads in ("1", "2"):

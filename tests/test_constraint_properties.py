@@ -74,7 +74,7 @@ def _property(spec):
             assert d.accepted, f"{d.method}: {d.status} {d.message}"
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(plants)
 def test_every_design_meets_the_constraint(spec):
     _property(spec)

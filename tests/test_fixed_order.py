@@ -19,7 +19,8 @@ from qsynth.synth.convex import SOLVE_TIGHTEN as convex_tighten
 from qsynth.synth.fixed_order import MAX_ORDER, MIN_DAMPING, FixedOrderNLP, synthesize_fixed_order
 from qsynth.synth.fixed_order import START_MARGIN
 from qsynth.synth.refine import guard_frequencies
-from qsynth.jobs.suite import known_optimum_problem, reference_problem
+from qsynth.jobs.suite import known_optimum_problem
+from qsynth.jobs.suite import reference_problem as _new_reference_problem
 
 #: Agreement of the CasADi (Re, Im) evaluation with the state-space Q (floating point).
 NUM_TOL = 1e-8
@@ -40,6 +41,17 @@ def case1():
     f = qs.factorize(plant, gains)
     R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3), pade_order=3)
     return qs.DesignProblem(f, R, omega=qs.log_grid(1e-2, 1e4, 200))
+
+
+_REFERENCE: dict = {}
+
+
+def reference_problem(name: str):
+    """One reference problem per name for the module: the fixed-order designs it memoizes (each
+    order's ladder of lower orders) serve every test that designs on it."""
+    if name not in _REFERENCE:
+        _REFERENCE[name] = _new_reference_problem(name)
+    return _REFERENCE[name]
 
 
 @pytest.fixture(scope="module")

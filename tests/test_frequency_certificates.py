@@ -141,6 +141,7 @@ def test_band_limited_data_hold_only_under_a_stated_bound(case1):
     assert any(d.accepted for d, _ in res)
 
 
+@pytest.mark.slow  # fast form: test_certificates.py, test_no_accepted_design_breaks_the_true_bound[mode-beyond-band]
 def test_a_mode_above_the_band(case1):
     """A ζ = 0.01 mode at 2000 rad/s above data that stop at 1000 rad/s: the unstated assumption is
     refused (and what it would tolerate is below the true |R| there for every design that breaks
@@ -163,6 +164,7 @@ def test_a_mode_above_the_band(case1):
     assert any(d.accepted for d, _ in res) or paper.accepted
 
 
+@pytest.mark.slow  # fast form: test_certificates.py, test_no_accepted_design_breaks_the_true_bound[mode-between-points]
 def test_a_mode_between_points_inside_the_band(case1):
     """A ζ = 0.002 mode between two of 300 points of full-band data: the unresolved-peak rule keeps
     the accepted certificates bounds of the truth."""

@@ -60,6 +60,19 @@ def ki_case(request):
     return _setup(plant, gains)
 
 
+_PROBLEMS: dict = {}
+
+
+def _problem(f, R, **kw) -> qs.DesignProblem:
+    """One DesignProblem per (factors, R, options) for the module: the fixed-order designs it
+    memoizes (order 3's ladder starts from order 2) serve every test that asks for the same one.
+    The cache holds f and R, so their ids stay theirs."""
+    key = (id(f), id(R), tuple(sorted(kw.items())))
+    if key not in _PROBLEMS:
+        _PROBLEMS[key] = (f, R, qs.DesignProblem(f, R, **kw))
+    return _PROBLEMS[key][2]
+
+
 def _ps_dc(f, Q) -> float:
     """|P S(0)| = |N(0)(Y(0) − N(0) Q(0))/U(0)| from python-control's DC gains of each factor
     (independent of the state-space evaluation the Design uses)."""
@@ -145,7 +158,7 @@ def test_integral_action_is_kept(ki_case, method, opts, objective):
     """Ki > 0: every design rejects a constant torque disturbance (|P S(0)| ≤ 1e-9) and the
     loop with the true plant is stable."""
     f, R, true_plant = ki_case
-    p = qs.DesignProblem(f, R, objective=objective)
+    p = _problem(f, R, objective=objective)
     d = qs.synthesize(p, method, **opts)
     assert d.accepted, d.message
     assert _ps_dc(f, d.Q) <= DC_GAIN_TOL

@@ -19,7 +19,9 @@ TS = DEFAULT_TS
 #: held-out perturbations with exact delays (fine-grid factor K: delay a multiple of Ts/K)
 CASES = [
     pytest.param(dict(inertia=1.6, damping=1.2, delay=0.6e-3), 2, id="J1.6-B1.2-0.6ms"),
-    pytest.param(dict(inertia=0.55, damping=2.0, delay=1.2e-3), 1, id="J0.55-B2-1.2ms"),
+    # the default suite's fast form is the first case; test_fixed_order_keeps_its_poles_below_the_discrete_ceiling
+    # designs this one's problem too
+    pytest.param(dict(inertia=0.55, damping=2.0, delay=1.2e-3), 1, id="J0.55-B2-1.2ms", marks=pytest.mark.slow),
     pytest.param(dict(inertia=0.5, damping=1.0, delay=2.0e-3), 1, id="J0.5-2.0ms", marks=pytest.mark.slow),
     pytest.param(dict(inertia=1.3, damping=1.0, delay=1.2e-3, resonance=(300.0, 0.02)), 1,
                  id="J1.3-mode300-1.2ms", marks=pytest.mark.slow),

@@ -29,6 +29,8 @@ __all__ = ["band_peak", "band_sup", "BAND_RTOL"]
 #: Relative accuracy of the band peak (the iteration stops when a level this far above the
 #: largest value seen has no crossing interval in the band).
 BAND_RTOL = 1e-9
+#: Points of the even grid on the unit circle that seeds the peak of a discrete G.
+UNIT_CIRCLE_SEED = 512
 #: Largest number of level-set iterations (each at least doubles the accuracy; 30 is ample).
 MAX_ITER = 30
 
@@ -60,7 +62,15 @@ def band_peak(G, lo: float, hi: float) -> tuple[float, float]:
         ax = Axis(timebase(Gs))
         Gp = ax.to_prototype(Gs)
         wp = ax.warp(np.array([lo, hi]))
-        v, wpk = _peak(Gp, float(wp[0]), float(wp[1]))
+        # a seed on the unit circle itself, evenly in ω: the prototype's log grid spends its points
+        # on the decades the bilinear map stretches towards π/Ts, and the level set of an
+        # ill-conditioned prototype can miss an interior peak that this grid sees
+        w = np.linspace(lo, hi, UNIT_CIRCLE_SEED)
+        vals = np.abs(freqresp(Gs, w))
+        k = int(np.argmax(vals))
+        v, wpk = _peak(Gp, float(wp[0]), float(wp[1]), seed=(float(vals[k]), float(ax.warp(np.array([w[k]]))[0]),
+                                                             float(ax.warp(np.array([w[max(k - 1, 0)]]))[0]),
+                                                             float(ax.warp(np.array([w[min(k + 1, w.size - 1)]]))[0])))
         return v, float(ax.unwarp(wpk))
     return _peak(Gs, lo, hi)
 
@@ -82,7 +92,8 @@ def band_sup(G, lo: float, hi: float) -> tuple[float, float]:
     return (v, w) if v >= d else (d, float("inf"))
 
 
-def _peak(G, lo: float, hi: float) -> tuple[float, float]:
+def _peak(G, lo: float, hi: float, seed=None) -> tuple[float, float]:
+    """``seed``: (value, where, bracket low, bracket high) of a largest value already seen."""
     A, B, C = (np.asarray(M, float) for M in (G.A, G.B, G.C))
     D = float(G.D[0, 0])
     grid = np.geomspace(max(lo, 1e-300), max(hi, lo * (1 + 1e-12)), 64) if lo > 0 else np.linspace(lo, hi, 64)
@@ -90,6 +101,8 @@ def _peak(G, lo: float, hi: float) -> tuple[float, float]:
     k = int(np.argmax(vals))
     best, where = float(vals[k]), float(grid[k])
     bracket = (float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)]))
+    if seed is not None and seed[0] > best:
+        best, where, bracket = float(seed[0]), float(seed[1]), (float(seed[2]), float(seed[3]))
     if not best > 0:  # G vanishes on the grid (Q = 0): no level set to iterate on
         return _polish(G, best, where, (lo, hi))
     for _ in range(MAX_ITER):

@@ -41,6 +41,8 @@ __all__ = ["THREAD_ENV", "EngineError", "WorkerLost", "WorkerLoss", "HeldSignals
            "SerialEngine", "ProcessEngine", "DaskEngine", "make_engine", "DASK_INSTALL", "POLL"]
 
 #: One thread per worker for every BLAS/OpenMP runtime numpy, SciPy, SLICOT or CasADi may use.
+#: How long a broken pool's dead worker is looked for [s] (:meth:`ProcessEngine._dead`).
+DEAD_WAIT = 2.0
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
 
@@ -225,8 +227,16 @@ class ProcessEngine:
             if p not in self._procs:
                 self._procs.append(p)
 
-    def _dead(self) -> tuple[tuple[int, int | None], ...]:
-        return tuple((p.pid, p.exitcode) for p in self._procs if p.exitcode not in (None, 0))
+    def _dead(self, wait: float = 0.0) -> tuple[tuple[int, int | None], ...]:
+        """(pid, exit code) of the noted workers that ended abruptly. ``wait`` [s]: a broken pool
+        has at least one; the pool's own thread may be reaping it at this moment, and then its
+        exit code shows only once that thread has stored it, so look again for up to that long."""
+        deadline = time.monotonic() + wait
+        while True:
+            dead = tuple((p.pid, p.exitcode) for p in self._procs if p.exitcode not in (None, 0))
+            if dead or time.monotonic() >= deadline:
+                return dead
+            time.sleep(0.02)
 
     def _stop(self, wait_for_workers: bool = False) -> None:
         """End the pool: let idle workers exit (``wait_for_workers``) or terminate them; join all."""
@@ -282,7 +292,7 @@ class ProcessEngine:
                             try:
                                 result = f.result()
                             except BrokenProcessPool:
-                                dead = self._dead() if dead is None else dead  # before the pool ends the others
+                                dead = self._dead(DEAD_WAIT) if dead is None else dead  # before the pool ends the others
                                 continue
                             i = futures[f]
                             del remaining[i]

@@ -106,10 +106,6 @@ def _two_payload(quick: bool) -> TwoPayload:
     return TwoPayload(TOOL_MASS, TWO_PAYLOAD_CUTOFF, tp, tuple(rows))
 
 
-def _joints(setup: RobotSetup, ident):
-    return design_joints(setup, ident)
-
-
 def run(*, quick: bool = False, progress: Callable[[str], None] | None = None,
         workers: int | None = None) -> ReproduceResult:
     """Run the whole job (``quick``: fewer identification runs and designs) and return what it
@@ -127,7 +123,7 @@ def run(*, quick: bool = False, progress: Callable[[str], None] | None = None,
         late = {}
 
         def more():
-            late["joints"] = pool.submit(_joints, setup, ident.multisine)
+            late["joints"] = pool.submit(design_joints, setup, ident.multisine)
             late["violation"] = pool.submit(_violation, quick)
             late["two"] = pool.submit(_two_payload, quick)
 

@@ -15,7 +15,7 @@ from qsynth.core.errors import DataError
 from qsynth.core.limits import sampling_period
 from qsynth.core.systems import as_ss, is_discrete, timebase
 
-__all__ = ["freqresp", "log_grid", "quadrature_weights"]
+__all__ = ["freqresp", "response_function", "log_grid", "quadrature_weights"]
 
 
 def _evaluation_points(sys, w) -> np.ndarray:
@@ -41,18 +41,26 @@ def freqresp(sys, omega) -> np.ndarray:
     from their polynomials; state-space systems through a single eigen-decomposition when
     ``A`` is diagonalizable and well conditioned, else by one linear solve per point.
     """
-    w = np.asarray(omega, dtype=float).ravel()
+    return response_function(sys)(omega)
+
+
+def response_function(sys):
+    """``freqresp(sys, ·)`` as a function of the grid alone: the decomposition of ``sys`` is done
+    once, so that a search calling it point by point (a peak's polish) does not repeat it. The
+    values are those of :func:`freqresp`, bit for bit."""
     if np.isscalar(sys):
-        return np.full(w.shape, complex(sys))
-    s = _evaluation_points(sys, w)
+        c = complex(sys)
+        return lambda omega: np.full(np.asarray(omega, dtype=float).ravel().shape, c)
+    _evaluation_points(sys, np.zeros(0))  # a discrete system without a period is refused here
     if isinstance(sys, ct.TransferFunction):
         num = np.asarray(sys.num[0][0], dtype=float)
         den = np.asarray(sys.den[0][0], dtype=float)
-        return np.polyval(num, s) / np.polyval(den, s)
+        return lambda omega: _points(sys, omega, lambda s: np.polyval(num, s) / np.polyval(den, s))
     G = as_ss(sys)
     A, B, C, D = G.A, G.B, G.C, G.D
+    d0 = D[0, 0]
     if A.shape[0] == 0:
-        return np.full(w.shape, complex(D[0, 0]))
+        return lambda omega: np.full(np.asarray(omega, dtype=float).ravel().shape, complex(d0))
     # Modal evaluation, by hand, rather than python-control's ``G(1j*w)`` /
     # ``ct.frequency_response``, on measurement: on a 17-state
     # random system and on a 16-state R (case 1, J×0.55, B×2, 1.2 ms delay as Padé 8, a
@@ -72,7 +80,7 @@ def freqresp(sys, omega) -> np.ndarray:
         cv = (C @ V).ravel()
         wb = np.linalg.solve(V, B).ravel()
         resid = cv * wb
-        return D[0, 0] + (resid[None, :] / (s[:, None] - lam[None, :])).sum(axis=1)
+        return lambda omega: _points(G, omega, lambda s: d0 + (resid[None, :] / (s[:, None] - lam[None, :])).sum(axis=1))
     # Ill-conditioned eigenvectors (repeated or clustered poles, a delay chain): a batched LU
     # solve of (s_k I − A) x_k = B (numpy's stacked solve, no Python loop over points), in
     # chunks of points so that the stacked matrices stay within _SOLVE_CHUNK_BYTES (one chunk
@@ -81,16 +89,24 @@ def freqresp(sys, omega) -> np.ndarray:
     # 0.1 ms delay, 17 states) the balanced Schur route was 8e-5 off at 0.01 rad/s against
     # 1e-7 for the LU (both against iteratively refined solves).
     n = A.shape[0]
-    B = B.astype(complex)
+    Bc = B.astype(complex)
     chunk = max(1, int(_SOLVE_CHUNK_BYTES // (16 * n * n)))
-    out = np.empty(s.size, complex)
     eye = np.eye(n)
-    for lo in range(0, s.size, chunk):
-        sk = s[lo:lo + chunk]
-        M = sk[:, None, None] * eye[None, :, :] - A[None, :, :]
-        X = np.linalg.solve(M, np.broadcast_to(B, (sk.size, n, 1)))
-        out[lo:lo + sk.size] = (C[None, :, :] @ X)[:, 0, 0]
-    return D[0, 0] + out
+
+    def solved(s):
+        out = np.empty(s.size, complex)
+        for lo in range(0, s.size, chunk):
+            sk = s[lo:lo + chunk]
+            M = sk[:, None, None] * eye[None, :, :] - A[None, :, :]
+            X = np.linalg.solve(M, np.broadcast_to(Bc, (sk.size, n, 1)))
+            out[lo:lo + sk.size] = (C[None, :, :] @ X)[:, 0, 0]
+        return d0 + out
+
+    return lambda omega: _points(G, omega, solved)
+
+
+def _points(sys, omega, evaluate) -> np.ndarray:
+    return evaluate(_evaluation_points(sys, np.asarray(omega, dtype=float).ravel()))
 
 
 def log_grid(w_min: float = 1e-2, w_max: float | None = None, n: int = 400, *, Ts: float | None = None) -> np.ndarray:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from qsynth.core.frequency_response import response_function
 from qsynth.core.lti import as_ss, freqresp, is_discrete, timebase
 from qsynth.synth.axis import Axis
 
@@ -127,7 +128,8 @@ def _polish(G, best: float, where: float, bracket: tuple) -> tuple[float, float]
     a, b = bracket
     if not b > a:
         return best, where
-    res = minimize_scalar(lambda w: -abs(complex(freqresp(G, [w])[0])), bounds=(a, b), method="bounded",
+    f = response_function(G)  # decomposed once: the search evaluates one point at a time
+    res = minimize_scalar(lambda w: -abs(complex(f([w])[0])), bounds=(a, b), method="bounded",
                           options={"xatol": 1e-12 * max(abs(b), 1.0)})
     if res.success and -res.fun > best:
         return float(-res.fun), float(res.x)

@@ -30,7 +30,7 @@ def main(argv=None) -> int:
     from qsynth.core.data_files import read_frequency_data, write_frequency_data
     from qsynth.core.lti import DEFAULT_TS, freqresp
     from qsynth.synth import synthesize
-    from qsynth.synth.band_peak import band_sup
+    from qsynth.core.band_peak import band_sup
 
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains, tau=qs.presets.TAU, Ts=DEFAULT_TS)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from qsynth.core.lti import freqresp
-from qsynth.synth.band_peak import band_peak
+from qsynth.core.band_peak import band_peak
 
 TS = 4e-4
 

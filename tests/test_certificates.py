@@ -36,7 +36,7 @@ def case1():
 
 def _true_outside(case) -> float:
     """The true sup |R| where the case's data were not measured (below and above the band)."""
-    from qsynth.synth.band_peak import band_sup
+    from qsynth.core.band_peak import band_sup
 
     lo, hi = case.data.omega[0], case.data.omega[-1]
     return max(band_sup(case.true_R, 0.0, lo)[0], band_sup(case.true_R, hi, np.inf)[0])

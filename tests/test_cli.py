@@ -103,7 +103,7 @@ def test_identify_then_design(tmp_path, capsys):
     assert not doc["accepted"] and any("holds only if |R| ≤" in r and "above" in r for r in doc["certificate"]["reasons"])
     # a true bound on |R| where the data were not measured (the sampled R's own sup there, 10 % up)
     from qsynth.core.data_files import read_frequency_data
-    from qsynth.synth.band_peak import band_sup
+    from qsynth.core.band_peak import band_sup
 
     fd = read_frequency_data(tmp_path / "R.csv")
     Rz = ct.ss(Rd.A, Rd.B, Rd.C, Rd.D, Ts)

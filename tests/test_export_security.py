@@ -409,7 +409,7 @@ def test_frequency_data_designs_are_re_verified(case1, perturbed):
     R = qs.deviation(f, perturbed, pade_order=3)
     w = np.geomspace(1.0, 3000.0, 120)
     data = qs.FrequencyData(w, freqresp(R, w), np.full(w.size, 0.98), "R", 20)
-    from qsynth.synth.band_peak import band_sup
+    from qsynth.core.band_peak import band_sup
 
     # a true bound on |R| where the data were not measured (below 1 and above 3000 rad/s)
     r_outside = 1.05 * max(band_sup(R, 0.0, 1.0)[0], band_sup(R, 3000.0, np.inf)[0])

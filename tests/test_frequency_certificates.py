@@ -17,7 +17,7 @@ import qsynth as qs
 from qsynth.core.lti import DEFAULT_TS, freqresp, hinf_norm
 from qsynth.models.deviation_model import coherence_radius
 from qsynth.synth import synthesize
-from qsynth.synth.band_peak import band_sup
+from qsynth.core.band_peak import band_sup
 
 TS = DEFAULT_TS
 NYQ = np.pi / TS

@@ -4,7 +4,7 @@ they were not, and a reduced set to design from when they are many.
 * :func:`outside_bands` — the parts of the axis the data do not cover: below the band (when the
   data start above the problem's lowest grid frequency) and above it (when they end below π/Ts,
   or always in continuous time). Each band gets sup |Q| there (exact when the caller gives a band
-  peak, :mod:`qsynth.synth.band_peak`) and so the |R| the bound tolerates there, bound ÷ sup |Q|.
+  peak, :mod:`qsynth.core.band_peak`) and so the |R| the bound tolerates there, bound ÷ sup |Q|.
   A certificate on such data holds only under a stated bound on |R| there (``r_outside``).
 * :class:`DataBins` — the data reduced to log-spaced bins: per bin the largest |R̂| of its points
   and of the two neighbouring points (so the log-linear interpolation between points never exceeds

@@ -14,7 +14,7 @@ A certificate is a list of statements about one Q, each with whether it holds:
 * **DC** — Q(0) equals the DC condition's target (the integral action it keeps);
 * **objective** — J(Q) evaluates to a finite number;
 * **roll-off** — sup |Q| over the whole band above the noise corner (exact: the level-set method,
-  :mod:`qsynth.synth.band_peak`) against the problem's bound on |Q|, which keeps
+  :mod:`qsynth.core.band_peak`) against the problem's bound on |Q|, which keeps
   |u/q| ≤ k |u/q|_PID there;
 * **settling** — every pole of Q no slower than the problem's settling time (when it has one).
 
@@ -32,7 +32,7 @@ import numpy as np
 from qsynth.core.defaults import DEFAULT_TS, NOISE_REPORT_FRACTION
 from qsynth.core.lti import as_ss
 from qsynth.models.deviation_model import ModelCheck
-from qsynth.synth.band_peak import band_peak
+from qsynth.core.band_peak import band_peak
 from qsynth.synth.loop_maps import dc_gain, disturbance_sensitivity, noise_gain
 from qsynth.synth.modes import POLE_TOL, closed_loop_time_constant, slowest_time_constant
 from qsynth.synth.status import Status

@@ -20,8 +20,8 @@ import numpy as np
 
 from qsynth.core.lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete
 from qsynth.models.deviation_model import DeviationModel, ModelCheck
-from qsynth.synth.axis import Axis
-from qsynth.synth.band_peak import band_sup
+from qsynth.core.axis import Axis
+from qsynth.core.band_peak import band_sup
 from qsynth.synth.loop_maps import disturbance_sensitivity, noise_rho
 from qsynth.synth.modes import pole_radius
 

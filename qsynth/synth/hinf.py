@@ -5,7 +5,7 @@ objective names, weighted by W_p = k·(s′ + 10)/(s′ + 0.01) by default, the 
 rows R_j u / bound of every model, the noise row W_n u (when the problem bounds |Q| above a
 corner) and a regularizing row ε u, with y = w, so that u = Q y gives the closed loop
 [k W_p G (Y − N Q); R_j Q / bound; W_n Q; ε Q]. On a discrete problem every block is mapped to its
-continuous prototype by the exact bilinear change of variable (:class:`~qsynth.synth.axis.Axis`),
+continuous prototype by the exact bilinear change of variable (:class:`~qsynth.core.axis.Axis`),
 which preserves H∞ norms; Q is synthesized there and mapped back.
 
 For a gain k, the synthesized Q is the central H∞ controller at γ = 1 (SLICOT ``sb10ad``, the

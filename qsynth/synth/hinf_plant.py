@@ -16,10 +16,10 @@ P₂₂ = 0 and every block is stable, so the loop is internally stable exactly 
 
 Prototype axis. SLICOT's ``sb10ad`` (behind :func:`control.hinfsyn`) is continuous-time only. On
 a discrete problem every block is mapped to its prototype by
-:meth:`~qsynth.synth.axis.Axis.to_prototype`, the exact bilinear change of variable, which maps
+:meth:`~qsynth.core.axis.Axis.to_prototype`, the exact bilinear change of variable, which maps
 the unit circle onto the imaginary axis and so preserves every H∞ norm; the weights W_p and W_n
 are defined in the prototype variable s′, and the controller K(s′) goes back by
-:meth:`~qsynth.synth.axis.Axis.realize`. On a continuous problem both maps are the identity.
+:meth:`~qsynth.core.axis.Axis.realize`. On a continuous problem both maps are the identity.
 
 Assumptions of the standard problem (sb10ad's (A1)–(A4)), and how the plant meets them:
 

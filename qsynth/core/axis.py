@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from qsynth.core.lti import as_ss
+from qsynth.core.systems import as_ss
 
 __all__ = ["Axis"]
 

@@ -14,16 +14,16 @@ above the level. python-control's ``norm(sys, p="inf")`` (SLICOT AB13DD) gives t
 whole axis only, so this is written here; it is checked against a dense grid in the tests.
 
 A discrete G is handled through its continuous prototype (the exact bilinear change of variable,
-:class:`~qsynth.synth.axis.Axis`): G(e^{jωTs}) = G′(jω′), ω′ = (2/Ts) tan(ωTs/2).
+:class:`~qsynth.core.axis.Axis`): G(e^{jωTs}) = G′(jω′), ω′ = (2/Ts) tan(ωTs/2).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from qsynth.core.frequency_response import response_function
-from qsynth.core.lti import as_ss, freqresp, is_discrete, timebase
-from qsynth.synth.axis import Axis
+from qsynth.core.axis import Axis
+from qsynth.core.frequency_response import freqresp, response_function
+from qsynth.core.systems import as_ss, is_discrete, timebase
 
 __all__ = ["band_peak", "band_sup", "BAND_RTOL"]
 

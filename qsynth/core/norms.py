@@ -3,8 +3,8 @@
 Norm conventions
 ----------------
 * H-infinity: ``‖G‖∞ = sup_ω |G(jω)|`` (paper eq. 10). Exact value by the Hamiltonian
-  method (SLICOT ``ab13dd`` through :func:`control.linfnorm`), which also returns the
-  peak frequency that grid refinement needs.
+  method (SLICOT ``ab13dd`` through :func:`control.linfnorm`, and the level-set iteration of
+  :mod:`qsynth.core.band_peak`), with the peak frequency that grid refinement needs.
 * H2: ``‖G‖₂² = (1/2π) ∫ |G(jω)|² dω = (1/π) ∫₀^∞ |G(jω)|² dω`` (paper eq. 13). Exact
   value from the controllability Gramian (:func:`control.norm`); the gridded value is
   the one-sided integral by the trapezoid rule on the grid, so it omits the two tails
@@ -42,15 +42,19 @@ class HinfNorm:
 def hinf_norm(sys, tol: float = 1e-10) -> HinfNorm:
     """Exact ‖G‖∞ of a stable system by the Hamiltonian method (paper eq. 10).
 
-    The Hamiltonian value (SLICOT ``ab13dd``; its symplectic-pencil form for a discrete
-    system, sup over the unit circle) is cross-checked against the response on a grid —
-    a log grid spanning the poles (continuous) or a log and a linear grid over (0, π/Ts]
-    (discrete) — and a fine grid around the reported peak: a grid value can only be a lower
-    bound of the true supremum, so a grid value above the Hamiltonian one exposes a badly
-    conditioned realization (seen with lightly damped modes), and the larger value is
-    returned. The peak frequency is in rad/s in both cases. Returns ``HinfNorm(inf, nan)``
-    for a system that is not stable.
+    Two exact methods, the larger value returned: SLICOT ``ab13dd`` (through
+    :func:`control.linfnorm`; its symplectic-pencil form for a discrete system, sup over the
+    unit circle) and the level-set iteration of :func:`qsynth.core.band_peak.band_peak` over
+    the band where the response can peak (continuous: two decades beyond the poles on either
+    side, above which |G| tends to |D|, which ``ab13dd`` covers; discrete: (0, π/Ts], from 10⁻⁸
+    π/Ts), which starts from a log and a linear grid and polishes the peak it finds. Either
+    can only miss a peak, never invent one, so the larger is the supremum. ``ab13dd`` alone is
+    not enough: on discrete R·Q with poles at |z| ≈ 0.9987 it was measured 3–7 % below the
+    supremum (found by both the level set and a 2·10⁶-point grid). The peak frequency is in
+    rad/s in both cases. Returns ``HinfNorm(inf, nan)`` for a system that is not stable.
     """
+    from qsynth.core.band_peak import band_peak
+
     G = as_ss(sys)
     if G.nstates == 0:
         return HinfNorm(abs(float(G.D[0, 0])), 0.0)
@@ -63,21 +67,12 @@ def hinf_norm(sys, tol: float = 1e-10) -> HinfNorm:
         mags = np.abs(np.linalg.eigvals(G.A))
         lo = max(min(mags.min(), 1.0) / 100, 1e-8)
         hi = max(mags.max(), 1.0) * 100
-        w = np.logspace(np.log10(lo), np.log10(hi), 4000)
     else:
-        wn = np.pi / Ts
-        # Pole angles mark where lightly damped discrete modes peak.
-        ang = np.abs(np.angle(np.linalg.eigvals(G.A))) / Ts
-        w = np.concatenate([np.logspace(np.log10(wn) - 8, np.log10(wn), 4000), np.linspace(wn / 4000, wn, 4000),
-                            ang[(ang > 0) & (ang <= wn)]])
-    if np.isfinite(fpeak) and fpeak > 0:
-        w = np.concatenate([w, fpeak * np.logspace(-0.02, 0.02, 401)])
-    if Ts is not None:
-        w = w[(w > 0) & (w <= np.pi / Ts)]
-    g = np.abs(freqresp(G, w))
-    k = int(np.argmax(g))
-    if g[k] > value:
-        return HinfNorm(float(g[k]), float(w[k]))
+        hi = np.pi / Ts
+        lo = hi * 1e-8
+    v, w = band_peak(G, lo, hi)
+    if v > value:
+        return HinfNorm(float(v), float(w))
     return HinfNorm(value, fpeak)
 
 

@@ -1,7 +1,9 @@
 """The reproduce job: its records (what it computed), and the files and text rendered from them.
 
 One quick run through the command line serves every test of the module; the job's records are
-taken from the same run (the renderer's call of the job is observed, not replaced)."""
+taken from the same run (the renderer's call of the job is observed, not replaced). That run takes
+most of a minute, so the tests on it are marked slow (CI runs them); the table formatter's test
+needs no run and stays in the default suite."""
 
 import contextlib
 import io
@@ -40,6 +42,7 @@ def quick(tmp_path_factory):
 # --- the records ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_every_accepted_design_holds_the_bound_on_the_fit_and_ran_on_the_robot(quick):
     result, _, _ = quick
     dj = result.designs
@@ -52,6 +55,7 @@ def test_every_accepted_design_holds_the_bound_on_the_fit_and_ran_on_the_robot(q
     assert set(dj.disturbance) == {BASELINE} | {r.label for r in dj.rows if r.design.status in ACCEPTED}
 
 
+@pytest.mark.slow
 def test_the_disturbance_runs_settle_and_a_given_iae_does_not_move_with_the_window(quick):
     result, _, _ = quick
     for label, (_, m) in result.designs.disturbance.items():
@@ -61,6 +65,7 @@ def test_the_disturbance_runs_settle_and_a_given_iae_does_not_move_with_the_wind
             assert abs(m.iae_half_change) < 0.01, (label, m)
 
 
+@pytest.mark.slow
 def test_the_ratios_are_to_the_pid_baseline_and_the_paper_design(quick):
     result, _, _ = quick
     dj = result.designs
@@ -73,6 +78,7 @@ def test_the_ratios_are_to_the_pid_baseline_and_the_paper_design(quick):
     assert [r.command_iae_ratio for r in dj.rows if r.label == dj.paper_label] == [1.0]
 
 
+@pytest.mark.slow
 def test_fig7_peaks_lie_on_the_grid_below_the_bound(quick):
     result, _, _ = quick
     dj = result.designs
@@ -82,6 +88,7 @@ def test_fig7_peaks_lie_on_the_grid_below_the_bound(quick):
         assert p.max_rq_grid <= r.rs_norm_fit_exact * (1 + 1e-6)
 
 
+@pytest.mark.slow
 def test_the_violation_case_goes_unstable_at_a_frequency_above_the_data(quick):
     result, _, _ = quick
     v, lc = result.violation.case, result.violation.diagnosis.limit_cycle
@@ -91,6 +98,7 @@ def test_the_violation_case_goes_unstable_at_a_frequency_above_the_data(quick):
     assert lc.window_s[0] < lc.window_s[1]
 
 
+@pytest.mark.slow
 def test_the_step_etfe_gaps_name_both_joints_and_their_saturation(quick):
     result, _, _ = quick
     gaps = result.identification.step_gaps
@@ -103,6 +111,7 @@ def test_the_step_etfe_gaps_name_both_joints_and_their_saturation(quick):
 # --- the files and the text rendered from them -----------------------------------------------------
 
 
+@pytest.mark.slow
 def test_results_json_holds_the_records_numbers_under_its_keys(quick):
     result, _, out = quick
     doc = json.loads((out / "results.json").read_text())
@@ -131,6 +140,7 @@ def test_results_json_holds_the_records_numbers_under_its_keys(quick):
     assert doc["table"] in quick[1]
 
 
+@pytest.mark.slow
 def test_report_and_figures_in_the_papers_order(quick):
     _, _, out = quick
     report = (out / "report.md").read_text()
@@ -140,6 +150,7 @@ def test_report_and_figures_in_the_papers_order(quick):
     assert (out / "fig09_step_disturbance.png").exists() and len(list(out.glob("*.png"))) == 9
 
 
+@pytest.mark.slow
 def test_stdout_prints_the_tables_and_the_sentences(quick):
     result, text, _ = quick
     for needle in ("The paper's two design cases (LTI):", "‖RQ‖∞ exact (fit)", "Violation case: ‖RQ‖∞ =",

@@ -67,3 +67,49 @@ def test_bad_grids(kw):
 def test_nyquist_grid_ends_at_pi_over_ts():
     w = log_grid(1e-2, Ts=400e-6)
     assert w[-1] == pytest.approx(np.pi / 400e-6)
+
+
+def _hard_systems(rng):
+    """Systems where one exact method alone can come out low: lightly damped discrete pairs
+    near |z| = 1 behind a delay chain, nearly cancelled discrete pairs beside a broad peak, and
+    continuous chains of repeated real poles (a defective A)."""
+    Ts = 4e-4
+    for k in range(12):
+        kind = k % 3
+        if kind == 0:
+            th, r = rng.uniform(0.01, 3.1), 1 - 10 ** rng.uniform(-5, -2)
+            m = int(rng.integers(0, 5))
+            A = np.zeros((2 + m, 2 + m))
+            A[:2, :2] = [[2 * r * np.cos(th), -r * r], [1, 0]]
+            for i in range(m):
+                A[2 + i, 1 + i] = 1.0
+            yield ct.ss(A, np.eye(2 + m)[:, :1], rng.normal(size=(1, 2 + m)), [[rng.normal()]], Ts)
+        elif kind == 1:
+            pole = (1 - 10 ** rng.uniform(-3.5, -2)) * np.exp(1j * rng.uniform(0.02, 0.2))
+            zero = pole + 10 ** rng.uniform(-5, -3) * np.exp(1j * rng.uniform(0, 2 * np.pi))
+            broad = 0.5 * np.exp(1j * rng.uniform(0.8, 2.5))
+            yield ct.ss(ct.zpk([zero, zero.conjugate(), 0.7], [pole, pole.conjugate(), broad, broad.conjugate()],
+                               rng.uniform(0.2, 2), Ts))
+        else:
+            p = 10 ** rng.uniform(0, 3)
+            yield ct.ss(ct.tf([1], [1 / p, 1]) ** int(rng.integers(2, 8)) * ct.tf([1, rng.uniform(0, 50)], [1, rng.uniform(0.1, 50)]))
+
+
+def test_hinf_is_never_below_a_dense_grid_on_hard_systems():
+    """Each exact method can only miss a peak, so the norm must reach the largest value on any
+    grid: here 100 001 points over the whole band (discrete: to π/Ts), and 20 001 around the peak
+    it reports."""
+    rng = np.random.default_rng(11)
+    for G in _hard_systems(rng):
+        h = hinf_norm(G)
+        if G.dt:
+            w = np.linspace(np.pi / G.dt * 1e-6, np.pi / G.dt, 100_001)
+        else:
+            m = np.abs(np.linalg.eigvals(G.A))
+            w = np.geomspace(m.min() / 100, m.max() * 100, 100_001)
+        w = np.concatenate([w, h.peak_frequency * np.linspace(1 - 1e-3, 1 + 1e-3, 20_001)])
+        if G.dt:
+            w = w[w <= np.pi / G.dt]
+        dense = np.abs(freqresp(G, w)).max()
+        assert h.value >= dense * (1 - 1e-11), (G, h, dense)
+        assert h.value <= dense * (1 + 1e-6), (G, h, dense)  # and it is a value |G| takes

@@ -1,5 +1,7 @@
 """Shared fixtures: the paper's two reference problems live here, beside the tests."""
 
+import os
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -32,6 +34,21 @@ def perturbed(case1):
 #: with pytest-xdist (``-n 2 --dist loadscope``) one worker starts on them while the other
 #: runs the rest; in a single process the order changes nothing.
 FIRST = ("test_reproduce.py",)
+
+
+#: BLAS/OpenMP thread variables that a parallel run sets to one thread per test worker, unless
+#: they are set already (CI runs the synthesizer tests at 1 and at 2 threads on purpose).
+THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def pytest_configure(config):
+    """With pytest-xdist workers, one BLAS thread per worker: the workers start after this hook and
+    inherit the variables, so two workers do not run four BLAS threads on two cores (small least
+    squares then took 70 ms instead of 1 ms, as the threads waited for each other)."""
+    workers = getattr(config.option, "numprocesses", None)
+    if workers and not hasattr(config, "workerinput"):
+        for var in THREAD_VARS:
+            os.environ.setdefault(var, "1")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -33,6 +33,11 @@ Why IPOPT ran out of iterations before, and what fixed it (measured on the refer
   the grid, and the gradient, Jacobian and Hessian of the Lagrangian are assembled from their
   per-frequency derivatives (:mod:`qsynth.synth.fixed_order_structure`): the same numbers to
   rounding, built in a fraction of a second, evaluated about as fast.
+* Evaluating those per-frequency derivatives in CasADi's virtual machine took two thirds of an
+  IPOPT iteration (the Hessian alone half of it). They are now compiled to C once per shape and
+  kept in qsynth's cache folder (:mod:`qsynth.synth.compiled_points`): the same operations, the
+  same numbers, the Hessian about thirty times faster; without a C compiler the virtual machine
+  evaluates them as before.
 
 """
 

@@ -38,7 +38,8 @@ mapped over the grid; nlpsol gets the gradient, the Jacobian and the Hessian of 
 assembled from them, so building does not grow with the expanded graph of the whole grid. The
 Hessian of one frequency is α (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ) + u_r ∇²q_r + u_i ∇²q_i (q = Q(jω)), linear in
 (α, u): an objective point and the constraint point at the same ω (the constraint grid holds the
-objective's) are one evaluation.
+objective's) are one evaluation. The per-frequency derivative functions are compiled to C
+(:mod:`qsynth.synth.compiled_points`) when a C compiler is at hand.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ import casadi as ca
 import numpy as np
 
 from qsynth.core.errors import DesignError
+from qsynth.synth.compiled_points import compiled
 from qsynth.synth.modes import prototype_floor
 
 __all__ = ["NLPStructure", "nlp_structure", "settle_shift", "IPOPT_DEFAULTS", "ITER_CHUNK", "MIN_DAMPING"]
@@ -135,7 +137,9 @@ class NLPStructure:
                                    np.zeros(nd)])
 
         opts = {**IPOPT_DEFAULTS, **(ipopt_options or {}), "max_iter": ITER_CHUNK}
-        sopts = {"print_time": False, "error_on_fail": False, "ipopt": opts, **self._mapped_derivatives(g_small)}
+        #: nlpsol's ``grad_f``, ``jac_g`` and ``hess_lag`` (:meth:`_mapped_derivatives`)
+        self.derivatives = self._mapped_derivatives(g_small)
+        sopts = {"print_time": False, "error_on_fail": False, "ipopt": opts, **self.derivatives}
         self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p}, sopts)
         self.objective = ca.Function("J", [x, p], [f])
 
@@ -164,7 +168,7 @@ class NLPStructure:
         kap = lk[0] * pc[1] ** 2 + (lk[1] * pc[2] ** 2 if self.has_hf else 0.0)
         self._sigma = None
         cse = {"cse": True}  # common subexpressions of the small graphs, once
-        return dict(
+        fns = dict(
             f=ca.Function("f_pt", [xs, po, ss], [fk], cse),
             grad_f=ca.Function("grad_f_pt", [xs, po, ss], [ca.gradient(fk, xs)], cse),
             hess_f=ca.Function("hess_f_pt", [xs, po, ss], [2 * curv(xs, po[0], ss, po[3] ** 2 + po[4] ** 2, ur, ui)], cse),
@@ -175,6 +179,8 @@ class NLPStructure:
             hess_pair=ca.Function("hess_pair_pt", [xs, po, pc, ss, lk, lf], [2 * curv(
                 xs, po[0], ss, lf * (po[3] ** 2 + po[4] ** 2) + kap, lf * ur + kap * qr, lf * ui + kap * qi)], cse),
         )
+        # the derivatives, evaluated every iteration, compiled (f and g stay SX: nlpsol differentiates them)
+        return {**fns, **compiled({k: fns[k] for k in ("grad_f", "jac_g", "hess_f", "hess_g", "hess_pair")})}
 
     def _mapped(self):
         """The same NLP with the per-frequency terms as small SX functions mapped over the grid,

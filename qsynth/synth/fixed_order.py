@@ -51,8 +51,12 @@ from qsynth.synth.status import Status
 __all__ = ["synthesize_fixed_order", "FixedOrderNLP", "IPOPT_DEFAULTS", "MIN_DAMPING", "MAX_ORDER",
            "DISCRETE_CEILING", "START_MARGIN"]
 
-#: Starts that go on from screening to the full solve and refinement.
-N_POLISH = 2
+#: Starts that go on from screening to the full solve and refinement. Which local optimum a full
+#: solve with refinement ends in can turn on rounding (the path of IPOPT and of the refinement
+#: steps from one screened point); with two, the deployable loop of the robot's joint 3 at order 3
+#: ended in a local optimum 1.7× worse with one BLAS thread than with two, and order 4 3.9×
+#: worse. A third polished start reaches the better optimum with either.
+N_POLISH = 3
 #: Largest order accepted (the documented range, :data:`qsynth.core.limits.ORDER_RANGES`).
 MAX_ORDER = ORDER_RANGES["fixed-order"][1]
 #: A solve whose grid objective exceeds its start's by more than this (relative) is discarded and

@@ -200,6 +200,7 @@ def test_resume_with_other_options_is_refused(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- signals
 @needs_processes
+@pytest.mark.slow  # a whole campaign round (about 20 s); the Ctrl-C test at start-up stays in the default suite
 def test_sigterm_mid_run_ends_every_process_and_keeps_whole_rows(tmp_path):
     """SIGTERM to the command alone (as ``kill PID``): exit 143 with one line, its workers and the
     resource tracker end with it, campaign.csv holds the finished tasks' rows."""

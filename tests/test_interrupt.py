@@ -71,6 +71,7 @@ def _session_members(sid: int) -> list[int]:
     return out
 
 
+@pytest.mark.slow  # a campaign on worker processes (about 15 s); Ctrl-C during the convex program stays default
 def test_ctrl_c_during_a_campaign_ends_its_workers(tmp_path):
     """Ctrl-C at the terminal reaches the whole process group: the pool's workers ignore it, the
     command ends them, prints one line and exits 130, and no worker outlives it."""

@@ -56,15 +56,16 @@ def test_every_synthesizer_certifies_the_sampled_loop(case1, case, K):
         assert np.max(np.abs(p)) < 1.0, f"{method}: sampled loop pole at |z| = {np.max(np.abs(p)):.6f}"
 
 
-def test_fixed_order_keeps_its_poles_below_the_discrete_ceiling(case1):
+@pytest.mark.parametrize("order", [2, pytest.param(4, marks=pytest.mark.slow)])
+def test_fixed_order_keeps_its_poles_below_the_discrete_ceiling(case1, order):
     """On the unit circle the prototype's ceiling is the image of DISCRETE_CEILING·π/Ts: no
     z-pole of Q at an angle above that fraction of Nyquist, and no pole on the negative axis
-    beyond the ceiling's image."""
+    beyond the ceiling's image (order 4, whose ladder holds orders 1-3, takes half a minute)."""
     from qsynth.synth.fixed_order import DISCRETE_CEILING
 
     plant, f = case1
     prob = qs.DesignProblem(f, qs.deviation(f, qs.perturbed_plant(plant, 0.55, 2.0, 1.2e-3)))
-    d = synthesize(prob, "fixed-order", order=4)
+    d = synthesize(prob, "fixed-order", order=order)
     assert d.accepted
     z = np.linalg.eigvals(d.Q.A)
     s = prob.axis.prototype_poles(d.Q)

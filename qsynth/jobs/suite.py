@@ -132,15 +132,37 @@ def _integral_axis():
     return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.4, 1.0, 0.8e-3), pade_order=3), **_REFERENCE)
 
 
+def _outside_bound(f, plant: PerturbedPlant, data, lo: float = 1e-6, hi: float = 1e8, points: int = 4000) -> float:
+    """A bound on the true |R| outside the data's band, 5 % up: below the first point (down to
+    ``lo`` rad/s) the true |R| itself on a dense grid (the delay's phase is negligible there, and
+    |R| tends to a constant); above the last point (to ``hi``) a bound whatever the delay's phase,
+    |R| = |D P̃ − N| / |Y + X P̃| ≤ (|D||P̃| + |N|) / (|Y| − |X||P̃|). Data that stop short of the
+    axis certify nothing without such a bound; the suite knows the true plant, so it states one
+    that holds."""
+    from qsynth.core.lti import freqresp
+
+    below = np.abs(deviation(f, plant, omega=np.geomspace(lo, float(data.omega[0]), points)).values)
+    w = np.geomspace(float(data.omega[-1]), hi, points)
+    P = np.abs(freqresp(plant.tf, w))
+    N, D, X, Y = (np.abs(freqresp(g, w)) for g in (f.N, f.D, f.X, f.Y))
+    den = Y - X * P
+    if not np.all(den > 0):
+        raise DesignError("the phase-free bound on |R| above the data does not exist (|X P̃| ≥ |Y| there)")
+    return 1.05 * max(float(np.max(below)), float(np.max((D * P + N) / den)))
+
+
 def _frequency_data():
     plant, gains, f = _case1()
-    return DesignProblem(f, deviation(f, perturbed_plant(plant, 1.6, 1.2, 0.6e-3)), **_REFERENCE)
+    true = perturbed_plant(plant, 1.6, 1.2, 0.6e-3)
+    R = deviation(f, true)
+    return DesignProblem(f, R, r_outside=_outside_bound(f, true, R), **_REFERENCE)
 
 
 def _frequency_data_resonance():
     plant, gains, f = _case1()
-    R = deviation(f, perturbed_plant(plant, 1.2, 1.0, 0.4e-3, resonance=(150.0, 0.05)))
-    return DesignProblem(f, R, **_REFERENCE)
+    true = perturbed_plant(plant, 1.2, 1.0, 0.4e-3, resonance=(150.0, 0.05))
+    R = deviation(f, true)
+    return DesignProblem(f, R, r_outside=_outside_bound(f, true, R), **_REFERENCE)
 
 
 def _robot():

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from qsynth.core.frequency_response import freqresp, quadrature_weights
+from qsynth.core.band_peak import band_peak
+from qsynth.core.frequency_response import quadrature_weights
 from qsynth.core.systems import as_ss, is_stable, timebase
 
 __all__ = ["HinfNorm", "hinf_norm", "h2_norm", "grid_hinf", "grid_h2"]
@@ -53,8 +54,6 @@ def hinf_norm(sys, tol: float = 1e-10) -> HinfNorm:
     supremum (found by both the level set and a 2·10⁶-point grid). The peak frequency is in
     rad/s in both cases. Returns ``HinfNorm(inf, nan)`` for a system that is not stable.
     """
-    from qsynth.core.band_peak import band_peak
-
     G = as_ss(sys)
     if G.nstates == 0:
         return HinfNorm(abs(float(G.D[0, 0])), 0.0)

@@ -30,7 +30,7 @@ from qsynth.core.lti import log_grid, ss_inverse
 from qsynth.core.plant import JointPlant, PIDGains
 from qsynth.factors.continuous import factorize
 from qsynth.factors.coprime import CoprimeFactors
-from qsynth.models.plant_deviation import PerturbedPlant, deviation, perturbed_plant
+from qsynth.models.plant_deviation import PerturbedPlant, deviation, perturbed_plant, phase_free_bound
 from qsynth.synth.problem import DesignProblem
 
 __all__ = ["ReferenceProblem", "reference_problems", "reference_problem", "known_optimum_problem", "KnownOptimum"]
@@ -135,20 +135,13 @@ def _integral_axis():
 def _outside_bound(f, plant: PerturbedPlant, data, lo: float = 1e-6, hi: float = 1e8, points: int = 4000) -> float:
     """A bound on the true |R| outside the data's band, 5 % up: below the first point (down to
     ``lo`` rad/s) the true |R| itself on a dense grid (the delay's phase is negligible there, and
-    |R| tends to a constant); above the last point (to ``hi``) a bound whatever the delay's phase,
-    |R| = |D P̃ − N| / |Y + X P̃| ≤ (|D||P̃| + |N|) / (|Y| − |X||P̃|). Data that stop short of the
-    axis certify nothing without such a bound; the suite knows the true plant, so it states one
-    that holds."""
-    from qsynth.core.lti import freqresp
-
+    |R| tends to a constant); above the last point (to ``hi``) the phase-free bound
+    (:func:`~qsynth.models.plant_deviation.phase_free_bound`). Data that stop short of the axis
+    certify nothing without such a bound; the suite knows the true plant, so it states one that
+    holds."""
     below = np.abs(deviation(f, plant, omega=np.geomspace(lo, float(data.omega[0]), points)).values)
-    w = np.geomspace(float(data.omega[-1]), hi, points)
-    P = np.abs(freqresp(plant.tf, w))
-    N, D, X, Y = (np.abs(freqresp(g, w)) for g in (f.N, f.D, f.X, f.Y))
-    den = Y - X * P
-    if not np.all(den > 0):
-        raise DesignError("the phase-free bound on |R| above the data does not exist (|X P̃| ≥ |Y| there)")
-    return 1.05 * max(float(np.max(below)), float(np.max((D * P + N) / den)))
+    above = phase_free_bound(f, plant, np.geomspace(float(data.omega[-1]), hi, points))
+    return 1.05 * max(float(np.max(below)), above)
 
 
 def _frequency_data():

@@ -45,7 +45,8 @@ from qsynth.core.sampled import sample_plant
 from qsynth.factors.coprime import CoprimeFactors
 from qsynth.factors.loop import closed_loop, require_stable_loop
 
-__all__ = ["PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "NEGLIGIBLE_DELAY"]
+__all__ = ["PerturbedPlant", "perturbed_plant", "deviation", "deviation_response", "phase_free_bound",
+           "NEGLIGIBLE_DELAY"]
 
 #: Delays shorter than this [s] are treated as zero in rational models (see PerturbedPlant.rational).
 NEGLIGIBLE_DELAY = 1e-9
@@ -256,3 +257,17 @@ def _r_minimal(factors: CoprimeFactors, Pd: ct.StateSpace) -> ct.StateSpace:
     ]
     sys = ct.interconnect(blocks, inplist=["r"], outlist=["beta"], check_unused=False)
     return ct.ss(sys.A, sys.B, sys.C, sys.D, Ts)
+
+
+def phase_free_bound(f: CoprimeFactors, plant: "PerturbedPlant", omega) -> float:
+    """The largest bound on the true |R| over the grid ``omega`` (rad/s) that holds whatever the
+    delay's phase: |R| = |D P̃ − N| / |Y + X P̃| ≤ (|D||P̃| + |N|) / (|Y| − |X||P̃|) pointwise, with P̃
+    the plant without its delay. DataError where |X P̃| ≥ |Y| (no such bound there)."""
+    w = np.asarray(omega, float)
+    P = np.abs(freqresp(plant.tf, w))
+    N, D, X, Y = (np.abs(freqresp(g, w)) for g in (f.N, f.D, f.X, f.Y))
+    den = Y - X * P
+    if not np.all(den > 0):
+        k = int(np.argmin(den))
+        raise DataError(f"no phase-free bound on |R| at {w[k]:.4g} rad/s: |X P̃| ≥ |Y| there")
+    return float(np.max((D * P + N) / den))

@@ -69,9 +69,8 @@ def band_peak(G, lo: float, hi: float) -> tuple[float, float]:
         w = np.linspace(lo, hi, UNIT_CIRCLE_SEED)
         vals = np.abs(freqresp(Gs, w))
         k = int(np.argmax(vals))
-        v, wpk = _peak(Gp, float(wp[0]), float(wp[1]), seed=(float(vals[k]), float(ax.warp(np.array([w[k]]))[0]),
-                                                             float(ax.warp(np.array([w[max(k - 1, 0)]]))[0]),
-                                                             float(ax.warp(np.array([w[min(k + 1, w.size - 1)]]))[0])))
+        at, left, right = ax.warp(w[[k, max(k - 1, 0), min(k + 1, w.size - 1)]])
+        v, wpk = _peak(Gp, float(wp[0]), float(wp[1]), seed=(float(vals[k]), float(at), float(left), float(right)))
         return v, float(ax.unwarp(wpk))
     return _peak(Gs, lo, hi)
 

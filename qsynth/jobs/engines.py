@@ -41,10 +41,10 @@ __all__ = ["THREAD_ENV", "EngineError", "WorkerLost", "WorkerLoss", "HeldSignals
            "SerialEngine", "ProcessEngine", "DaskEngine", "make_engine", "DASK_INSTALL", "POLL"]
 
 #: One thread per worker for every BLAS/OpenMP runtime numpy, SciPy, SLICOT or CasADi may use.
-#: How long a broken pool's dead worker is looked for [s] (:meth:`ProcessEngine._dead`).
-DEAD_WAIT = 2.0
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
+#: How long a broken pool's dead worker is looked for [s] (:meth:`ProcessEngine._dead`).
+DEAD_WAIT = 2.0
 
 #: How to install the optional dask engine.
 DASK_INSTALL = "uv sync --extra dask (or pip install 'qsynth[dask]')"

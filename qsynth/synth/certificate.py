@@ -29,10 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from qsynth.core.band_peak import band_peak
 from qsynth.core.defaults import DEFAULT_TS, NOISE_REPORT_FRACTION
 from qsynth.core.lti import as_ss
 from qsynth.models.deviation_model import ModelCheck
-from qsynth.core.band_peak import band_peak
 from qsynth.synth.loop_maps import dc_gain, disturbance_sensitivity, noise_gain
 from qsynth.synth.modes import POLE_TOL, closed_loop_time_constant, slowest_time_constant
 from qsynth.synth.status import Status

@@ -20,11 +20,11 @@ from dataclasses import replace
 
 import numpy as np
 
+from qsynth.core.axis import Axis
 from qsynth.core.defaults import GRID_HIGH, GRID_LOW, GRID_POINTS, NOISE_CORNER_FRACTION
 from qsynth.core.errors import DesignError
 from qsynth.core.lti import as_ss, freqresp, is_discrete, is_stable, log_grid, quadrature_weights, require_finite, timebase
 from qsynth.models.deviation_model import deviation_model
-from qsynth.core.axis import Axis
 from qsynth.synth.compiled import CompiledProblem
 from qsynth.synth.loop_maps import noise_q_bound
 from qsynth.synth.loop_maps import dc_gain, default_weight, integrates

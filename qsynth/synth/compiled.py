@@ -18,10 +18,10 @@ from functools import cached_property
 import control as ct
 import numpy as np
 
-from qsynth.core.lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete
-from qsynth.models.deviation_model import DeviationModel, ModelCheck
 from qsynth.core.axis import Axis
 from qsynth.core.band_peak import band_sup
+from qsynth.core.lti import as_ss, freqresp, h2_norm, hinf_norm, is_discrete
+from qsynth.models.deviation_model import DeviationModel, ModelCheck
 from qsynth.synth.loop_maps import disturbance_sensitivity, noise_rho
 from qsynth.synth.modes import pole_radius
 

@@ -43,7 +43,7 @@ def test_structure_same_numbers_compiled_or_not(order, tmp_path, monkeypatch):
     built = {}
     for jit in ("1", "0"):
         monkeypatch.setenv(compiled_points.JIT_ENV, jit)
-        built[jit] = NLPStructure(order, False, 6, 9, True, {}, False, False, None)
+        built[jit] = NLPStructure(order, False, 6, 9, {}, False, False, None)
     s = built["1"]
     rng = np.random.default_rng(2)
     x = np.concatenate([rng.uniform(1, 3, s.n_log), rng.normal(size=s.nx - s.n_log)])

@@ -112,7 +112,7 @@ class FixedOrderNLP:
         self.sigma = settle_shift(problem.settle_time, problem.Ts, self.top)
         k = np.clip(np.searchsorted(self.wc, w), 0, self.wc.size - 1)  # the constraint grid holds the objective's
         pairs = np.where(self.wc[k] == w, k, -1)
-        self._shape = (self.n, self.rolloff, w.size, self.wc.size, self.has_hf, ipopt_options,
+        self._shape = (self.n, self.rolloff, w.size, self.wc.size, ipopt_options,
                        self.dc_target is not None, self.sigma > 0, pairs)
         self.st = self.structure(0)
         self.nq, self.nr, self.n_log, self.nx = self.st.nq, self.st.nr, self.st.n_log, self.st.nx
@@ -304,8 +304,8 @@ class FixedOrderNLP:
     # -- solve --------------------------------------------------------------------------
     def structure(self, slots: int):
         """The shared structure of this NLP with ``slots`` refinement slots (built on first use)."""
-        n, rolloff, n_obj, n_wc, has_hf, ipopt_options, has_dc, has_settle, pairs = self._shape
-        return nlp_structure(n, rolloff, n_obj, n_wc + int(slots), has_hf, ipopt_options, has_dc, has_settle, pairs)
+        n, rolloff, n_obj, n_wc, ipopt_options, has_dc, has_settle, pairs = self._shape
+        return nlp_structure(n, rolloff, n_obj, n_wc + int(slots), ipopt_options, has_dc, has_settle, pairs)
 
     def _extra(self, extra_omega) -> tuple[np.ndarray, int]:
         """The refinement frequencies in ``extra_omega`` (sorted) and the slots that hold them: a
@@ -317,24 +317,25 @@ class FixedOrderNLP:
 
     def parameters(self, extra_omega=()) -> np.ndarray:
         """The parameter vector of :class:`~qsynth.synth.fixed_order_structure.NLPStructure` with
-        ``extra_omega`` in the spare slots (of the structure ``structure(slots)``, :meth:`_extra`)."""
+        ``extra_omega`` in the spare slots (of the structure ``structure(slots)``, :meth:`_extra`).
+        A constraint point's coefficient is the tighter of |R|/bound and, above the noise corner,
+        1/q_hf (one row bounds |Q(jω)|, :mod:`qsynth.synth.fixed_order_structure`)."""
         extra, slots = self._extra(extra_omega)
         pb = self.problem
-        ws, rs, hs = np.ones(slots), np.zeros(slots), np.zeros(slots)
+        ws, rs = np.ones(slots), np.zeros(slots)
         ws[: extra.size] = extra
         bound = pb.bound * (1 - SOLVE_TIGHTEN)
         if extra.size:
             rs[: extra.size] = np.abs(pb.R_response(extra))
-        hb = np.zeros(self.wc.size)
+        c_base, c_slots = self._rc_base / bound, rs / bound
         if self.has_hf:
             q_hf = float(pb.q_hf_bound) * (1 - SOLVE_TIGHTEN)
-            hb = pb.hf_mask(self.wc).astype(float) / q_hf
+            c_base = np.maximum(c_base, pb.hf_mask(self.wc).astype(float) / q_hf)
             if extra.size:
-                hs[: extra.size] = pb.hf_mask(extra).astype(float) / q_hf
+                c_slots[: extra.size] = np.maximum(c_slots[: extra.size], pb.hf_mask(extra).astype(float) / q_hf)
         tail = [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else []) + (
             [self.sigma] if self.sigma > 0 else [])
-        return np.concatenate([self._p_obj, self.axis.warp(self.wc), self.axis.warp(ws), self._rc_base / bound,
-                               rs / bound, hb, hs, tail])
+        return np.concatenate([self._p_obj, self.axis.warp(self.wc), self.axis.warp(ws), c_base, c_slots, tail])
 
     def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:
         """IPOPT from ``x0`` with ``extra_omega`` in the slots: one chunk of :data:`ITER_CHUNK`

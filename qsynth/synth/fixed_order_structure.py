@@ -25,9 +25,14 @@ pole nobody checked; a mode with ζ < ζ_min is a resonance of the compensator i
 The NLP (paper eq. 11–12 on the grid)
 -------------------------------------
     minimize    Σ_k |a_k − b_k Q(jω_k)|² / J_s²
-    subject to  |R(jω_i)|² |Q(jω_i)|² / bound² ≤ 1     on the constraint grid (with guards)
-                |Q(jω_i)|² / q_hf² ≤ 1                   where the problem bounds |Q| (noise bound)
+    subject to  c_i² |Q(jω_i)|² ≤ 1,  c_i = max(|R(jω_i)|/bound, h_i/q_hf)   on the constraint grid
                 Q(0) = q₀                                DC condition (``problem.dc_target``)
+
+with h_i = 1 where the problem bounds |Q| (the noise bound) and 0 elsewhere: the robust-stability
+row |R Q| ≤ bound and the noise row |Q| ≤ q_hf of one frequency are both a bound on |Q(jω_i)|, so
+the tighter of the two is the same feasible set in one row. (Two rows per frequency, half of
+them 0 ≤ 1 below the noise corner, doubled IPOPT's work per iteration, which grows with the
+number of rows: 5.0 against 2.7 ms per iteration at order 3 on the robot's joint 3.)
 
 The DC condition is one more constraint block (an equality on Re Q(j0); Im Q(j0) = 0 for any
 real Q) with q₀ a parameter of the shared structure. Every number of the problem is a
@@ -96,11 +101,11 @@ class NLPStructure:
     shape (built once per process: building is the expensive part of a small solve).
 
     Parameter vector: objective (ω, Re a, Im a, Re b, Im b) on ``n_obj`` points; constraint
-    (ω, |R|/bound, hf flag/q_hf) on ``n_con`` points (spare refinement slots have zeros); the
-    objective scale J_s and the pole ceiling ω_top.
+    (ω, c) on ``n_con`` points (c = max(|R|/bound, hf flag/q_hf), module docstring; spare
+    refinement slots have zeros); the objective scale J_s and the pole ceiling ω_top.
     """
 
-    def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, has_hf: bool, ipopt_options: dict,
+    def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, ipopt_options: dict,
                  has_dc: bool = False, has_settle: bool = False, pairs=None):
         self.pairs = tuple(int(c) for c in pairs) if pairs is not None else (-1,) * int(n_obj)
         self.has_dc = bool(has_dc)
@@ -110,8 +115,8 @@ class NLPStructure:
         self.nq, self.nr = self.n // 2, self.n % 2
         self.n_log = 2 * self.nq + self.nr
         self.nx = self.n_log + self.n + (0 if self.rolloff else 1)
-        self.n_obj, self.n_con, self.has_hf = int(n_obj), int(n_con), bool(has_hf)
-        self.np = 5 * self.n_obj + 3 * self.n_con + 2 + (1 if self.has_dc else 0) + (1 if self.has_settle else 0)
+        self.n_obj, self.n_con = int(n_obj), int(n_con)
+        self.np = 5 * self.n_obj + 2 * self.n_con + 2 + (1 if self.has_dc else 0) + (1 if self.has_settle else 0)
         x, p, f, g_amp, js, top, q_dc = self._mapped()
         self.n_amp = int(g_amp.shape[0])
         log_zmin = float(np.log(2 * MIN_DAMPING))
@@ -142,6 +147,8 @@ class NLPStructure:
         sopts = {"print_time": False, "error_on_fail": False, "ipopt": opts, **self.derivatives}
         self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p}, sopts)
         self.objective = ca.Function("J", [x, p], [f])
+        #: (f, g) of (x, p) as CasADi's own graph: what the assembled derivatives are checked against
+        self.functions = ca.Function("fg", [x, p], [f, g])
 
     def _point_functions(self):
         """Per-frequency SX functions of (x, point parameters, σ): the objective term and the
@@ -153,19 +160,16 @@ class NLPStructure:
         qr, qi = self.q_expr(xs, po[0])
         rr, ri = po[1] - (po[3] * qr - po[4] * qi), po[2] - (po[3] * qi + po[4] * qr)
         fk = rr * rr + ri * ri
-        pc = ca.SX.sym("pc", 3)
+        pc = ca.SX.sym("pc", 2)
         cr, ci = self.q_expr(xs, pc[0])
-        rows = [(pc[1] * cr) ** 2 + (pc[1] * ci) ** 2]
-        if self.has_hf:
-            rows.append((pc[2] * cr) ** 2 + (pc[2] * ci) ** 2)
-        gk = ca.vertcat(*rows)
-        lk, lf = ca.SX.sym("l", gk.shape[0]), ca.SX.sym("lf")
+        gk = (pc[1] * cr) ** 2 + (pc[1] * ci) ** 2
+        lk, lf = ca.SX.sym("l", 1), ca.SX.sym("lf")
         # ∇²|a − bq|² = 2|b|² (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ) + 2 (u_r ∇²q_r + u_i ∇²q_i), u from the residual;
-        # λ·(|r q|², |h q|²) = κ |q|² with κ = λ₁ r² + λ₂ h²: ∇² = 2κ (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ + q_r ∇²q_r + q_i ∇²q_i)
+        # λ |c q|² = κ |q|² with κ = λ c²: ∇² = 2κ (∇q_r∇q_rᵀ + ∇q_i∇q_iᵀ + q_r ∇²q_r + q_i ∇²q_i)
         ws = ca.SX.sym("w")
         curv = self._curvature(xs, ws, ss)
         ur, ui = -(rr * po[3] + ri * po[4]), rr * po[4] - ri * po[3]
-        kap = lk[0] * pc[1] ** 2 + (lk[1] * pc[2] ** 2 if self.has_hf else 0.0)
+        kap = lk[0] * pc[1] ** 2
         self._sigma = None
         cse = {"cse": True}  # common subexpressions of the small graphs, once
         fns = dict(
@@ -191,8 +195,8 @@ class NLPStructure:
         p = ca.MX.sym("p", self.np)
         no, nc, nx = self.n_obj, self.n_con, self.nx
         P_obj = ca.reshape(p[: 5 * no], no, 5).T
-        P_con = ca.reshape(p[5 * no: 5 * no + 3 * nc], nc, 3).T
-        k = 5 * no + 3 * nc
+        P_con = ca.reshape(p[5 * no: 5 * no + 2 * nc], nc, 2).T
+        k = 5 * no + 2 * nc
         js, top = p[k], p[k + 1]
         k += 2
         q_dc = None
@@ -326,16 +330,16 @@ _STRUCTURES: dict = {}
 _MAX_STRUCTURES = 24
 
 
-def nlp_structure(order, rolloff, n_obj, n_con, has_hf, ipopt_options, has_dc: bool = False,
-               has_settle: bool = False, pairs=None) -> NLPStructure:
+def nlp_structure(order, rolloff, n_obj, n_con, ipopt_options, has_dc: bool = False,
+                  has_settle: bool = False, pairs=None) -> NLPStructure:
     """The structure of this shape (built on first use). ``pairs[k]``: the constraint point at the
     ω of objective point k, or −1 (their Hessians are then evaluated together)."""
     pairs = tuple(int(c) for c in pairs) if pairs is not None else None
-    key = (int(order), bool(rolloff), int(n_obj), int(n_con), bool(has_hf),
+    key = (int(order), bool(rolloff), int(n_obj), int(n_con),
            tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc), bool(has_settle), pairs)
     s = _STRUCTURES.pop(key, None)
     if s is None:
-        s = NLPStructure(order, rolloff, n_obj, n_con, has_hf, ipopt_options or {}, has_dc, has_settle, pairs)
+        s = NLPStructure(order, rolloff, n_obj, n_con, ipopt_options or {}, has_dc, has_settle, pairs)
     _STRUCTURES[key] = s
     while len(_STRUCTURES) > _MAX_STRUCTURES:
         _STRUCTURES.pop(next(iter(_STRUCTURES)))

@@ -9,7 +9,15 @@ import numpy as np
 
 from qsynth.core.errors import DataError
 
-__all__ = ["FrequencyData"]
+__all__ = ["FrequencyData", "BEND_FACTOR"]
+
+#: The between-points allowance takes this many times the sharpest bend the data show around an
+#: interval (:meth:`FrequencyData.bend`): a second difference reads the curvature at the top of a
+#: peak low. Measured on 2000 sampled resonances (ζ 0.005–0.3, 40–2500 points, random offsets;
+#: benchmarks/frf_between_points.py):
+#: with 2 the interpolation misses no peak that has two or more points in its half-power band by
+#: more than 1e-5 relative (1 leaves up to 4 %, plain interpolation up to 11 %).
+BEND_FACTOR = 2.0
 
 
 def _array(values, dtype, what: str) -> np.ndarray:
@@ -122,6 +130,43 @@ class FrequencyData:
         mag = np.interp(np.log(w), lw, np.log(np.maximum(self.magnitude, 1e-300)))
         ph = np.interp(np.log(w), lw, np.unwrap(np.angle(self.values)))
         return np.exp(mag) * np.exp(1j * ph)
+
+    def bend(self) -> np.ndarray:
+        """κ_i ≥ 0 of every interval [ω_i, ω_{i+1}]: the most concave second divided difference of
+        log|G| in log ω at its two end points and their outer neighbours (each from the point and
+        its two neighbours; an end point of the data takes its neighbour's): a second difference
+        is the curvature at some point near it, and the neighbours' catch a peak's top between
+        them. Zero where log|G| is straight or convex there."""
+        x = np.log(self.omega)
+        f = np.log(np.maximum(self.magnitude, 1e-300))
+        if x.size < 3:
+            return np.zeros(x.size - 1)
+        h = np.diff(x)
+        s = 2.0 * np.diff(np.diff(f) / h) / (h[:-1] + h[1:])
+        s = np.concatenate([s[:1], s[:1], s, s[-1:], s[-1:]])  # nodes −1 … n: the ends repeated
+        return np.maximum(0.0, -np.min(np.vstack([s[:-3], s[1:-2], s[2:-1], s[3:]]), axis=0))
+
+    def magnitude_between(self, omega) -> np.ndarray:
+        """|G| at ``omega`` inside the band, allowing for the bend between points: the log-linear
+        interpolation of :meth:`at` times exp(c κ_i (x − x_i)(x_{i+1} − x) / 2), x = log ω, with κ_i
+        from :meth:`bend` and c = :data:`BEND_FACTOR`. Linear interpolation misses a concave
+        stretch (a peak) by exactly this much with c = 1 when log|G| is a parabola there; c = 2
+        allows for a peak that is more curved at its top than the data's second differences read.
+        A peak with fewer than two points in its half-power band can still be missed (by up to
+        10 %); the deviation model bounds the ones narrower than the spacing (unresolved peaks)."""
+        w = np.asarray(omega, dtype=float)
+        m = np.abs(self.at(w))
+        x, lw = np.log(w), np.log(self.omega)
+        i = np.clip(np.searchsorted(lw, x, "right") - 1, 0, lw.size - 2)
+        t = np.clip(x - lw[i], 0.0, None) * np.clip(lw[i + 1] - x, 0.0, None)
+        return m * np.exp(0.5 * BEND_FACTOR * self.bend()[i] * t)
+
+    def interval_peaks(self) -> np.ndarray:
+        """Per interval, the largest :meth:`magnitude_between` can reach in it (an upper bound):
+        the larger end point times exp(κ_i h_i² / 8)."""
+        m = self.magnitude
+        h = np.diff(np.log(self.omega))
+        return np.maximum(m[:-1], m[1:]) * np.exp(BEND_FACTOR * self.bend() * h * h / 8.0)
 
     def densified(self, factor: int = 10) -> "FrequencyData":
         """The data interpolated onto a grid ``factor`` times denser (log-spaced in each interval)."""

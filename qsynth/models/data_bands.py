@@ -6,9 +6,10 @@ they were not, and a reduced set to design from when they are many.
   or always in continuous time). Each band gets sup |Q| there (exact when the caller gives a band
   peak, :mod:`qsynth.core.band_peak`) and so the |R| the bound tolerates there, bound ÷ sup |Q|.
   A certificate on such data holds only under a stated bound on |R| there (``r_outside``).
-* :class:`DataBins` — the data reduced to log-spaced bins: per bin the largest |R̂| of its points
-  and of the two neighbouring points (so the log-linear interpolation between points never exceeds
-  it), times 1 + the largest coherence radius there, and the bin's mean response (to fit from).
+* :class:`DataBins` — the data reduced to log-spaced bins: per bin the largest |R̂| its points,
+  the two neighbouring points and the interpolation between them reach (with its bend,
+  :meth:`~qsynth.core.frequency_data.FrequencyData.interval_peaks`), times 1 + the largest
+  coherence radius there, and the bin's mean response (to fit from).
   The bins' envelope is never below the interpolated, enlarged data, so a Q that meets the bound
   against the bins meets it against every measured point; the check still evaluates every point.
 """
@@ -150,7 +151,9 @@ def data_bins(data: FrequencyData, radius, per_decade: int = BINS_PER_DECADE) ->
     edges = np.geomspace(w[0], w[-1], n_bins + 1)
     first = np.clip(np.searchsorted(w, edges[:-1], "right") - 1, 0, w.size - 1)  # last point ≤ left edge
     last = np.clip(np.searchsorted(w, edges[1:], "left"), 0, w.size - 1)  # first point ≥ right edge
-    r_max = np.array([np.max(mag[a:b + 1]) * (1.0 + np.max(rad[a:b + 1])) for a, b in zip(first, last)])
+    peaks = data.interval_peaks()  # the largest the interpolation with its bend reaches per interval
+    r_max = np.array([(np.max(peaks[a:b]) if b > a else mag[a]) * (1.0 + np.max(rad[a:b + 1]))
+                      for a, b in zip(first, last)])
     which = np.clip(np.searchsorted(edges, w, "right") - 1, 0, n_bins - 1)
     count = np.bincount(which, minlength=n_bins)
     occ = count > 0

@@ -17,7 +17,9 @@ A model is one of:
 
   - the fit, at every frequency (exact on the fit: Hamiltonian);
   - inside the data's band, the data interpolated between points (log-magnitude linear in
-    log ω) and enlarged by the coherence radius: the H1 estimator's normalized random error
+    log ω, raised where the data bend down by what that misses of a peak as curved as the data
+    around it show: :meth:`~qsynth.core.frequency_data.FrequencyData.magnitude_between`) and
+    enlarged by the coherence radius: the H1 estimator's normalized random error
     is ε = √(1 − γ²) / (|γ| √(2 n_d)) with n_d Welch averages (Bendat & Piersol, *Random
     Data*, §9.2.4); |R| is taken as |R̂| (1 + :data:`RADIUS_SIGMAS` · ε). With coherence but no
     count of averages n_d = 1 is assumed (the widest radius);
@@ -225,7 +227,7 @@ class DeviationModel:
 
     def _data_mag(self, w: np.ndarray) -> np.ndarray:
         d = self.data
-        m = np.abs(d.at(w))
+        m = d.magnitude_between(w)
         if self.radius is not None:
             m = m * (1.0 + np.interp(np.log(w), np.log(d.omega), self.radius))
         return m

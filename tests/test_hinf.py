@@ -85,7 +85,10 @@ def test_noise_weight_bounds_q_on_the_whole_band_above_its_corner():
         Wn = noise_weight(q_hf, corner, order)
         assert np.all(np.linalg.eigvals(Wn.A).real < 0)
         w = corner * np.logspace(0, 6, 3000)
-        mag = np.abs(freqresp(Wn, w))
+        # python-control's per-point evaluation: the weight's double and triple poles make its
+        # eigenvectors ill-conditioned (cond ≈ 1e8 at order 2), where a modal sum loses ~1e-9
+        # and which side of freqresp's threshold it falls on depends on the machine's LAPACK.
+        mag = np.abs(Wn.horner(1j * w)).ravel()
         assert mag[0] == pytest.approx(1 / q_hf, rel=1e-12)  # equality at the corner
         assert np.all(mag >= (1 / q_hf) * (1 - 1e-12)) and np.all(np.diff(mag) >= 0)
     with pytest.raises(DesignError, match="noise bound"):

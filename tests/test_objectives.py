@@ -235,7 +235,11 @@ def test_designs_keep_the_noise_gain(ki_case, method, opts):
     """With the default bound, |u/q| at 0.5 × Nyquist stays within the factor of the PID's;
     without it the convex Q does not (so the check can fail)."""
     f, R, _ = ki_case
-    d = qs.synthesize(qs.DesignProblem(f, R), method, **opts)
+    # the default problem (objective "output", test_default_objective_is_the_papers), the module's
+    # own copy: its fixed-order design of order 3 is the one test_integral_action_is_kept checks
+    p = _problem(f, R, objective="output")
+    assert p.objective == qs.DesignProblem(f, R).objective and p.q_hf_bound == qs.DesignProblem(f, R).q_hf_bound
+    d = qs.synthesize(p, method, **opts)
     pid = float(noise_gain(f, 0.0, [HALF_NYQUIST])[0])
     assert d.noise_gain_nominal == pytest.approx(pid, rel=NUM_TOL)
     assert d.noise_gain <= DEFAULT_NOISE_FACTOR * pid * (1 + NUM_TOL)

@@ -1,5 +1,7 @@
 """Figures and the report's measured numbers (issue 11, "Figures and report")."""
 
+from dataclasses import replace
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -132,3 +134,33 @@ def test_disturbance_plot_marks_onset_and_every_design():
     assert all(f"design {k}" in legend for k in range(3))
     assert any("onset" in s for s in legend)
     plt.close(fig)
+
+
+def test_disturbance_sentence_tells_a_residual_from_a_slow_tail():
+    """Two runs whose IAE is not given: one still decaying at the end (too slow), one settled
+    early with a small residual inside the band that keeps adding IAE; the sentence names each
+    under its own cause, and the settled one with its settling time."""
+    from types import SimpleNamespace
+
+    from qsynth.app.report.text import disturbance_sentence
+    from qsynth.jobs.responses import IAE_STEADY
+
+    t = np.arange(0.0, 80.0, 4e-4)
+    fast = 0.3 * np.exp(-np.maximum(t - 0.1, 0) / 0.05) * (t >= 0.1)
+    quantum = 1e-4
+    residual = fast + quantum * np.sign(np.sin(2 * np.pi * 5.0 * t)) * (t > 0.5)  # ±1 quantum, within 2 % of 0.3
+    slow = 0.3 * np.exp(-np.maximum(t - 0.1, 0) / 12.0) * (t >= 0.1)  # back within 2 % only after ~46 s
+    runs = {"baseline": fast, "residual one": residual, "slow one": slow}
+    metrics = {k: settled_metrics(t, e, t_step=0.1, floor=2 * quantum) for k, e in runs.items()}
+    for k in ("residual one", "slow one"):  # as settled_disturbance gives them: IAE not given
+        assert abs(metrics[k].iae_half_change) >= IAE_STEADY
+        metrics[k] = replace(metrics[k], iae=np.inf)
+    assert metrics["residual one"].settled and not metrics["slow one"].settled
+    designs = SimpleNamespace(baseline=metrics["baseline"], torque=0.5, onset=0.1, windows=(80.0,),
+                              disturbance={k: (None, m) for k, m in metrics.items()})
+    s = disturbance_sentence(designs)
+    too_slow = s.split("Returning to zero too slowly")[1].split(". ")[0]
+    inside = s.split("Settled, but a residual inside the settling band")[1].split(". ")[0]
+    assert "slow one" in too_slow and "residual one" not in too_slow
+    assert f"residual one (settled after {metrics['residual one'].settling_time:.2f} s)" in inside
+    assert "slow one" not in inside and "baseline" not in too_slow + inside

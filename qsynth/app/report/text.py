@@ -69,7 +69,10 @@ def disturbance_sentence(designs: Joint3Designs) -> str:
     metrics = {k: m for k, (_, m) in designs.disturbance.items()}
     given = {k: math.isfinite(m.iae) for k, m in metrics.items()}  # inf: not given
     finite = {k: m for k, m in metrics.items() if m.returns_to_zero and given[k]}
-    slow = [k for k, m in metrics.items() if m.returns_to_zero and not given[k]]
+    # not given: those that have not settled return too slowly; those that have settled keep, inside
+    # the settling band, a residual (at the encoder's resolution) that still adds to the IAE
+    slow = [k for k, m in metrics.items() if m.returns_to_zero and not given[k] and not m.settled]
+    residual = [k for k, m in metrics.items() if m.returns_to_zero and not given[k] and m.settled]
     offset = {k: m for k, m in metrics.items() if not m.returns_to_zero}
     worst = max(finite.items(), key=lambda kv: abs(kv[1].iae_half_change))
     s = (f"Step disturbance {designs.torque:g} Nm at {designs.onset:g} s: PID baseline peak {b.peak:.4f} rad "
@@ -80,6 +83,10 @@ def disturbance_sentence(designs: Joint3Designs) -> str:
     if slow:
         s += (" Returning to zero too slowly for the longest window (the IAE still grows by 1 % or more over its "
               "second half, so it is not given): " + ", ".join(slow) + ".")
+    if residual:
+        s += (" Settled, but a residual inside the settling band (at the encoder's resolution) still adds 1 % or "
+              "more to the IAE over the longest window's second half, so it is not given: "
+              + ", ".join(f"{k} (settled after {metrics[k].settling_time:.2f} s)" for k in residual) + ".")
     if offset:
         s += (" Not returning to zero (a steady offset, so their IAE grows with the window and is not given; "
               "the transient IAE ∫|e − final| dt is): "

@@ -248,16 +248,18 @@ def test_bad_method_and_discrete_q(case1):
         TwoDOFController.from_factors(f, ct.ss([], [], [], [[0.1]], TS))
 
 
-def _block_formula(ctrl, r, q):
+def _block_formula(ctrl, r, q, dtype=float):
     """The block structure run as written (paper eq. 7-8), every block its own state space:
-    the reference the lumped realization in :meth:`TwoDOFController.step` must reproduce."""
+    the reference the lumped realization in :meth:`TwoDOFController.step` must reproduce
+    (``dtype=np.longdouble``: the same arithmetic in long double, returned as float)."""
     b = {k: ctrl.blocks[k] for k in BLOCK_ORDER}
-    A = {k: np.asarray(v.A, float) for k, v in b.items()}
-    B = {k: np.asarray(v.B, float)[:, 0] for k, v in b.items()}
-    C = {k: np.asarray(v.C, float)[0] for k, v in b.items()}
-    D = {k: float(v.D[0, 0]) for k, v in b.items()}
-    x = {k: np.zeros(v.n) for k, v in b.items()}
-    y = np.empty((len(r), 3))
+    A = {k: np.asarray(v.A, dtype) for k, v in b.items()}
+    B = {k: np.asarray(v.B, dtype)[:, 0] for k, v in b.items()}
+    C = {k: np.asarray(v.C, dtype)[0] for k, v in b.items()}
+    D = {k: dtype(v.D[0, 0]) for k, v in b.items()}
+    x = {k: np.zeros(v.n, dtype) for k, v in b.items()}
+    r, q = np.asarray(r, dtype), np.asarray(q, dtype)
+    y = np.empty((len(r), 3), dtype)
     for k in range(len(r)):
         beta = C["D"] @ x["D"] + D["D"] * q[k] - C["N"] @ x["N"]
         xi = r[k] - (C["Q"] @ x["Q"] + D["Q"] * beta)
@@ -266,7 +268,7 @@ def _block_formula(ctrl, r, q):
         v = {"N": u, "D": q[k], "Q": beta, "X": q[k], "Yinv": e}
         x = {n: A[n] @ x[n] + B[n] * v[n] for n in BLOCK_ORDER}
         y[k] = (u, xi, beta)
-    return y
+    return y.astype(float)
 
 
 @pytest.mark.parametrize("which", ["paper Q1", "PID with Ki, Q = 0", "discrete factors"])
@@ -290,3 +292,59 @@ def test_step_is_the_block_formula(case1, which):
     err = np.max(np.abs(y - ref), axis=0)
     assert np.all(err <= REALIZATION_ABS_TOL), dict(zip(("u", "xi", "beta"), err))
     assert np.all(np.max(np.abs(ref), axis=0) > 1e3 * REALIZATION_ABS_TOL)  # the signals are not trivially small
+
+
+@pytest.fixture(scope="module")
+def observer_case():
+    """The disturbance observer with integral action on sampled case 1 (Q = Y N⁻¹ F, F a 30 rad/s
+    low pass): its near-cancelling modes make the balancing's Gramians ill-conditioned (eigenvalues
+    7e-4 … 1.4e13) and the block formula in double drifts (8.7e-8 on β over 20 000 samples), so
+    the reference here is the block formula in long double."""
+    from qsynth.codegen.vectors import make_test_vectors
+    from qsynth.synth.paper import paper_filter_discrete, qmin_discrete
+
+    plant, gains = paper_case1()
+    fd = factorize(plant, gains, tau=2e-3, tau_d=1e-3, Ts=TS)
+    qmin = qmin_discrete(fd)
+    rd = len(qmin.den[0][0]) - len(np.trim_zeros(np.asarray(qmin.num[0][0], float), "f"))
+    F = paper_filter_discrete(30.0, [300.0 * (k + 1) for k in range(-rd)], fd.Ts)
+    Q = ct.minreal(qmin * F, tol=1e-7, verbose=False)
+
+    def error(ctrl):
+        vec = make_test_vectors(ctrl, 20_000, seed=1)
+        y = np.column_stack([vec["u"], vec["xi"], vec["beta"]])
+        ref = _block_formula(ctrl, vec["r"], vec["q"], np.longdouble)
+        return np.max(np.abs(y - ref), axis=0), np.max(np.abs(ref), axis=0)
+
+    return fd, Q, error
+
+
+def test_balancing_an_ill_conditioned_gramian_warns_nothing_and_is_exact(observer_case):
+    """scipy's direct Lyapunov solve warns on these Gramians although its solution is accurate; the
+    realization checks the residual instead, so a user building the controller sees no warning, and
+    the step is the block formula (in long double) to 1e-9 (measured 3.9e-10 on β)."""
+    import warnings
+
+    fd, Q, error = observer_case
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ctrl = TwoDOFController.from_factors(fd, Q)
+    err, size = error(ctrl)
+    assert np.all(err <= REALIZATION_ABS_TOL), err
+    assert np.all(size > 1e3 * REALIZATION_ABS_TOL)
+
+
+def test_an_inaccurate_gramian_keeps_the_schur_coordinates(observer_case, monkeypatch):
+    """With every Gramian taken as inaccurate the stable states stay in Schur coordinates: another
+    realization of the same controller, less accurate (the Schur form couples the slow poles to the
+    fast ones: measured 6.1e-7 on u, 4.5e-8 of its size, against 1e-10 balanced), not wrong (a wrong
+    realization is off by the signals' own size)."""
+    import qsynth.controller.realization as realization
+
+    fd, Q, error = observer_case
+    balanced = TwoDOFController.from_factors(fd, Q)
+    monkeypatch.setattr(realization, "GRAMIAN_RESIDUAL_TOL", -1.0)
+    schur = TwoDOFController.from_factors(fd, Q)
+    assert not np.allclose(schur.as_statespace().A, balanced.as_statespace().A)
+    err, size = error(schur)
+    assert np.all(err <= 1e-6 * size), err / size

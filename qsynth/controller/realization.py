@@ -19,6 +19,8 @@ coordinates differ.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.linalg as sl
 
@@ -82,6 +84,9 @@ def lumped_blocks(blocks: dict, nx: int, dtype=float) -> tuple:
 #: between the blocks (uncontrollable or unobservable from [r, q] to [u, ξ, β]) leaves a (nearly)
 #: singular Gramian, so each gets this fraction of its mean diagonal added before its Cholesky factor.
 GRAMIAN_REG = 1e-10
+#: Largest relative residual ‖A W Aᵀ − W + B Bᵀ‖ / ‖B Bᵀ‖ of a Gramian that :func:`_balanced_rows`
+#: uses; a larger one keeps the Schur coordinates.
+GRAMIAN_RESIDUAL_TOL = 1e-8
 
 
 def ordered_schur(A):
@@ -156,12 +161,22 @@ def _balanced_rows(P: np.ndarray, A, B, C, m: int) -> None:
     ``benchmarks/modal_realization.py``. A mode that (nearly) cancels between the blocks leaves a
     (nearly) singular Gramian, so each is regularized by :data:`GRAMIAN_REG`; if a pole of these
     states is not inside the unit circle or a regularized Gramian is not positive definite, they keep
-    the Schur coordinates.
+    the Schur coordinates; so they do when a Gramian's Lyapunov residual exceeds
+    :data:`GRAMIAN_RESIDUAL_TOL`.
     """
     Pinv = np.linalg.inv(P)
     A1, B1, C1 = P[:m] @ A @ Pinv[:, :m], P[:m] @ B, C @ Pinv[:, :m]
-    Wc = sl.solve_discrete_lyapunov(A1, B1 @ B1.T)
-    Wo = sl.solve_discrete_lyapunov(A1.T, C1.T @ C1)
+    # Near-cancelling modes make a Gramian itself ill-conditioned (measured on an observer Q of case
+    # 1: eigenvalues 7e-4 … 1.4e13), and scipy's direct solve warns about its Kronecker system; the
+    # solution is accurate all the same (residual 1e-14, as by the bilinear method), so the residual
+    # decides here instead of the warning.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", sl.LinAlgWarning)
+        Wc = sl.solve_discrete_lyapunov(A1, B1 @ B1.T)
+        Wo = sl.solve_discrete_lyapunov(A1.T, C1.T @ C1)
+    for W, M, Q in ((Wc, A1, B1 @ B1.T), (Wo, A1.T, C1.T @ C1)):
+        if not np.linalg.norm(M @ W @ M.T - W + Q) <= GRAMIAN_RESIDUAL_TOL * np.linalg.norm(Q):
+            return  # an inaccurate Gramian: keep the Schur coordinates
     try:
         Lc = np.linalg.cholesky((Wc + Wc.T) / 2 + GRAMIAN_REG * np.trace(Wc) / m * np.eye(m))
         Lo = np.linalg.cholesky((Wo + Wo.T) / 2 + GRAMIAN_REG * np.trace(Wo) / m * np.eye(m))

@@ -2,6 +2,7 @@
 errors come back as themselves, and what travels (systems, problems, designs) pickles exactly."""
 
 import pickle
+import warnings
 
 import control as ct
 import numpy as np
@@ -20,6 +21,13 @@ def _design(problem, order):
 
 def _fails(order):
     return synthesize(None, "convex", order=order)
+
+
+def _warns(value):
+    import warnings
+
+    warnings.warn(f"a worker's note {value}", RuntimeWarning)
+    return value
 
 
 @pytest.fixture(scope="module")
@@ -47,10 +55,17 @@ def test_workers_give_the_in_process_results_and_errors(problem):
     with Pool(2) as pool:
         futs = [pool.submit(_design, problem, n) for n in (2, 4)]
         bad = pool.submit(_fails, -1)
+        noted = pool.submit(_warns, 7)
         there = [f.result() for f in futs]
         # a worker's error comes back as itself
         with pytest.raises(DesignError, match="must be a DesignProblem"):
             bad.result()
+        # a worker's warning is raised here when its result is read, once
+        with pytest.warns(RuntimeWarning, match="a worker's note 7"):
+            assert noted.result() == 7
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert noted.result() == 7
     for a, b in zip(here, there):
         assert a[0] == b[0] and a[1] == b[1] and a[3] == b[3]
         assert np.array_equal(a[2], b[2])

@@ -6,7 +6,8 @@ one per core by default (``workers``; the environment variable ``QSYNTH_WORKERS`
 default). Each piece computes exactly what it would in the calling process: the workers start
 fresh (``spawn``), with one BLAS/OpenMP thread each, so that two workers do not fight over two
 cores; a Ctrl-C reaches the calling process, which ends the workers. ``workers=1`` runs everything in
-the calling process, in order (what tests and profiles use).
+the calling process, in order (what tests and profiles use). A warning a piece raises on a worker
+is raised again in the calling process when its result is read, as it would have been there.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from __future__ import annotations
 import copyreg
 import multiprocessing
 import os
+import pickle
+import warnings
 from concurrent.futures import Future, ProcessPoolExecutor
 from types import MappingProxyType
 
@@ -61,6 +64,50 @@ class _Done(Future):
             self.set_exception(exc)
 
 
+def _recorded(fn, args, kwargs):
+    """On a worker: ``fn(*args, **kwargs)`` and the warnings it raised under the filters in force,
+    as (category, text, filename, lineno); a category that would not pickle travels as RuntimeWarning."""
+    with warnings.catch_warnings(record=True) as caught:
+        result = fn(*args, **kwargs)
+    out = []
+    for w in caught:
+        cat = w.category
+        try:
+            pickle.dumps(cat)
+        except Exception:
+            cat = RuntimeWarning
+        out.append((cat, str(w.message), w.filename, w.lineno))
+    return result, tuple(out)
+
+
+class _Forwarded(Future):
+    """The calling process's view of a worker's future: its result, and the worker's warnings
+    raised again here, once, when the result is read."""
+
+    def __init__(self, inner: Future):
+        super().__init__()
+        self._warnings = ()
+        inner.add_done_callback(self._copy)
+
+    def _copy(self, inner: Future) -> None:
+        if inner.cancelled():
+            self.cancel()
+            return
+        exc = inner.exception()
+        if exc is not None:
+            self.set_exception(exc)
+            return
+        result, self._warnings = inner.result()
+        self.set_result(result)
+
+    def result(self, timeout=None):
+        value = super().result(timeout)
+        pending, self._warnings = self._warnings, ()
+        for category, text, filename, lineno in pending:
+            warnings.warn_explicit(text, category, filename, lineno)
+        return value
+
+
 def _start_worker(parent: int) -> None:
     """Worker initializer: the campaign engine's (one BLAS/OpenMP thread, Ctrl-C left to the
     parent, SIGTERM when the parent ends), and one thread for the robot's compiled loop."""
@@ -88,7 +135,7 @@ class Pool:
     def submit(self, fn, *args, **kwargs) -> Future:
         if self._ex is None:
             return _Done(fn, args, kwargs)
-        return self._ex.submit(fn, *args, **kwargs)
+        return _Forwarded(self._ex.submit(_recorded, fn, args, kwargs))
 
     def __exit__(self, exc_type, exc, tb) -> None:
         ex, self._ex = self._ex, None

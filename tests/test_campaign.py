@@ -129,6 +129,7 @@ def serial_text(tmp_path_factory):
     return _csv_text(tmp_path_factory.mktemp("serial"), "serial", res)
 
 
+@pytest.mark.slow  # two spawned workers, end to end (tests/test_pool.py checks workers against in-process results)
 def test_the_process_pool_gives_the_serial_rows(tmp_path, serial_text):
     pool = run_campaign(4, 3, settings=ENGINE_SETTINGS, engine=ProcessEngine(2))
     assert _csv_text(tmp_path, "pool", pool) == serial_text

@@ -213,6 +213,7 @@ def test_known_optimum_fixed_order_is_feasible_and_close():
     assert d.objective_grid <= ko.objective_grid * (1 + START_MARGIN * rho / (2.0 - rho))
 
 
+@pytest.mark.slow  # two fresh interpreters, end to end; .ci/run also reruns this module at 1 and 2 threads
 def test_deterministic_across_blas_threads():
     """The same problem gives the same objective to 1e-6 relative with 1 and 2 BLAS threads,
     each in a fresh process."""

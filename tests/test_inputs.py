@@ -284,6 +284,7 @@ print(repr((during, cached, sorted(os.listdir(".")), str(d.status))))
 """
 
 
+@pytest.mark.slow  # a fresh interpreter that compiles the JIT code into an empty cache, end to end
 @pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C compiler for the JIT")
 def test_jit_and_fixed_order_leave_no_file_in_the_working_directory(tmp_path):
     cwd, cache = tmp_path / "cwd", tmp_path / "cache"

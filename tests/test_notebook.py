@@ -4,6 +4,7 @@ it is kept without outputs (open it with ``uv run --with jupyterlab jupyter lab 
 from pathlib import Path
 
 import nbformat
+import pytest
 from nbclient import NotebookClient
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "explore_q_design.ipynb"
@@ -28,6 +29,7 @@ def test_notebook_uses_the_inline_backend():
     assert 'matplotlib.use("Agg")' not in NOTEBOOK.read_text()
 
 
+@pytest.mark.slow  # the whole notebook in a kernel, end to end (its structure is checked above)
 def test_notebook_executes(tmp_path):
     nb = nbformat.read(NOTEBOOK, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()

@@ -124,6 +124,19 @@ def test_oscillation_measures_frequency_and_amplitude():
     assert o.rms_amplitude == pytest.approx(4e-4, rel=2e-2)
 
 
+def test_oscillation_on_a_settling_record_measures_the_chatter_not_the_tail():
+    """A chatter of 1 µrad at 240 Hz on a deviation still settling (τ = 0.64 s, as Fig. 13's): the
+    linear trend leaves the tail's bend (tens of µrad); the moving average about the chatter's
+    frequency leaves the chatter."""
+    t = np.arange(0, 5, 4e-4)
+    y = 0.044 * (1 - np.exp(-np.maximum(t - 0.1, 0) / 0.64)) + 1e-6 * np.sin(2 * np.pi * 240.0 * t)
+    line = oscillation(t, y, 4.0)
+    about = oscillation(t, y, 4.0, about_hz=240.0)
+    assert line.half_ptp > 5e-6  # the bend, not the chatter
+    assert about.half_ptp == pytest.approx(1e-6, rel=0.05)
+    assert about.freq_hz == pytest.approx(240.0, rel=2e-3)
+
+
 def test_disturbance_plot_marks_onset_and_every_design():
     runs = {}
     for k, tau in enumerate((8.0, 0.3, 0.5)):

@@ -32,14 +32,31 @@ class Oscillation:
     samples_per_period: float
 
 
-def oscillation(t, y, t_from: float = 0.0) -> Oscillation:
+#: Periods of the oscillation that :func:`oscillation`'s moving average spans (``about_hz``).
+SLOW_PART_PERIODS = 5
+
+
+def oscillation(t, y, t_from: float = 0.0, about_hz: float | None = None) -> Oscillation:
     """Frequency and amplitude of a (limit-cycle) oscillation in ``y`` after ``t_from``: the peak
-    of the Hann-windowed spectrum of y minus its linear trend, refined by a parabola through the
-    three bins about it; amplitude half the peak-to-peak and √2 × RMS."""
+    of the Hann-windowed spectrum of y minus its slow part, refined by a parabola through the
+    three bins about it; amplitude half the peak-to-peak and √2 × RMS.
+
+    The slow part is y's linear trend, or, with ``about_hz`` (the oscillation's frequency, known
+    from another signal), y's centred moving average over :data:`SLOW_PART_PERIODS` of its periods:
+    a record still settling (an exponential tail) bends away from a line by far more than a chatter
+    of a fraction of an encoder quantum, and the line would measure the bend."""
     t, y = np.asarray(t, float), np.asarray(y, float)
     keep = t >= t_from
-    y = y[keep] - np.polyval(np.polyfit(t[keep] - t_from, y[keep], 1), t[keep] - t_from)
     dt = float(t[1] - t[0])
+    if about_hz is None:
+        y = y[keep] - np.polyval(np.polyfit(t[keep] - t_from, y[keep], 1), t[keep] - t_from)
+    else:
+        y = y[keep]
+        n = max(3, int(round(SLOW_PART_PERIODS / (float(about_hz) * dt))))
+        if y.size < 2 * n:
+            raise ValueError(f"the record after t = {t_from:g} s is shorter than two moving-average windows")
+        slow = np.convolve(y, np.ones(n) / n, mode="valid")
+        y = y[n // 2:n // 2 + slow.size] - slow
     F = np.abs(np.fft.rfft(y * np.hanning(y.size)))
     k = int(np.argmax(F[1:-1])) + 1
     a, b, c = np.log(F[k - 1:k + 2] + 1e-300)
@@ -148,7 +165,8 @@ def violation_diagnosis(v: ViolationResult, torque: float = 0.2, t_step: float =
         slow_time_constant_s=tau_slow, window_s=sm.window, pid_only_offset_rad=float(q0.q[-1, 2] - s.config[2]),
         one_minus_gain=1.0 - float(v.after.steps.gain), chatter_nm=_chatter(run_a),
         chatter_torque=oscillation(run_a.t, run_a.torque[:, 2], run_a.t[-1] - 1.0),
-        chatter_deviation=oscillation(run_a.t, e, run_a.t[-1] - 1.0),
+        chatter_deviation=oscillation(run_a.t, e, run_a.t[-1] - 1.0,
+                                      about_hz=oscillation(run_a.t, run_a.torque[:, 2], run_a.t[-1] - 1.0).freq_hz),
         chatter_no_quantization_nm=_chatter(_dist_run(s, s.params, v.after.Q, torque, n, t_step, quantize=False)),
         chatter_no_coulomb_nm=_chatter(_dist_run(s, nofric, v.after.Q, torque, n, t_step)),
         encoder_quantum_rad=float(s.params.quantum[2]), coulomb_nm=float(s.params.coulomb[2]), verdict=m_a.verdict)

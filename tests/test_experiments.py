@@ -83,6 +83,12 @@ def test_violation_case_goes_unstable_and_step_2c_restores_it():
     before, after = v.runs["before"][1], v.runs["after"][1]
     assert not before.stable and before.unstable_at is not None
     assert after.stable
+    # Figs. 10 and 12 draw |R| as the certificate takes it: its peak times |Q| is the ‖RQ‖ of their titles
+    # (a dense grid from below; the certificate's exact routes from above)
+    w = np.geomspace(1.0, np.pi / v.setup.Ts, 20_000)
+    for d in (v.before, v.after):
+        drawn = float(np.max(v.model.envelope(w) * np.abs(qs.lti.freqresp(d.Q, w))))
+        assert d.rs_norm * (1 - 1e-3) <= drawn <= d.rs_norm * (1 + 1e-9)
 
 
 @pytest.mark.slow

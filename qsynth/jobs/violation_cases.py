@@ -23,6 +23,9 @@ class ViolationResult:
     before: Design  # violated
     after: Design  # step 2c
     runs: dict[str, tuple[SimulationResult, ResponseMetrics]]  # "before"/"after" -> (run, metrics)
+    #: the problem's model of R (data, fit and the stated bound outside the band): the |R| the
+    #: certificates' ‖RQ‖∞ is taken against (:meth:`~qsynth.models.deviation_model.DeviationModel.envelope`)
+    model: object = None
 
 
 def violation_case(
@@ -53,7 +56,7 @@ def violation_case(
     after = synthesize(problem, "paper", cutoff=cutoff)
     runs = step_disturbance(setup, {"before": (before.Q, None), "after": (after.Q, None)}, torque=torque,
                             n_samples=n_samples)
-    return ViolationResult(setup, ident, before, after, runs)
+    return ViolationResult(setup, ident, before, after, runs, problem.models[0])
 
 
 @dataclass(frozen=True, eq=False)

@@ -108,21 +108,28 @@ def _violation_gains(out: Path, result: ReproduceResult) -> dict[str, str]:
     vw, Rv = vfd.omega, vfd.values
     wv = np.logspace(np.log10(vw[0] / 10), np.log10(vw[-1] * 30), 300)
     lc_mark = {f"Fig. 11 limit cycle, {lc.deviation.freq_rad_s:.0f} rad/s": lc.deviation.freq_rad_s}
-    data_key = "|R| data (H1; no model: the design uses the data)"
+    data_key = "|R| data (H1)"
+    # the |R| the certificate's ‖RQ‖∞ is taken against: the fit, the data enlarged by their coherence
+    # radius (and the bend between points) in the band, the stated bound outside it
+    env_key, env_rq_key = "|R| the certificate takes (fit, data, stated bound outside)", "|R Q| the certificate bounds"
+    wv = np.unique(np.concatenate([wv, vw]))
+    env = v.model.envelope(wv)
     figs = {}
     for key, d, title in (("fig10", v.before, f"Fig. 10: Q = Q_min·Q_filter (corner {v.before.steps.cutoff:g} rad/s, "
                                               f"gain 1): ‖RQ‖ = {v.before.rs_norm:.3f} > 1"),
                           ("fig12", v.after, f"Fig. 12: after step 2c (gain of Q_min {v.after.steps.gain:.3f}): "
                                              f"‖RQ‖ = {v.after.rs_norm:.3f} < 1")):
-        Qv = freqresp(d.Q, vw)
+        Qv, Qw = freqresp(d.Q, vw), freqresp(d.Q, wv)
         figs[key] = gain_panels(
             out / f"{key}_gain_{'violated' if key == 'fig10' else 'restored'}.png",
             [{"points": {data_key: (vw, Rv), "|R Q| on the data": (vw, Rv * Qv)},
-              "lines": {"|Q|": (wv, freqresp(d.Q, wv))}, "bound": d.bound, "legend_loc": "right",
-              "styles": {data_key: {"color": "k", "ms": 5},
-                         "|R Q| on the data": {"color": "C3", "ms": 5, "marker": "o"}, "|Q|": {"color": "C0"}}}],
+              "lines": {env_key: (wv, env), "|Q|": (wv, Qw), env_rq_key: (wv, env * np.abs(Qw))},
+              "bound": d.bound, "legend_loc": "right",
+              "styles": {data_key: {"color": "k", "ms": 5}, env_key: {"color": "k", "lw": 1.0},
+                         "|R Q| on the data": {"color": "C3", "ms": 5, "marker": "o"}, "|Q|": {"color": "C0"},
+                         env_rq_key: {"color": "C3", "lw": 1.0}}}],
             data_band=(vw[0], vw[-1]), model_band=(wv[0], wv[-1]),
-            model_label="grey: no R data and no model (the design checks the data band only)",
+            model_label="grey: no R data; the certificate takes the stated bound on |R| there (line)",
             marks=lc_mark, title=title, subtitle=_violation_who(result), figsize=(11.0, 5.6)).name
     return figs
 

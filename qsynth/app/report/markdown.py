@@ -147,7 +147,9 @@ def _violation_gains(result: ReproduceResult, figs: dict[str, str]) -> list[str]
         f"{v.before.steps.cutoff:g} rad/s.", "",
         f"![Fig. 10]({figs['fig10']})", "",
         f"*Fig. 10* ({figs['fig10']}): |R| data, |Q| and |RQ| for Q = Q_min·Q_filter at gain 1: "
-        f"‖RQ‖ = {v.before.rs_norm:.3f} on the data ({v.before.status}).", "",
+        f"‖RQ‖ = {v.before.rs_norm:.3f} ({v.before.status}) against the |R| the certificate takes (line): the "
+        "data with their coherence radius and fit in the band, the stated bound outside it (above the band "
+        f"|R| ≤ {v.model.r_outside:.3g}, below it {v.model.r_below:.3g}).", "",
         f"![Fig. 11]({figs['fig11']})", "",
         f"*Fig. 11* ({figs['fig11']}): 0.2 Nm step disturbance with that Q; deviation [mrad] and torque [Nm] "
         f"on separate axes, and a zoom on the last five periods. Robot: {v.runs['before'][1].verdict}. The limit "
@@ -160,7 +162,7 @@ def _violation_gains(result: ReproduceResult, figs: dict[str, str]) -> list[str]
         "frequency at which the loop oscillates.", "",
         f"![Fig. 12]({figs['fig12']})", "",
         f"*Fig. 12* ({figs['fig12']}): after step 2c the gain of Q_min is {v.after.steps.gain:.3f} and "
-        f"‖RQ‖ = {v.after.rs_norm:.3f} on the data ({v.after.status}).", "",
+        f"‖RQ‖ = {v.after.rs_norm:.3f} ({v.after.status}) against the same |R|.", "",
     ]
 
 

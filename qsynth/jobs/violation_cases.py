@@ -8,6 +8,7 @@ from dataclasses import dataclass, replace
 from qsynth.jobs.identification_runs import IdentificationResult, identify, stated_outside
 from qsynth.jobs.responses import ResponseMetrics, step_disturbance
 from qsynth.jobs.robot_setup import RobotSetup
+from qsynth.models.deviation_model import DeviationModel
 from qsynth.robot.params import paper_robot
 from qsynth.robot.sampled_loop import SimulationResult
 from qsynth.synth import Design, DesignProblem, synthesize
@@ -25,7 +26,7 @@ class ViolationResult:
     runs: dict[str, tuple[SimulationResult, ResponseMetrics]]  # "before"/"after" -> (run, metrics)
     #: the problem's model of R (data, fit and the stated bound outside the band): the |R| the
     #: certificates' ‖RQ‖∞ is taken against (:meth:`~qsynth.models.deviation_model.DeviationModel.envelope`)
-    model: object = None
+    model: DeviationModel
 
 
 def violation_case(

@@ -48,21 +48,20 @@ def test_assembled_derivatives_are_casadis_own(order, rolloff, has_dc, has_settl
 
 
 @pytest.fixture(scope="module")
-def case1():
-    plant, gains = qs.presets.paper_case1()
-    f = qs.factorize(plant, gains)
-    R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, 0.6e-3), pade_order=3)
-    return qs.DesignProblem(f, R, omega=qs.log_grid(1e-2, 1e4, 200))
+def problem(case1, perturbed):
+    """Case 1 with R of the shared perturbed plant (Padé 3) on 200 frequencies."""
+    _, _, f = case1
+    return qs.DesignProblem(f, qs.deviation(f, perturbed, pade_order=3), omega=qs.log_grid(1e-2, 1e4, 200))
 
 
-def test_one_row_per_frequency_is_the_tighter_bound(case1):
+def test_one_row_per_frequency_is_the_tighter_bound(problem):
     """Every constraint row is max(|RQ|/bound, |Q|/q_hf)² at its frequency: below the noise corner
     |RQ|/bound alone, above it the tighter of the two (the feasible set of both rows), on the grid
     and in the refinement slots."""
     # a noise bound between the smallest and the largest |R|/bound above its corner: each row wins somewhere
     corner = 300.0
-    r_over = np.abs(case1.R_response(case1.omega[case1.omega >= corner])) / case1.bound
-    pb = qs.DesignProblem(case1.factors, case1.R, omega=case1.omega, q_hf_frequency=corner,
+    r_over = np.abs(problem.R_response(problem.omega[problem.omega >= corner])) / problem.bound
+    pb = qs.DesignProblem(problem.factors, problem.R, omega=problem.omega, q_hf_frequency=corner,
                           q_hf_bound=float(1 / np.median(r_over)))
     nlp = FixedOrderNLP(pb, 3, 16)
     extra = np.geomspace(pb.omega[0], pb.omega[-1], 7) * 1.013

@@ -160,13 +160,13 @@ def violation_diagnosis(v: ViolationResult, torque: float = 0.2, t_step: float =
     tau_slow = float(-1.0 / np.polyfit(run_a.t[sel], np.log(r[sel]), 1)[0]) if sel.sum() > 10 else math.nan
     nofric = replace(s.params, joints=tuple(replace(j, coulomb=0.0) for j in s.params.joints))
     q0 = _dist_run(s, s.params, None, torque, n, t_step)
+    chatter_tq = oscillation(run_a.t, run_a.torque[:, 2], run_a.t[-1] - 1.0)
     restored = RestoredRun(
         final_rad=sm.final, peak_rad=sm.peak, settling_time_s=sm.settling_time, settled=sm.settled,
         slow_time_constant_s=tau_slow, window_s=sm.window, pid_only_offset_rad=float(q0.q[-1, 2] - s.config[2]),
         one_minus_gain=1.0 - float(v.after.steps.gain), chatter_nm=_chatter(run_a),
-        chatter_torque=oscillation(run_a.t, run_a.torque[:, 2], run_a.t[-1] - 1.0),
-        chatter_deviation=oscillation(run_a.t, e, run_a.t[-1] - 1.0,
-                                      about_hz=oscillation(run_a.t, run_a.torque[:, 2], run_a.t[-1] - 1.0).freq_hz),
+        chatter_torque=chatter_tq,
+        chatter_deviation=oscillation(run_a.t, e, run_a.t[-1] - 1.0, about_hz=chatter_tq.freq_hz),
         chatter_no_quantization_nm=_chatter(_dist_run(s, s.params, v.after.Q, torque, n, t_step, quantize=False)),
         chatter_no_coulomb_nm=_chatter(_dist_run(s, nofric, v.after.Q, torque, n, t_step)),
         encoder_quantum_rad=float(s.params.quantum[2]), coulomb_nm=float(s.params.coulomb[2]), verdict=m_a.verdict)

@@ -65,6 +65,9 @@ def test_default_cutoff_is_the_highest_feasible(case1):
     assert d.rs_norm == pytest.approx(problem.bound, rel=1e-6)
     above = qs.synthesize(problem, "paper", cutoff=1.01 * wc, gain=1.0)
     assert above.rs_norm > problem.bound and above.status == qs.Status.VIOLATED
+    # the search resolves the corner far below 1e-6: just above it the margin it keeps (1e-7) is gone
+    just_above = qs.synthesize(problem, "paper", cutoff=(1 + 1e-6) * wc, gain=1.0)
+    assert just_above.rs_norm > (1 - 1e-7) * problem.bound
 
 
 def test_step_2c_finds_the_gain_exactly(case2):

@@ -33,6 +33,7 @@ import time
 
 import control as ct
 import numpy as np
+from scipy.optimize import brentq
 
 from qsynth.core.errors import DesignError
 from qsynth.core.lti import freqresp, relative_degree
@@ -54,6 +55,11 @@ MAX_ROLLOFF = 4
 #: A grid value of ‖RQ‖ this far (relative) above a bound proves the verified value is too (the grid
 #: sup is a lower bound of the exact one; the margin covers rounding).
 GRID_SURE = 1e-9
+#: Corners scanned (log-spaced over the search band, from the top) for the highest feasible one.
+CORNER_SCAN = 40
+#: The default corner is found to this fraction of its bracket's width in log ω (2⁻³⁰, what 30
+#: bisection steps gave).
+CORNER_XTOL = 2.0 ** -30
 
 
 def paper_filter(cutoff: float, extra_poles=()) -> ct.TransferFunction:
@@ -193,14 +199,23 @@ class _Paper:
 
     def unit_gain_ok(self, wc, target: float) -> bool:
         """g = 1 meets ‖RQ‖∞ ≤ target·bound and, when asked, the noise bound (target relative)."""
+        return self.excess(wc, target) <= 0.0
+
+    def excess(self, wc, target: float) -> float:
+        """How far g = 1 at the corner ``wc`` is from the bounds: max(‖RQ‖∞/(target·bound),
+        sup|Q|/(target·q_hf)) − 1, ≤ 0 where both hold. Where the grid already shows ‖RQ‖ above
+        the bound, that grid ratio (a lower bound of the exact one, so of the same sign) is returned
+        without the exact norm or the noise peak."""
         pb = self.problem
         q = self.q(1.0, wc)
-        # the grid value is a lower bound of the verified one: above the bound there, no need to verify
-        if pb.rs_grid(q) > target * pb.bound * (1 + GRID_SURE):
-            return False
-        if pb.rs_verified(q).value > target * pb.bound:
-            return False
-        return not self.noise or self.hf(1.0, wc) <= target * pb.q_hf_bound
+        lim = target * pb.bound
+        grid = pb.rs_grid(q) / lim  # a lower bound of the verified one: above the bound, no need to verify
+        if grid > 1 + GRID_SURE:
+            return grid - 1.0
+        v = pb.rs_verified(q).value / lim
+        if v <= 1.0 and self.noise:
+            v = max(v, self.hf(1.0, wc) / (target * pb.q_hf_bound))
+        return v - 1.0
 
     def gain(self, wc) -> float:
         """Step 2c in closed form: both ‖R g Q‖∞ and sup |g Q| are g times their value at g = 1."""
@@ -223,10 +238,11 @@ def _search_band(run: _Paper, search_band) -> tuple[float, float]:
 
 
 def _default_cutoff(run: _Paper, search_band) -> tuple[float, str]:
-    """The highest corner at which g = 1 meets the bounds (bisection in log ω); where none does,
-    the corner whose closed-form gain gives the smallest objective on the grid."""
+    """The highest corner at which g = 1 meets the bounds (the scan of ``CORNER_SCAN`` corners from
+    the top, then :func:`_highest_feasible` between the highest feasible one and the next); where
+    none does, the corner whose closed-form gain gives the smallest objective on the grid."""
     lo, hi = _search_band(run, search_band)
-    cands = np.logspace(np.log10(lo), np.log10(hi), 40)
+    cands = np.logspace(np.log10(lo), np.log10(hi), CORNER_SCAN)
     target = 1 - 1e-7  # slack for the minimal realization of the final Q
     # the highest candidate that meets the bounds: scanned from the top, the first that does
     k = next((i for i in range(len(cands) - 1, -1, -1) if run.unit_gain_ok(cands[i], target)), None)
@@ -234,9 +250,7 @@ def _default_cutoff(run: _Paper, search_band) -> tuple[float, str]:
     if k is not None:
         a, b = cands[k], cands[min(k + 1, len(cands) - 1)]
         if b > a:
-            for _ in range(30):  # bisection in log ω for the highest feasible corner
-                m = np.sqrt(a * b)
-                a, b = (m, b) if run.unit_gain_ok(m, target) else (a, m)
+            a = _highest_feasible(run, a, b, target)
         if k == len(cands) - 1:
             return float(a), f"top of the search band ({hi:.4g} rad/s, half the smallest extra pole): {what} there at g = 1"
         return float(a), f"highest corner with {what} at g = 1"
@@ -246,6 +260,26 @@ def _default_cutoff(run: _Paper, search_band) -> tuple[float, str]:
         if best is None or J < best[0]:
             best = (J, wc)
     return float(best[1]), f"2c needed at every corner: corner of least objective with its gain ({what})"
+
+
+def _highest_feasible(run: _Paper, a: float, b: float, target: float) -> float:
+    """The highest corner found feasible in [a, b] (a feasible, b not), to ``CORNER_XTOL`` of the
+    interval in log ω: Brent's method on :meth:`_Paper.excess` (a continuous margin), which needs
+    about 7 exact norms where bisection to the same width needed 30. Only evaluated corners are
+    returned, and only feasible ones, so the corner meets the bounds as checked."""
+    best = [a]
+
+    def margin(log_w: float) -> float:
+        w = float(np.exp(log_w))
+        e = run.excess(w, target)
+        if e <= 0.0:
+            best[0] = max(best[0], w)
+            return min(e, -1e-300)  # brentq needs a strict sign: exactly on the bound is feasible
+        return e
+
+    la, lb = float(np.log(a)), float(np.log(b))
+    brentq(margin, la, lb, xtol=(lb - la) * CORNER_XTOL, rtol=4 * np.finfo(float).eps, maxiter=100)
+    return float(best[0])
 
 
 def synthesize_paper(

@@ -52,6 +52,30 @@ def test_freqresp_modal_matches_python_control():
     assert np.max(np.abs(freqresp(G, w) - ref)) < 1e-12
 
 
+def test_freqresp_with_nearly_repeated_continuous_poles():
+    """A fixed-order Q (reference problem delay-1.2ms, order 3) with a double real pole at its
+    ceiling split by 7e-8 relative: poles −4860.47, −9990.00011, −9990.00077, eigenvector
+    condition 2.2e7. The modal sum was 1.6e-6 off there (enough to move the design's objective
+    by 5e-8); against a per-point solve with one step of iterative refinement."""
+    A = np.array([[-4114.383588417905, -10991.309805805915, 6551.472295053583],
+                  [362.0971001935289, -7835.105337997678, -1721.1138785486937],
+                  [0.0, 3866.7630498854382, -12890.985969901516]])
+    B = np.array([[-49.35223571473884], [-54.86261060334431], [68.22353543860554]])
+    C = np.array([[0.0, 0.0, -12197.123400262215]])
+    D = np.array([[38.69860063760417]])
+    w = log_grid(1e-1, 1e5, 300)
+
+    def solved(s):
+        M = s * np.eye(3) - A
+        x = np.linalg.solve(M, B)
+        x = x + np.linalg.solve(M, B - M @ x)
+        return complex((C @ x)[0, 0] + D[0, 0])
+
+    assert np.linalg.cond(np.linalg.eig(A)[1]) > 1e7
+    ref = np.array([solved(1j * x) for x in w])
+    assert np.max(np.abs(freqresp(ct.ss(A, B, C, D), w) - ref) / np.abs(ref)) < 1e-11
+
+
 def test_unstable_has_infinite_norms():
     G = ct.tf([1.0], [1.0, -1.0])
     assert hinf_norm(G).value == np.inf

@@ -26,9 +26,9 @@ def _evaluation_points(sys, w) -> np.ndarray:
     return 1j * w if Ts is None else np.exp(1j * w * Ts)
 
 
-#: Largest eigenvector condition number for which a discrete system is evaluated by its modal
-#: sum (eps·1e4 ≈ 2e-12 relative); above it, a batched linear solve.
-_MODAL_COND_DISCRETE = 1e4
+#: Largest eigenvector condition number for which a system is evaluated by its modal sum
+#: (eps·1e4 ≈ 2e-12 relative); above it, a batched linear solve.
+_MODAL_COND = 1e4
 #: Largest stacked system of the per-point solve in :func:`freqresp` [bytes].
 _SOLVE_CHUNK_BYTES = 64 * 2**20
 
@@ -71,12 +71,13 @@ def response_function(sys):
     # holds with z for a discrete system. Defective A (e.g. a delay chain of poles at z = 0)
     # fails the conditioning test and takes the per-point solve.
     lam, V = np.linalg.eig(A)
-    discrete = is_discrete(G)
     # The modal sum loses about eps·cond(V) (measured: 2.4e-7 at Nyquist on a 14-state discrete
     # R with cond(V) = 6e7, against 2.4e-10 by the solve; python-control's G(z) is 1.1e-5 off
-    # there and takes 14 ms for 2000 points against 10.5 ms for the batched solve). Discrete
-    # systems therefore take the modal sum only below cond(V) = 1e4, continuous ones below 1e8.
-    if np.linalg.cond(V) < (_MODAL_COND_DISCRETE if discrete else 1e8):
+    # there and takes 14 ms for 2000 points against 10.5 ms for the batched solve; on a
+    # continuous fixed-order Q with a double pole split by 7e-8 relative, cond(V) = 2.2e7, it
+    # was 1.6e-6 off, enough to move the Q's objective by 5e-8). Both take the modal sum only
+    # below cond(V) = 1e4.
+    if np.linalg.cond(V) < _MODAL_COND:
         cv = (C @ V).ravel()
         wb = np.linalg.solve(V, B).ravel()
         resid = cv * wb

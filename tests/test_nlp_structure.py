@@ -3,7 +3,8 @@
 The gradient, the Jacobian and the Hessian of the Lagrangian that IPOPT gets are assembled from
 per-frequency derivatives (qsynth.synth.fixed_order_structure); here they are checked against
 CasADi's own differentiation of the NLP's f and g, and the constraint rows against the problem's
-|RQ|/bound and |Q|/q_hf evaluated independently.
+|RQ|/bound and |Q|/q_hf evaluated independently; the working set of rows IPOPT sees is drawn from
+those rows, and a solution must hold on all of them.
 """
 
 import casadi as ca
@@ -13,6 +14,7 @@ import pytest
 import qsynth as qs
 
 from qsynth.core.lti import freqresp
+import qsynth.synth.fixed_order_nlp as fn
 from qsynth.synth.fixed_order_nlp import SOLVE_TIGHTEN, FixedOrderNLP
 from qsynth.synth.fixed_order_structure import NLPStructure
 
@@ -80,3 +82,41 @@ def test_one_row_per_frequency_is_the_tighter_bound(problem):
     np.testing.assert_allclose(np.sqrt(rows) * (1 - SOLVE_TIGHTEN), want, rtol=1e-9, atol=1e-12)
     assert (noise[hf] > want[hf] * (1 - 1e-12)).any() and (noise[hf] < want[hf]).any(), \
         "the points must include some where each bound is the tighter one"
+
+
+def test_working_set_rows_are_the_structures_rows(problem):
+    """The rows the working set picks from (``FixedOrderNLP.rows`` and ``ratios``) are the rows of
+    the full structure, sorted in ω: c|Q| is the square root of the structure's row."""
+    nlp = FixedOrderNLP(problem, 3, 16)
+    extra = np.geomspace(problem.omega[0], problem.omega[-1], 5) * 1.007
+    rng = np.random.default_rng(1)
+    x = np.concatenate([nlp.head_of_poles([-30.0, -200.0 + 300j, -200.0 - 300j]), rng.normal(size=nlp.nx - nlp.n_log)])
+    s = nlp.structure(nlp._extra(extra)[1])
+    _, g = s.functions(x, nlp.parameters(extra))
+    w_all = np.concatenate([nlp.wc, extra])
+    full = np.sqrt(np.array(g).ravel()[: w_all.size])[np.argsort(w_all, kind="stable")]
+    w, c = nlp.rows(extra)
+    np.testing.assert_array_equal(w, np.sort(w_all))
+    np.testing.assert_allclose(nlp.ratios(x, w, c), full, rtol=1e-9, atol=1e-14)
+    keep = nlp.working_set(nlp.ratios(x, w, c))
+    assert keep[:: fn.ROWS_EVERY].all()
+
+
+@pytest.mark.parametrize("order", [3, 4])
+def test_solution_holds_on_every_row_not_only_the_working_set(order):
+    """From a start far inside the constraint the working set is only every 4th frequency; the
+    optimum presses |RQ| against the bound between them. The solution must hold on every row (with
+    one round, no exchange, it broke omitted rows by up to 0.8 % here at orders 2–4)."""
+    from qsynth.jobs.suite import reference_problem
+    from qsynth.synth.fixed_order_starts import random_starts, start_poles
+
+    pb = reference_problem("paper-case")
+    nlp = FixedOrderNLP(pb, order, 16)
+    (_, Q0), = random_starts(pb, order, 1, 1)
+    x0 = nlp.start_point(Q0, start_poles(Q0, order, nlp.top, nlp.axis))
+    x0[nlp.n_log:] *= 0.05
+    w, c = nlp.rows(())
+    assert nlp.working_set(nlp.ratios(x0, w, c)).sum() == -(-w.size // fn.ROWS_EVERY)
+    x, info = nlp.solve(x0)
+    assert info["ok"] and info["success"]
+    assert np.max(nlp.ratios(x, w, c)) ** 2 <= 1 + 1e-7

@@ -38,6 +38,18 @@ Why IPOPT ran out of iterations before, and what fixed it (measured on the refer
   kept in qsynth's cache folder (:mod:`qsynth.synth.compiled_points`): the same operations, the
   same numbers, the Hessian about thirty times faster; without a C compiler the virtual machine
   evaluates them as before.
+* IPOPT's own work per iteration (MUMPS and its vectors, not the function evaluations) grows
+  with the constraint rows: about 3.4 ms an iteration with 400 rows of 9 variables against
+  0.6 ms with 16, on a toy problem of that shape. Most rows are far from their bound at every
+  iterate, so IPOPT sees a working set (:meth:`FixedOrderNLP.working_set`): every 4th
+  constraint frequency, the ones near their bound and the local maxima of c|Q| with their
+  neighbours; an omitted row the solution breaks joins the set and IPOPT goes on from there,
+  so the solution holds on every row, as before. On the reference suite's orders 1–4 (48 runs,
+  ``benchmarks/fixed_order_suite.py --fast --orders 4``) the median time of a call fell from
+  8.0× to 4.5× the convex program of order 16; 44 objectives are unchanged within 1e-6, two
+  better (by 3.9e-4 and 2.3e-6) and two worse (by 3.9e-5 and 2.2e-4, both at order 2: IPOPT's
+  path from the same starts ends in another local optimum). Every 8th row instead of every
+  4th was as fast on the suite but changed five objectives by up to 1.7 %.
 
 """
 
@@ -56,7 +68,7 @@ from qsynth.synth.problem import DesignProblem
 from qsynth.synth.status import Status
 
 __all__ = ["FixedOrderNLP", "MAX_CHUNKS", "SLOT_STEP", "SOLVE_TIGHTEN", "DISCRETE_CEILING", "CEILING_MARGIN", "START_MARGIN",
-           "lstsq"]
+           "ROWS_EVERY", "ROWS_LEVEL", "ROWS_PEAK_LEVEL", "ROWS_ROUNDS", "ROWS_VIOLATION", "lstsq"]
 
 #: Chunks of a full solve (each restarts IPOPT from the last iterate): at most 300 iterations.
 MAX_CHUNKS = 12
@@ -73,6 +85,16 @@ CEILING_MARGIN = 1e-3
 SLOT_STEP = 16
 #: Starts are scaled to ``bound·(1 − START_MARGIN)`` on the grid: strictly inside the constraint.
 START_MARGIN = 1e-3
+#: The working set of constraint rows (:meth:`FixedOrderNLP.working_set`): every ``ROWS_EVERY``-th
+#: constraint frequency, every one at ≥ ``ROWS_LEVEL`` of its bound and every local maximum of
+#: c|Q| above ``ROWS_PEAK_LEVEL`` (with their neighbours).
+ROWS_EVERY = 4
+ROWS_LEVEL = 0.95
+ROWS_PEAK_LEVEL = 0.285
+#: Rounds of one solve: an omitted row the solution breaks joins the working set and IPOPT goes on.
+ROWS_ROUNDS = 8
+#: An omitted row counts as broken above 1 + this in c²|Q|² (or above the kept rows' own violation).
+ROWS_VIOLATION = 1e-7
 
 
 class FixedOrderNLP:
@@ -337,39 +359,104 @@ class FixedOrderNLP:
             [self.sigma] if self.sigma > 0 else [])
         return np.concatenate([self._p_obj, self.axis.warp(self.wc), self.axis.warp(ws), c_base, c_slots, tail])
 
+    # -- the working set of constraint rows ---------------------------------------------
+    def rows(self, extra_omega=()) -> tuple[np.ndarray, np.ndarray]:
+        """(ω, c) of every constraint frequency of the problem with ``extra_omega``, sorted in ω:
+        the coefficient c of the row c²|Q(jω)|² ≤ 1, the tighter of |R|/bound and, above the noise
+        corner, 1/q_hf (as in :meth:`parameters`)."""
+        extra, _ = self._extra(extra_omega)
+        pb = self.problem
+        w = np.concatenate([self.wc, extra])
+        c = np.abs(pb.R_response(w)) if extra.size else self._rc_base.copy()
+        c = c / (pb.bound * (1 - SOLVE_TIGHTEN))
+        if self.has_hf:
+            c = np.maximum(c, pb.hf_mask(w).astype(float) / (float(pb.q_hf_bound) * (1 - SOLVE_TIGHTEN)))
+        order = np.argsort(w, kind="stable")
+        return w[order], c[order]
+
+    def ratios(self, x, w: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """c |Q(jω)| at ``x`` (≤ 1 where the row holds) on the frequencies ``w``."""
+        return c * np.abs(self.columns(x, w) @ np.asarray(x, float)[self.n_log:])
+
+    @staticmethod
+    def working_set(v: np.ndarray) -> np.ndarray:
+        """The rows IPOPT sees, from the ratios ``v`` on the sorted constraint frequencies: every
+        :data:`ROWS_EVERY`-th, every one at ≥ :data:`ROWS_LEVEL` of its bound, every local maximum
+        above :data:`ROWS_PEAK_LEVEL`, and the neighbours of the last two kinds."""
+        near = v >= ROWS_LEVEL
+        peak = np.zeros(v.size, bool)
+        if v.size > 1:
+            peak[1:-1] = (v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:])
+            peak[0], peak[-1] = v[0] >= v[1], v[-1] >= v[-2]
+        s = near | (peak & (v >= ROWS_PEAK_LEVEL))
+        keep = s.copy()
+        keep[1:] |= s[:-1]
+        keep[:-1] |= s[1:]
+        keep[::ROWS_EVERY] = True
+        return keep
+
+    def _row_parameters(self, w: np.ndarray, c: np.ndarray, n_rows: int) -> np.ndarray:
+        """The parameter vector of the structure with ``n_rows`` constraint rows holding (w, c)
+        (the spare rows have c = 0: 0 ≤ 1)."""
+        ws, cs = np.ones(n_rows), np.zeros(n_rows)
+        ws[: w.size], cs[: w.size] = w, c
+        tail = [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else []) + (
+            [self.sigma] if self.sigma > 0 else [])
+        return np.concatenate([self._p_obj, self.axis.warp(ws), cs, tail])
+
+    # -- solve --------------------------------------------------------------------------
     def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:
-        """IPOPT from ``x0`` with ``extra_omega`` in the slots: one chunk of :data:`ITER_CHUNK`
-        iterations when ``screen``, else chunks until IPOPT reports convergence (at most
-        :data:`MAX_CHUNKS`; each chunk restarts from the last iterate)."""
-        shared = self.structure(self._extra(extra_omega)[1])
-        solver = shared.solver
-        p = self.parameters(extra_omega)
+        """IPOPT from ``x0`` on the working set of the constraint rows of the problem with
+        ``extra_omega`` (:meth:`working_set` at ``x0``): one chunk of :data:`ITER_CHUNK`
+        iterations when ``screen``, else chunks until IPOPT reports convergence, and when the
+        solution breaks an omitted row by more than IPOPT breaks a kept one, those rows and the
+        working set at the solution join and IPOPT goes on from there (at most
+        :data:`ROWS_ROUNDS` rounds and :data:`MAX_CHUNKS` chunks in all; each chunk restarts
+        from the last iterate)."""
+        n, rolloff, n_obj, _, ipopt_options, has_dc, has_settle, _ = self._shape
+        w, c = self.rows(extra_omega)
         t0 = time.perf_counter()
         x = np.clip(np.asarray(x0, float), self.lbx, self.ubx)
-        iterations, status, success = 0, "", False
-        for _ in range(1 if screen else MAX_CHUNKS):
-            self.solves += 1
-            try:
-                sol = solver(x0=x, lbx=self.lbx, ubx=self.ubx, lbg=shared.lbg, ubg=shared.ubg, p=p)
-            except RuntimeError as exc:
-                return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": "exception",
-                                               "success": False, "iterations": iterations,
-                                               "message": f"IPOPT failed: {exc}", "time": time.perf_counter() - t0}
-            st = solver.stats()
-            xn = np.array(sol["x"]).ravel()
-            iterations += int(st.get("iter_count", 0))
-            status, success = str(st.get("return_status")), bool(st.get("success"))
-            if not np.all(np.isfinite(xn)):
-                return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": status,
-                                               "success": False, "iterations": iterations,
-                                               "message": f"IPOPT returned a non-finite point ({status})",
-                                               "time": time.perf_counter() - t0}
-            x = xn
-            if success or status != "Maximum_Iterations_Exceeded":
+        keep = self.working_set(self.ratios(x, w, c))
+        iterations, status, success, rounds = 0, "", False, 0
+        chunks = 1 if screen else MAX_CHUNKS
+        while chunks > 0 and rounds < ROWS_ROUNDS:
+            rounds += 1
+            idx = np.flatnonzero(keep)
+            n_rows = SLOT_STEP * -(-idx.size // SLOT_STEP)
+            shared = nlp_structure(n, rolloff, n_obj, n_rows, ipopt_options, has_dc, has_settle)
+            p = self._row_parameters(w[idx], c[idx], n_rows)
+            while chunks > 0:
+                chunks -= 1
+                self.solves += 1
+                try:
+                    sol = shared.solver(x0=x, lbx=self.lbx, ubx=self.ubx, lbg=shared.lbg, ubg=shared.ubg, p=p)
+                except RuntimeError as exc:
+                    return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": "exception",
+                                                   "success": False, "iterations": iterations, "rounds": rounds,
+                                                   "message": f"IPOPT failed: {exc}", "time": time.perf_counter() - t0}
+                st = shared.solver.stats()
+                xn = np.array(sol["x"]).ravel()
+                iterations += int(st.get("iter_count", 0))
+                status, success = str(st.get("return_status")), bool(st.get("success"))
+                if not np.all(np.isfinite(xn)):
+                    return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": status,
+                                                   "success": False, "iterations": iterations, "rounds": rounds,
+                                                   "message": f"IPOPT returned a non-finite point ({status})",
+                                                   "time": time.perf_counter() - t0}
+                x = xn
+                if success or status != "Maximum_Iterations_Exceeded":
+                    break
+            if screen or not success:
                 break
-        return x, {"ok": True, "ipopt": status, "success": success, "iterations": iterations,
+            v2 = self.ratios(x, w, c) ** 2
+            tol = max(ROWS_VIOLATION, float(np.max(v2[keep])) - 1.0)
+            broken = (v2 > 1.0 + tol) & ~keep
+            if not broken.any():
+                break
+            keep |= broken | self.working_set(np.sqrt(v2))
+        return x, {"ok": True, "ipopt": status, "success": success, "iterations": iterations, "rounds": rounds,
                    "time": time.perf_counter() - t0, "status": Status.OPTIMAL, "message": ""}
-
 
 def lstsq(M: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Real least squares of a complex system (stacked real and imaginary parts)."""

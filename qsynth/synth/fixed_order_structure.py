@@ -152,7 +152,15 @@ class NLPStructure:
 
     def _point_functions(self):
         """Per-frequency SX functions of (x, point parameters, σ): the objective term and the
-        constraint rows of one frequency, each with its derivatives (small graphs, built fast)."""
+        constraint rows of one frequency, each with its derivatives (small graphs, built fast).
+        They depend on the order, the roll-off and the settling shift only, so structures of
+        other grid sizes share them (:data:`_POINTS`)."""
+        key = (self.n, self.rolloff, self.has_settle)
+        if key not in _POINTS:
+            _POINTS[key] = self._build_point_functions()
+        return _POINTS[key]
+
+    def _build_point_functions(self):
         xs = ca.SX.sym("x", self.nx)
         ss = ca.SX.sym("s", 1 if self.has_settle else 0)
         self._sigma = ss[0] if self.has_settle else None
@@ -324,6 +332,11 @@ class NLPStructure:
         # the upper triangle only (what IPOPT reads): the lower one is never computed
         return ca.Function("curvature", [xs, w, ss, al, ur, ui], [ca.triu(ca.densify(al * ca.mtimes(Jq.T, Jq) + H_s))])
 
+
+#: Per-frequency functions by (order, roll-off, settling shift), built once per process: every
+#: structure of that kind, whatever its grid sizes, maps the same ones (building them and loading
+#: their compiled C was two thirds of building a structure).
+_POINTS: dict = {}
 
 #: Built NLP structures, most recently used last (building costs ~0.1 s; solving ~10 ms).
 _STRUCTURES: dict = {}

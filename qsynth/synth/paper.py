@@ -203,19 +203,33 @@ class _Paper:
 
     def excess(self, wc, target: float) -> float:
         """How far g = 1 at the corner ``wc`` is from the bounds: max(‖RQ‖∞/(target·bound),
-        sup|Q|/(target·q_hf)) − 1, ≤ 0 where both hold. Where the grid already shows ‖RQ‖ above
-        the bound, that grid ratio (a lower bound of the exact one, so of the same sign) is returned
-        without the exact norm or the noise peak."""
+        sup|Q|/(target·q_hf)) − 1, ≤ 0 where both hold. Where the grid already shows ‖RQ‖ or |Q|
+        above its bound, that grid ratio (a lower bound of the exact one, so of the same sign) is
+        returned without the exact norm or the noise peak."""
         pb = self.problem
         q = self.q(1.0, wc)
         lim = target * pb.bound
         grid = pb.rs_grid(q) / lim  # a lower bound of the verified one: above the bound, no need to verify
         if grid > 1 + GRID_SURE:
             return grid - 1.0
+        if self.noise:  # the same for the noise bound: |Q| on the grid points inside its band
+            hf_grid = self._hf_grid(q) / (target * pb.q_hf_bound)
+            if hf_grid > 1 + GRID_SURE:
+                return hf_grid - 1.0
         v = pb.rs_verified(q).value / lim
         if v <= 1.0 and self.noise:
             v = max(v, self.hf(1.0, wc) / (target * pb.q_hf_bound))
         return v - 1.0
+
+    def _hf_grid(self, q) -> float:
+        """max |Q| on the constraint grid's points inside the band of :func:`hf_peak` (from the
+        noise corner; to π/Ts on the unit circle): a lower bound of that exact peak."""
+        pb = self.problem
+        w = pb.constraint_omega
+        inside = w >= pb.q_hf_frequency
+        if self.Ts is not None:
+            inside &= w <= np.pi / self.Ts
+        return float(np.max(np.abs(freqresp(q, w[inside])))) if inside.any() else 0.0
 
     def gain(self, wc) -> float:
         """Step 2c in closed form: both ‖R g Q‖∞ and sup |g Q| are g times their value at g = 1."""

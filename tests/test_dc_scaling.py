@@ -34,3 +34,28 @@ def test_scaling_is_feasible_and_maximal(observer_case, blow_up):
     assert _ratio(problem, raised) > 1.0 - SCALE_SAFETY
     # the scaled Q keeps the DC condition
     assert abs(dc_gain(Qs) - problem.dc_target) <= 1e-9 * max(1.0, abs(problem.dc_target))
+
+
+def test_the_dc_part_alone_may_break_a_bound(monkeypatch):
+    """On the robot's deployable loop the DC part alone (g = 0) was 0.22 % above the bound while
+    g = 0.5 met it; the scaling gave up (g = 0) and refinement went on without end. Along a line
+    whose ratio is the convex v(g) = a (g − 0.55)² + 0.9985 with v(0) = 1.0022 and v(1) > 1, the
+    largest feasible g is 0.55 + √(0.0015/a)."""
+    import control as ct
+
+    import qsynth.synth.refine as refine
+
+    a = (1.0022 - 0.9985) / 0.55 ** 2
+
+    class Line:
+        dc_target = 1.0
+
+        @staticmethod
+        def impose_dc(Q):
+            return Q
+
+    monkeypatch.setattr(refine, "_ratio", lambda problem, Q: a * (float(Q.D[0, 0]) - 0.55) ** 2 + 0.9985)
+    Qs, g = refine._dc_scale_to_bound(Line(), ct.ss([], [], [], [[1.0]]))
+    want = 0.55 + ((1 - SCALE_SAFETY - 0.9985) / a) ** 0.5
+    assert g == pytest.approx(want, rel=1e-5)
+    assert refine._ratio(Line(), Qs) <= 1.0 - SCALE_SAFETY

@@ -28,6 +28,7 @@ from typing import Callable
 
 import control as ct
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from qsynth.core.lti import freqresp, minreal
 from qsynth.synth.problem import DesignProblem
@@ -40,6 +41,8 @@ __all__ = ["RefinementResult", "refine", "verify", "scale_q", "guard_frequencies
 POLISH_TOL = 1e-3
 #: Scaling aims this far (relative) below the bound, so re-verification cannot round above it.
 SCALE_SAFETY = 1e-8
+#: The lowest point of the DC line (:func:`_dc_scale_to_bound`) is found to this width in g.
+LINE_XTOL = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,22 +273,32 @@ def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 12, rtol: float =
     to (1, v(1)) lies above v, and where the chord reaches the target v is below it. Every step
     is therefore feasible (and re-verified: a step that is not, numerically, halves towards g_lo),
     and g_lo rises to the largest feasible g. The chord meets the target after a few steps on an
-    almost affine v, where a bisection from [0, 1] needs 40 verifications."""
+    almost affine v, where a bisection from [0, 1] needs 40 verifications. When the DC part alone
+    (g = 0) breaks a bound, the feasible end is the line's lowest point (v is convex; found to
+    ``LINE_XTOL``), if it meets the bounds: on the robot's deployable loop a fixed-order Q 1.6e-4
+    above the bound had v(0) = 1.0022 but v(0.5) = 0.9987, and refinement went on without end."""
     target = 1.0 - SCALE_SAFETY
 
     def at(g):
         Qg = problem.impose_dc(scale_q(Q, g))
         return Qg, _ratio(problem, Qg)
 
-    Q0, v0 = at(0.0)
-    if not v0 <= 1.0:  # even the DC part alone breaks a bound: the smallest ratio on the line
-        return Q0, 0.0
     Q1, v1 = at(1.0)
     if v1 <= target:
         return Q1, 1.0
-    if v0 > target:  # no room between the DC part and the bound
-        return Q0, 0.0
-    lo, Qlo, vlo = 0.0, Q0, v0
+    lo = 0.0
+    Qlo, vlo = at(lo)
+    if not vlo <= target:
+        # the DC part alone breaks a bound (or sits on it): v is convex on the line, so its
+        # lowest point (bounded golden section) is a feasible end where any point of the line is
+        if not np.isfinite(v1):
+            return Qlo, 0.0
+        res = minimize_scalar(lambda g: at(g)[1], bounds=(0.0, 1.0), method="bounded",
+                              options={"xatol": LINE_XTOL})
+        lo = float(res.x)
+        Qlo, vlo = at(lo)
+        if not vlo <= target:  # no point of the line meets the bounds
+            return at(0.0)[0], 0.0
     for _ in range(steps):
         g = lo + (1.0 - lo) * (target - vlo) / (v1 - vlo)
         if g - lo <= rtol * max(g, 1e-300):

@@ -3,10 +3,11 @@
 
 Starts are strictly feasible: projected onto the DC condition (the minimum-norm change of the
 numerator) and scaled into the grid constraint; every Q handed back goes through
-:meth:`DesignProblem.impose_dc`, which removes IPOPT's residual exactly. Refinement frequencies
-enter as parameters (spare slots with |R|² = 0 are inactive), so one IPOPT instance serves every
-refinement step that fits its slots; the slots come in steps of ``SLOT_STEP`` (none before the
-first refinement), because an empty slot costs as much per iteration as a used one.
+:meth:`DesignProblem.impose_dc`, which removes IPOPT's residual exactly. The constraint rows
+(the grid's and the refinement frequencies) enter as parameters, and IPOPT sees a working set of
+them (last item below) in a structure whose row count is the next multiple of ``SLOT_STEP``
+(spare rows with c = 0 are inactive), so one IPOPT instance serves every solve of that size; an
+empty row costs as much per iteration as a used one.
 
 Why IPOPT ran out of iterations before, and what fixed it (measured on the reference suite,
 :mod:`qsynth.jobs.suite`, with ``benchmarks/fixed_order_suite.py``):

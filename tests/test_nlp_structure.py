@@ -120,3 +120,19 @@ def test_solution_holds_on_every_row_not_only_the_working_set(order):
     x, info = nlp.solve(x0)
     assert info["ok"] and info["success"]
     assert np.max(nlp.ratios(x, w, c)) ** 2 <= 1 + 1e-7
+
+
+@pytest.mark.parametrize("order, settle", [(1, None), (4, None), (3, 0.2)])
+def test_objective_on_the_grid_is_the_structures_objective(problem, order, settle):
+    """``objective_grid`` evaluates √Σ|a − bQ|² from the sections in numpy (no structure is built
+    for it); it is the NLP's own objective (J_s √f), with and without the settling shift."""
+    pb = problem if settle is None else qs.DesignProblem(problem.factors, problem.R, omega=problem.omega,
+                                                         settle=settle)
+    nlp = FixedOrderNLP(pb, order, 16)
+    s, p = nlp.structure(0), nlp.parameters(())
+    rng = np.random.default_rng(order)
+    for _ in range(10):
+        x = np.concatenate([rng.uniform(nlp.lbx[: nlp.n_log] + 0.5, nlp.ubx[: nlp.n_log] - 0.5),
+                            rng.normal(size=nlp.nx - nlp.n_log)])
+        ref = np.sqrt(float(s.objective(x, p))) * nlp.js
+        assert nlp.objective_grid(x) == pytest.approx(ref, rel=1e-12)

@@ -137,8 +137,10 @@ class FixedOrderNLP:
         pairs = np.where(self.wc[k] == w, k, -1)
         self._shape = (self.n, self.rolloff, w.size, self.wc.size, ipopt_options,
                        self.dc_target is not None, self.sigma > 0, pairs)
-        self.st = self.structure(0)
-        self.nq, self.nr, self.n_log, self.nx = self.st.nq, self.st.nr, self.st.n_log, self.st.nx
+        # the NLP's sizes (those of NLPStructure); its structures are built when a solve needs one
+        self.nq, self.nr = self.n // 2, self.n % 2
+        self.n_log = 2 * self.nq + self.nr
+        self.nx = self.n_log + self.n + (0 if self.rolloff else 1)
         lo, hi = np.log(self.bottom), np.log(self.top)
         log_zmin = float(np.log(2 * MIN_DAMPING))
         lb, ub = [], []
@@ -155,11 +157,10 @@ class FixedOrderNLP:
         self.js = max(problem.pointwise_bound(), 1e-3 * self.j0, 1e-300)
         self._p_obj = np.concatenate([ax.warp(w), a.real, a.imag, b.real, b.imag])
         self._rc_base = np.abs(problem.R_response(self.wc))
-        self._p_default = self.parameters(())
         self.solves = 0
 
     def _q_expr(self, x, w):
-        return self.st.q_expr(x, w)
+        return self.structure(0).q_expr(x, w)
 
     # -- parameterization ---------------------------------------------------------------
     def sections(self, x) -> list:
@@ -212,9 +213,12 @@ class FixedOrderNLP:
         return x
 
     def objective_grid(self, x) -> float:
-        """‖WS‖₂ on the grid at ``x`` (the NLP objective, unscaled)."""
-        f = float(self.st.objective(np.asarray(x, float), self._p_default))
-        return float(np.sqrt(max(f, 0.0)) * self.js)
+        """‖WS‖₂ on the grid at ``x`` (the NLP objective, unscaled): √Σ|a_k − b_k Q(jω_k)|² with Q
+        from :meth:`columns` (the same sections as the NLP's; no structure needs building)."""
+        x = np.asarray(x, float)
+        a, b = self.problem.objective_terms()
+        q = self.columns(x, self.problem.omega) @ x[self.n_log:]
+        return float(np.sqrt(np.sum(np.abs(a - b * q) ** 2)))
 
     def constraint_peak(self, x, problem: DesignProblem) -> float:
         """max over ``problem``'s constraint grid of |RQ|/bound and |Q|/q_hf (≤ 1: feasible)."""

@@ -141,3 +141,14 @@ def test_pid_baseline_tracks_like_case1(case1):
     swapped = qs.PIDGains(Kp=gb.Kv, Ki=gb.Ki, Kv=gb.Kp)
     yprinted = ct.step_response(ct.feedback(plant.tf * swapped.tf, 1), t).outputs
     assert np.max(np.abs(y2dof - yprinted)) > 0.3
+
+
+def test_a_given_noise_bound_without_its_corner_starts_at_the_grids_top_decade(case1):
+    """``q_hf_bound`` alone: the documented corner (the grid's top / 10) is used, and every method
+    that checks the bound gets it (the paper's default corner and its certificate failed on None)."""
+    plant, _, f = case1
+    R = qs.deviation(f, qs.perturbed_plant(plant, inertia=1.6, damping=1.2, delay=0.6e-3), pade_order=3)
+    problem = qs.DesignProblem(f, R, q_hf_bound=0.5)
+    assert problem.q_hf_frequency == pytest.approx(problem.omega[-1] / 10)
+    d = qs.synthesize(problem, "paper")
+    assert d.accepted and d.q_hf_frequency == problem.q_hf_frequency

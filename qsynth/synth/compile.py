@@ -144,8 +144,9 @@ def objective_terms(factors, omega, weight, disturbance_weight, weights) -> tupl
 
 def _noise_bound(spec: ProblemSpec, omega: np.ndarray, models: tuple) -> tuple[float | None, float | None]:
     """(q_hf_bound, q_hf_frequency): as given, or derived from ``noise_factor`` (None, None: no bound)."""
-    if spec.q_hf_bound is not None:
-        return float(spec.q_hf_bound), (None if spec.q_hf_frequency is None else float(spec.q_hf_frequency))
+    if spec.q_hf_bound is not None:  # a given bound starts at the given corner, else at the grid's top / 10
+        w0 = float(omega[-1]) / 10 if spec.q_hf_frequency is None else float(spec.q_hf_frequency)
+        return float(spec.q_hf_bound), w0
     k = spec.noise_factor
     if k is None:
         return None, (None if spec.q_hf_frequency is None else float(spec.q_hf_frequency))

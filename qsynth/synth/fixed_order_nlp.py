@@ -342,40 +342,42 @@ class FixedOrderNLP:
             raise DesignError(f"{extra.size} refinement frequencies exceed the {self.n_slots} constraint slots")
         return extra, min(self.n_slots, SLOT_STEP * -(-extra.size // SLOT_STEP))
 
+    def coefficients(self, omega, r_abs) -> np.ndarray:
+        """c of the row c²|Q(jω)|² ≤ 1 at ``omega`` from |R| there (``r_abs``): the tighter of
+        |R|/bound and, above the noise corner, 1/q_hf (one row bounds |Q(jω)|,
+        :mod:`qsynth.synth.fixed_order_structure`), both bounds tightened by ``SOLVE_TIGHTEN``."""
+        pb = self.problem
+        c = np.asarray(r_abs, float) / (pb.bound * (1 - SOLVE_TIGHTEN))
+        if self.has_hf:
+            c = np.maximum(c, pb.hf_mask(omega).astype(float) / (float(pb.q_hf_bound) * (1 - SOLVE_TIGHTEN)))
+        return c
+
+    def _tail(self) -> list:
+        """The parameters after the constraint rows: J_s, the ceiling, q₀ and σ where they apply."""
+        return [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else []) + (
+            [self.sigma] if self.sigma > 0 else [])
+
     def parameters(self, extra_omega=()) -> np.ndarray:
         """The parameter vector of :class:`~qsynth.synth.fixed_order_structure.NLPStructure` with
-        ``extra_omega`` in the spare slots (of the structure ``structure(slots)``, :meth:`_extra`).
-        A constraint point's coefficient is the tighter of |R|/bound and, above the noise corner,
-        1/q_hf (one row bounds |Q(jω)|, :mod:`qsynth.synth.fixed_order_structure`)."""
+        ``extra_omega`` in the spare slots (of the structure ``structure(slots)``, :meth:`_extra`);
+        each constraint point's coefficient from :meth:`coefficients`."""
         extra, slots = self._extra(extra_omega)
-        pb = self.problem
-        ws, rs = np.ones(slots), np.zeros(slots)
+        ws, c_slots = np.ones(slots), np.zeros(slots)
         ws[: extra.size] = extra
-        bound = pb.bound * (1 - SOLVE_TIGHTEN)
         if extra.size:
-            rs[: extra.size] = np.abs(pb.R_response(extra))
-        c_base, c_slots = self._rc_base / bound, rs / bound
-        if self.has_hf:
-            q_hf = float(pb.q_hf_bound) * (1 - SOLVE_TIGHTEN)
-            c_base = np.maximum(c_base, pb.hf_mask(self.wc).astype(float) / q_hf)
-            if extra.size:
-                c_slots[: extra.size] = np.maximum(c_slots[: extra.size], pb.hf_mask(extra).astype(float) / q_hf)
-        tail = [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else []) + (
-            [self.sigma] if self.sigma > 0 else [])
-        return np.concatenate([self._p_obj, self.axis.warp(self.wc), self.axis.warp(ws), c_base, c_slots, tail])
+            c_slots[: extra.size] = self.coefficients(extra, np.abs(self.problem.R_response(extra)))
+        c_base = self.coefficients(self.wc, self._rc_base)
+        return np.concatenate([self._p_obj, self.axis.warp(self.wc), self.axis.warp(ws), c_base, c_slots,
+                               self._tail()])
 
     # -- the working set of constraint rows ---------------------------------------------
     def rows(self, extra_omega=()) -> tuple[np.ndarray, np.ndarray]:
-        """(ω, c) of every constraint frequency of the problem with ``extra_omega``, sorted in ω:
-        the coefficient c of the row c²|Q(jω)|² ≤ 1, the tighter of |R|/bound and, above the noise
-        corner, 1/q_hf (as in :meth:`parameters`)."""
+        """(ω, c) of every constraint frequency of the problem with ``extra_omega``, sorted in ω,
+        with c from :meth:`coefficients` (the rows of :meth:`parameters`)."""
         extra, _ = self._extra(extra_omega)
-        pb = self.problem
         w = np.concatenate([self.wc, extra])
-        c = np.abs(pb.R_response(w)) if extra.size else self._rc_base.copy()
-        c = c / (pb.bound * (1 - SOLVE_TIGHTEN))
-        if self.has_hf:
-            c = np.maximum(c, pb.hf_mask(w).astype(float) / (float(pb.q_hf_bound) * (1 - SOLVE_TIGHTEN)))
+        r = np.concatenate([self._rc_base, np.abs(self.problem.R_response(extra))]) if extra.size else self._rc_base
+        c = self.coefficients(w, r)
         order = np.argsort(w, kind="stable")
         return w[order], c[order]
 
@@ -405,9 +407,7 @@ class FixedOrderNLP:
         (the spare rows have c = 0: 0 ≤ 1)."""
         ws, cs = np.ones(n_rows), np.zeros(n_rows)
         ws[: w.size], cs[: w.size] = w, c
-        tail = [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else []) + (
-            [self.sigma] if self.sigma > 0 else [])
-        return np.concatenate([self._p_obj, self.axis.warp(ws), cs, tail])
+        return np.concatenate([self._p_obj, self.axis.warp(ws), cs, self._tail()])
 
     # -- solve --------------------------------------------------------------------------
     def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:

@@ -222,13 +222,11 @@ class _Paper:
         return v - 1.0
 
     def _hf_grid(self, q) -> float:
-        """max |Q| on the constraint grid's points inside the band of :func:`hf_peak` (from the
-        noise corner; to π/Ts on the unit circle): a lower bound of that exact peak."""
+        """max |Q| on the constraint grid's points above the noise corner (``hf_mask``), to π/Ts on
+        the unit circle: a lower bound of :func:`hf_peak`'s exact peak over that band."""
         pb = self.problem
         w = pb.constraint_omega
-        inside = w >= pb.q_hf_frequency
-        if self.Ts is not None:
-            inside &= w <= np.pi / self.Ts
+        inside = pb.hf_mask(w) & (w <= (np.inf if self.Ts is None else np.pi / self.Ts))
         return float(np.max(np.abs(freqresp(q, w[inside])))) if inside.any() else 0.0
 
     def gain(self, wc) -> float:

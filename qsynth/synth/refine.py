@@ -287,8 +287,8 @@ def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 12, rtol: float =
     if v1 <= target:
         return Q1, 1.0
     lo = 0.0
-    Qlo, vlo = at(lo)
-    if not vlo <= target:
+    Q0, v0 = Qlo, vlo = at(lo)
+    if not v0 <= target:
         # the DC part alone breaks a bound (or sits on it): v is convex on the line, so its
         # lowest point (bounded golden section) is a feasible end where any point of the line is
         if not np.isfinite(v1):
@@ -298,7 +298,7 @@ def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 12, rtol: float =
         lo = float(res.x)
         Qlo, vlo = at(lo)
         if not vlo <= target:  # no point of the line meets the bounds
-            return at(0.0)[0], 0.0
+            return Q0, 0.0
     for _ in range(steps):
         g = lo + (1.0 - lo) * (target - vlo) / (v1 - vlo)
         if g - lo <= rtol * max(g, 1e-300):

@@ -27,6 +27,9 @@ from qsynth.synth.modes import pole_radius
 
 __all__ = ["CompiledProblem", "RSNorm"]
 
+#: Grids whose R response a problem keeps (the oldest goes first).
+_RESPONSE_CACHE = 64
+
 
 @dataclass(frozen=True)
 class RSNorm:
@@ -63,6 +66,8 @@ class CompiledProblem:
     terms: tuple = field(default=(), repr=False)  #: objective terms (a, b) on omega, read-only
     settle_time: float | None = None  #: no pole of Q slower than this [s] (None: no constraint)
     nominal_time_constant: float = 0.0  #: slowest mode of the nominal (Q = 0) loop [s]
+    #: R_response of the grids asked for (shared with the refined problems, whose R is the same)
+    response_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     # -- what the problem is ------------------------------------------------------------
     @property
@@ -136,10 +141,24 @@ class CompiledProblem:
 
     def R_response(self, omega) -> np.ndarray:
         """R(jω) for one rational model (complex); otherwise the envelope max_k |R_k| (real):
-        the constraint is on magnitudes, so |R_k Q| ≤ bound ∀k ⇔ max_k |R_k| |Q| ≤ bound."""
+        the constraint is on magnitudes, so |R_k Q| ≤ bound ∀k ⇔ max_k |R_k| |Q| ≤ bound.
+        Read-only; a grid asked for before is answered from :attr:`response_cache` (a solve asks
+        for the same constraint grid at every start and refinement step, and an R with a Padé
+        delay is evaluated by one linear solve per point)."""
+        w = np.asarray(omega, dtype=float).ravel()
+        key = w.tobytes()
+        hit = self.response_cache.get(key)
+        if hit is not None:
+            return hit
         if self.single_rational:
-            return freqresp(self.models[0].model, omega)
-        return np.max(np.vstack([m.envelope(omega) for m in self.models]), axis=0)
+            r = freqresp(self.models[0].model, w)
+        else:
+            r = np.max(np.vstack([m.envelope(w) for m in self.models]), axis=0)
+        r.setflags(write=False)
+        if len(self.response_cache) >= _RESPONSE_CACHE:
+            self.response_cache.pop(next(iter(self.response_cache)))
+        self.response_cache[key] = r
+        return r
 
     def objective_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """(a, b) with J(Q)² ≈ Σ |a_k − b_k Q(jω_k)|² on :attr:`omega`."""

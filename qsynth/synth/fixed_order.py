@@ -185,9 +185,7 @@ def _screen(problem, gp, nlp, named, records, candidates) -> list:
         if Qr is None:
             rec["failure"] = "balanced truncation failed"
             continue
-        v = gp.rs_verified(Qr)
-        if (v.value <= problem.bound and (not problem.rolloff or abs(Qr.D[0, 0]) == 0) and hf_holds(gp, Qr)
-                and dc_holds(gp, Qr)):
+        if _verifies(problem, gp, Qr):
             Jg = problem.objective_grid(Qr)
             rec.update(verified_as_given=True, objective_as_given=Jg)
             candidates.append((Jg, idx, Qr, None, None))
@@ -202,6 +200,16 @@ def _screen(problem, gp, nlp, named, records, candidates) -> list:
                    rank_objective=min(J0, J1))
         screened.append((min(J0, J1), idx, x1f if J1 < J0 else x0))
     return screened
+
+
+def _verifies(problem, gp, Q) -> bool:
+    """Q as given meets every constraint of ``gp``: the cheap conditions first, and with one
+    rational R the grid's ‖RQ‖ (a lower bound of the exact norm) before the Hamiltonian."""
+    if problem.rolloff and abs(Q.D[0, 0]) != 0 or not (hf_holds(gp, Q) and dc_holds(gp, Q)):
+        return False
+    if gp.single_rational and not gp.rs_grid(Q) <= problem.bound:
+        return False
+    return gp.rs_verified(Q).value <= problem.bound
 
 
 def _step_solver(nlp, state: dict):

@@ -136,3 +136,58 @@ def test_objective_on_the_grid_is_the_structures_objective(problem, order, settl
                             rng.normal(size=nlp.nx - nlp.n_log)])
         ref = np.sqrt(float(s.objective(x, p))) * nlp.js
         assert nlp.objective_grid(x) == pytest.approx(ref, rel=1e-12)
+
+
+def test_a_full_solve_keeps_its_iteration_budget_in_runs_of_run_iter(problem, monkeypatch):
+    """A solve that never converges (tolerances IPOPT cannot reach, no acceptable-level exit) stops
+    at MAX_CHUNKS · ITER_CHUNK iterations in all, in IPOPT runs of at most RUN_ITER each."""
+    from qsynth.synth.fixed_order_starts import random_starts, start_poles
+    from qsynth.synth.fixed_order_structure import ITER_CHUNK
+
+    opts = {"tol": 1e-30, "acceptable_iter": 0, "dual_inf_tol": 1e-30, "constr_viol_tol": 1e-30,
+            "compl_inf_tol": 1e-30}
+    nlp = FixedOrderNLP(problem, 2, 16, opts)
+    (_, Q0), = random_starts(problem, 2, 1, 3)
+    x0 = nlp.start_point(Q0, start_poles(Q0, 2, nlp.top, nlp.axis))
+    runs = []
+    real = type(nlp.structure(0)).solver_for
+
+    def spy(self, max_iter):
+        runs.append(int(max_iter))
+        return real(self, max_iter)
+
+    monkeypatch.setattr(type(nlp.structure(0)), "solver_for", spy)
+    x, info = nlp.solve(x0)
+    assert info["ipopt"] == "Maximum_Iterations_Exceeded"
+    assert info["iterations"] == fn.MAX_CHUNKS * ITER_CHUNK
+    assert runs and max(runs) <= fn.RUN_ITER and sum(runs) == fn.MAX_CHUNKS * ITER_CHUNK
+    x_s, info_s = nlp.solve(x0, screen=True)
+    assert info_s["iterations"] == ITER_CHUNK
+
+
+def test_a_run_of_given_length_is_the_same_nlp(problem):
+    """``solver_for(m)`` builds one IPOPT per run length, once: m = ITER_CHUNK is the screening
+    solver itself."""
+    from qsynth.synth.fixed_order_structure import ITER_CHUNK
+
+    s = FixedOrderNLP(problem, 2, 16).structure(0)
+    assert s.solver_for(ITER_CHUNK) is s.solver
+    assert s.solver_for(50) is s.solver_for(50)
+    assert s.solver_for(50) is not s.solver
+
+
+def test_r_response_is_cached_read_only_and_shared_with_refined_problems(problem):
+    """R_response answers a grid asked for before from the problem's cache: the same values as
+    the model's own response, read-only (a caller cannot change what the next one reads), and a
+    problem with refinement frequencies added shares the cache (its R is the same)."""
+    w = problem.constraint_omega
+    direct = freqresp(problem.R, w)
+    first = problem.R_response(w)
+    np.testing.assert_array_equal(first, direct)
+    assert problem.R_response(np.array(w)) is first
+    assert not first.flags.writeable
+    with pytest.raises(ValueError):
+        first[0] = 0.0
+    refined = problem.compiled.with_extra_frequencies([123.4])
+    assert refined.R_response(w) is first
+    np.testing.assert_array_equal(refined.R_response(np.array([123.4])), freqresp(problem.R, np.array([123.4])))

@@ -27,8 +27,8 @@ Why IPOPT ran out of iterations before, and what fixed it (measured on the refer
   parameters, which is what decides the optimum once constraints are active.
 * Building the NLP cost more than solving it (0.3 s against ~10 ms per IPOPT call): every
   problem number is now a parameter of one structure per shape, built once per process, and
-  the screening and the full solve share it (a full solve is a sequence of chunks of
-  ``ITER_CHUNK`` iterations, each restarted from the last iterate).
+  the screening and the full solve share it (the screening runs one chunk of ``ITER_CHUNK``
+  iterations from each start, a full solve runs of ``RUN_ITER``).
 * Building grew with the grid (seconds at order 4 on ~1000 frequencies: CasADi differentiated
   the whole expanded graph twice). The per-frequency terms are now small functions mapped over
   the grid, and the gradient, Jacobian and Hessian of the Lagrangian are assembled from their
@@ -64,15 +64,22 @@ import numpy as np
 from qsynth.core.errors import DesignError
 from qsynth.core.lti import freqresp
 from qsynth.synth.basis import Section, gobf_basis
-from qsynth.synth.fixed_order_structure import MIN_DAMPING, nlp_structure, settle_shift
+from qsynth.synth.fixed_order_structure import ITER_CHUNK, MIN_DAMPING, nlp_structure, settle_shift
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.status import Status
 
 __all__ = ["FixedOrderNLP", "MAX_CHUNKS", "SLOT_STEP", "SOLVE_TIGHTEN", "DISCRETE_CEILING", "CEILING_MARGIN", "START_MARGIN",
-           "ROWS_EVERY", "ROWS_LEVEL", "ROWS_PEAK_LEVEL", "ROWS_ROUNDS", "ROWS_VIOLATION", "lstsq"]
+           "ROWS_EVERY", "ROWS_LEVEL", "ROWS_PEAK_LEVEL", "ROWS_ROUNDS", "ROWS_VIOLATION", "RUN_ITER", "lstsq"]
 
-#: Chunks of a full solve (each restarts IPOPT from the last iterate): at most 300 iterations.
+#: A full solve has ``MAX_CHUNKS · ITER_CHUNK`` = 300 IPOPT iterations in all.
 MAX_CHUNKS = 12
+#: IPOPT iterations of one run of a full solve; a run that reaches it restarts from its last
+#: iterate (μ back at ``mu_init``, the multipliers estimated afresh). Runs of 25 lost the barrier's
+#: progress too often (one polish on the robot's order-4 design took 599 iterations, 92 in longer
+#: runs); on the reference suite and the robot's, case 1's and the deployable loop's ladders
+#: (64 designs) runs of 75 and of 150 gave the same objectives, runs of 300 two worse ones
+#: (resonance-between-points at order 2 by 2.7×: another local optimum after its refinement).
+RUN_ITER = 75
 #: The NLP uses ``bound·(1 − SOLVE_TIGHTEN)``.
 SOLVE_TIGHTEN = 1e-6
 #: On the unit circle the prototype's poles stay below the image of this fraction of the
@@ -413,36 +420,38 @@ class FixedOrderNLP:
     def solve(self, x0, extra_omega=(), screen: bool = False) -> tuple[np.ndarray, dict]:
         """IPOPT from ``x0`` on the working set of the constraint rows of the problem with
         ``extra_omega`` (:meth:`working_set` at ``x0``): one chunk of :data:`ITER_CHUNK`
-        iterations when ``screen``, else chunks until IPOPT reports convergence, and when the
+        iterations when ``screen``, else IPOPT until it reports convergence, and when the
         solution breaks an omitted row by more than IPOPT breaks a kept one, those rows and the
         working set at the solution join and IPOPT goes on from there (at most
-        :data:`ROWS_ROUNDS` rounds and :data:`MAX_CHUNKS` chunks in all; each chunk restarts
-        from the last iterate)."""
+        :data:`ROWS_ROUNDS` rounds and :data:`MAX_CHUNKS` · :data:`ITER_CHUNK` iterations in all,
+        in IPOPT runs of :data:`RUN_ITER`, each from the last iterate)."""
         n, rolloff, n_obj, _, ipopt_options, has_dc, has_settle, _ = self._shape
         w, c = self.rows(extra_omega)
         t0 = time.perf_counter()
         x = np.clip(np.asarray(x0, float), self.lbx, self.ubx)
         keep = self.working_set(self.ratios(x, w, c))
         iterations, status, success, rounds = 0, "", False, 0
-        chunks = 1 if screen else MAX_CHUNKS
-        while chunks > 0 and rounds < ROWS_ROUNDS:
+        budget = ITER_CHUNK if screen else MAX_CHUNKS * ITER_CHUNK
+        while budget - iterations >= ITER_CHUNK and rounds < ROWS_ROUNDS:
             rounds += 1
             idx = np.flatnonzero(keep)
             n_rows = SLOT_STEP * -(-idx.size // SLOT_STEP)
             shared = nlp_structure(n, rolloff, n_obj, n_rows, ipopt_options, has_dc, has_settle)
             p = self._row_parameters(w[idx], c[idx], n_rows)
-            while chunks > 0:
-                chunks -= 1
+            while budget - iterations >= ITER_CHUNK:
                 self.solves += 1
+                # runs of RUN_ITER (a restart from the last iterate resets μ and the multipliers)
+                solver = shared.solver_for(min(RUN_ITER, ITER_CHUNK * ((budget - iterations) // ITER_CHUNK)))
                 try:
-                    sol = shared.solver(x0=x, lbx=self.lbx, ubx=self.ubx, lbg=shared.lbg, ubg=shared.ubg, p=p)
+                    sol = solver(x0=x, lbx=self.lbx, ubx=self.ubx, lbg=shared.lbg, ubg=shared.ubg, p=p)
                 except RuntimeError as exc:
                     return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": "exception",
                                                    "success": False, "iterations": iterations, "rounds": rounds,
                                                    "message": f"IPOPT failed: {exc}", "time": time.perf_counter() - t0}
-                st = shared.solver.stats()
+                st = solver.stats()
                 xn = np.array(sol["x"]).ravel()
-                iterations += int(st.get("iter_count", 0))
+                # a run that stops at once still spends its share (no loop on zero-iteration runs)
+                iterations += max(int(st.get("iter_count", 0)), 1)
                 status, success = str(st.get("return_status")), bool(st.get("success"))
                 if not np.all(np.isfinite(xn)):
                     return np.asarray(x0, float), {"ok": False, "status": Status.SOLVER_ERROR, "ipopt": status,

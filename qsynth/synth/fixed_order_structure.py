@@ -146,9 +146,20 @@ class NLPStructure:
         self.derivatives = self._mapped_derivatives(g_small)
         sopts = {"print_time": False, "error_on_fail": False, "ipopt": opts, **self.derivatives}
         self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p}, sopts)
+        self._nlp, self._sopts = {"x": x, "f": f, "g": g, "p": p}, sopts
+        self._runs = {ITER_CHUNK: self.solver}
         self.objective = ca.Function("J", [x, p], [f])
         #: (f, g) of (x, p) as CasADi's own graph: what the assembled derivatives are checked against
         self.functions = ca.Function("fg", [x, p], [f, g])
+
+    def solver_for(self, max_iter: int):
+        """The same NLP's IPOPT with ``max_iter`` iterations in one run (built on first use, about
+        2 ms; :data:`~qsynth.synth.fixed_order_nlp.RUN_ITER` says which runs a full solve uses)."""
+        m = int(max_iter)
+        if m not in self._runs:
+            opts = {**self._sopts, "ipopt": {**self._sopts["ipopt"], "max_iter": m}}
+            self._runs[m] = ca.nlpsol(f"fixed_order_{m}", "ipopt", self._nlp, opts)
+        return self._runs[m]
 
     def _point_functions(self):
         """Per-frequency SX functions of (x, point parameters, σ): the objective term and the

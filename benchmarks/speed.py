@@ -26,12 +26,14 @@ Problems:
 
 Every design runs in a fresh interpreter (no NLP structure, memo or import carried over from
 another design), and its time is that of the one ``synthesize`` call: the problem is built and
-the modules imported before the clock starts. On a shared machine the times follow its load:
-the convex reference, which is cheap, runs ``--repeat`` times and its shortest time counts; the
-load average is printed with each problem. A fixed-order design of order n includes its whole
-ladder (orders 1 … n − 1) and its default starts, among them the convex Q of order 16 itself.
-Prints, per problem, the convex-16 time and objective, and for each order the fixed-order time,
-its ratio to convex 16 and its objective (‖WS‖₂ on the grid).
+the modules imported before the clock starts. On a shared machine the times follow its load
+(its speed varied 2× within minutes here), so each order is measured in ``--repeat`` pairs, the
+convex reference and the fixed-order design one after the other, and the ratio is taken pair
+by pair: the median of the pairs' ratios is the figure, their range shows the spread. A
+fixed-order design of order n includes its whole ladder (orders 1 … n − 1) and its default
+starts, among them the convex Q of order 16 itself. Prints, per problem and order, the median
+convex-16 and fixed-order times, the median ratio with its range, and the objectives (‖WS‖₂ on
+the grid; the same in every pair, as the designs are deterministic).
 """
 
 from __future__ import annotations
@@ -50,7 +52,8 @@ def _parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--orders", nargs="+", type=int, default=[2, 4, 6], help="fixed orders (default 2 4 6)")
     ap.add_argument("--problems", nargs="+", default=list(PROBLEMS), choices=PROBLEMS,
                     help="which problems to run (default: all)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs of the convex reference (default 3; the shortest counts)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="pairs (convex 16, fixed order) per order; the median ratio counts (default 3)")
     ap.add_argument("--one", nargs=4, metavar=("PROBLEM", "METHOD", "ORDER", "FIT"), help=argparse.SUPPRESS)
     return ap.parse_args(argv)
 
@@ -225,6 +228,8 @@ def _startup() -> None:
 def _fixed_order(args) -> None:
     import os
     import tempfile
+
+    import numpy as np
     from pathlib import Path
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -233,15 +238,24 @@ def _fixed_order(args) -> None:
             print("identifying the robot's joint 3 ...", flush=True)
             _robot_fit(fit)
         for problem in args.problems:
-            ref = min((_run(problem, "convex", 16, fit) for _ in range(args.repeat)), key=lambda r: r["time"])
             load = " ".join(f"{v:.2f}" for v in os.getloadavg())
-            print(f"\n{problem}: convex 16  {ref['time']:7.2f} s (shortest of {args.repeat})  "
-                  f"objective {ref['objective']:.9g}  load average {load}", flush=True)
-            print(f"{'order':>7} {'time [s]':>9} {'÷ convex16':>11} {'objective':>16}  status")
+            print(f"\n{problem}: {args.repeat} pairs (convex 16, fixed order) per order, medians; "
+                  f"load average {load}", flush=True)
+            print(f"{'order':>7} {'convex16 s':>10} {'fixed s':>8} {'÷ convex16':>11} {'range':>13} "
+                  f"{'convex16 objective':>19} {'fixed objective':>16}  status")
             for n in args.orders:
-                r = _run(problem, "fixed-order", n, fit)
-                print(f"{n:>7} {r['time']:9.2f} {r['time'] / ref['time']:11.2f} {r['objective']:16.9g}  {r['status']}",
-                      flush=True)
+                pairs = [(_run(problem, "convex", 16, fit), _run(problem, "fixed-order", n, fit))
+                         for _ in range(args.repeat)]
+                ratios = [f["time"] / c["time"] for c, f in pairs]
+                tc = float(np.median([c["time"] for c, _ in pairs]))
+                tf = float(np.median([f["time"] for _, f in pairs]))
+                c, f = pairs[0]
+                if len({p[1]["objective"] for p in pairs}) > 1:
+                    print(f"speed.py: note: fixed order {n} on {problem} gave different objectives in its runs: "
+                          + ", ".join(f"{p[1]['objective']:.9g}" for p in pairs), flush=True)
+                print(f"{n:>7} {tc:10.2f} {tf:8.2f} {float(np.median(ratios)):11.2f} "
+                      f"{min(ratios):6.2f}–{max(ratios):<6.2f} {c['objective']:19.9g} {f['objective']:16.9g}  "
+                      f"{f['status']}", flush=True)
 
 
 def main(argv=None) -> None:

@@ -113,8 +113,13 @@ def main(argv=None) -> int:
 def compare(a: str, b: str) -> int:
     """Largest relative difference of the fixed-order objectives of two runs."""
     def load(path):
-        with open(path, newline="") as fh:
-            return {(r["problem"], r["order"]): float(r["objective_grid"]) for r in csv.DictReader(fh)}
+        try:
+            with open(path, newline="") as fh:
+                return {(r["problem"], r["order"]): float(r["objective_grid"]) for r in csv.DictReader(fh)}
+        except OSError as exc:
+            raise SystemExit(f"fixed_order_suite.py: error: cannot read {path!r}: {exc.strerror}") from None
+        except (KeyError, ValueError) as exc:
+            raise SystemExit(f"fixed_order_suite.py: error: {path!r} is not a CSV written by --csv ({exc})") from None
 
     A, B = load(a), load(b)
     common = sorted(set(A) & set(B))

@@ -191,3 +191,21 @@ def test_r_response_is_cached_read_only_and_shared_with_refined_problems(problem
     refined = problem.compiled.with_extra_frequencies([123.4])
     assert refined.R_response(w) is first
     np.testing.assert_array_equal(refined.R_response(np.array([123.4])), freqresp(problem.R, np.array([123.4])))
+
+
+def test_r_response_cache_is_bounded_and_not_pickled(problem, monkeypatch):
+    """The cache keeps at most its byte budget (the newest grid always), and a pickled problem
+    carries none of it (a campaign ships problems to its workers)."""
+    import pickle
+
+    import qsynth.synth.compiled as cm
+
+    refined = problem.compiled.with_extra_frequencies([7.77])
+    refined.R_response(refined.constraint_omega)
+    assert pickle.loads(pickle.dumps(refined)).response_cache == {}
+    monkeypatch.setattr(cm, "_RESPONSE_CACHE_BYTES", 3 * 16 * 100)
+    for k in range(5):
+        refined.R_response(np.geomspace(1.0, 100.0, 100) * (1 + k * 1e-3))
+    assert sum(v.nbytes for v in refined.response_cache.values()) <= 3 * 16 * 100
+    newest = np.geomspace(1.0, 100.0, 100) * (1 + 4e-3)
+    assert refined.R_response(newest) is refined.response_cache[newest.tobytes()]

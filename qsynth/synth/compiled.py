@@ -27,8 +27,9 @@ from qsynth.synth.modes import pole_radius
 
 __all__ = ["CompiledProblem", "RSNorm"]
 
-#: Grids whose R response a problem keeps (the oldest goes first).
+#: Grids whose R response a problem keeps, and the bytes they may take (the oldest go first).
 _RESPONSE_CACHE = 64
+_RESPONSE_CACHE_BYTES = 16 * 2**20
 
 
 @dataclass(frozen=True)
@@ -155,10 +156,18 @@ class CompiledProblem:
         else:
             r = np.max(np.vstack([m.envelope(w) for m in self.models]), axis=0)
         r.setflags(write=False)
-        if len(self.response_cache) >= _RESPONSE_CACHE:
-            self.response_cache.pop(next(iter(self.response_cache)))
-        self.response_cache[key] = r
+        cache = self.response_cache
+        cache[key] = r
+        while len(cache) > 1 and (len(cache) > _RESPONSE_CACHE
+                                  or sum(v.nbytes for v in cache.values()) > _RESPONSE_CACHE_BYTES):
+            cache.pop(next(iter(cache)))
         return r
+
+    def __getstate__(self) -> dict:
+        """Pickled (a campaign's workers, a saved problem) without the response cache."""
+        state = dict(self.__dict__)
+        state["response_cache"] = {}
+        return state
 
     def objective_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """(a, b) with J(Q)² ≈ Σ |a_k − b_k Q(jω_k)|² on :attr:`omega`."""

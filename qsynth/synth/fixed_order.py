@@ -205,7 +205,7 @@ def _screen(problem, gp, nlp, named, records, candidates) -> list:
 def _verifies(problem, gp, Q) -> bool:
     """Q as given meets every constraint of ``gp``: the cheap conditions first, and with one
     rational R the grid's ‖RQ‖ (a lower bound of the exact norm) before the Hamiltonian."""
-    if problem.rolloff and abs(Q.D[0, 0]) != 0 or not (hf_holds(gp, Q) and dc_holds(gp, Q)):
+    if (problem.rolloff and abs(Q.D[0, 0]) != 0) or not (hf_holds(gp, Q) and dc_holds(gp, Q)):
         return False
     if gp.single_rational and not gp.rs_grid(Q) <= problem.bound:
         return False

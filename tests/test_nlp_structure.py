@@ -139,8 +139,9 @@ def test_objective_on_the_grid_is_the_structures_objective(problem, order, settl
 
 
 def test_a_full_solve_keeps_its_iteration_budget_in_runs_of_run_iter(problem, monkeypatch):
-    """A solve that never converges (tolerances IPOPT cannot reach, no acceptable-level exit) stops
-    at MAX_CHUNKS · ITER_CHUNK iterations in all, in IPOPT runs of at most RUN_ITER each."""
+    """A solve that cannot converge (tolerances IPOPT cannot reach, no acceptable-level exit) stops
+    within MAX_CHUNKS · ITER_CHUNK iterations in all (exactly there when it runs out), in IPOPT runs
+    of at most RUN_ITER each."""
     from qsynth.synth.fixed_order_starts import random_starts, start_poles
     from qsynth.synth.fixed_order_structure import ITER_CHUNK
 
@@ -158,11 +159,17 @@ def test_a_full_solve_keeps_its_iteration_budget_in_runs_of_run_iter(problem, mo
 
     monkeypatch.setattr(type(nlp.structure(0)), "solver_for", spy)
     x, info = nlp.solve(x0)
-    assert info["ipopt"] == "Maximum_Iterations_Exceeded"
-    assert info["iterations"] == fn.MAX_CHUNKS * ITER_CHUNK
-    assert runs and max(runs) <= fn.RUN_ITER and sum(runs) == fn.MAX_CHUNKS * ITER_CHUNK
+    budget = fn.MAX_CHUNKS * ITER_CHUNK
+    # IPOPT may also stop early for a reason of its own (a search direction too small); the budget
+    # and the run lengths hold either way, and a solve that ran out used the whole budget
+    assert runs and max(runs) <= fn.RUN_ITER and sum(runs) <= budget
+    assert info["iterations"] <= budget
+    if info["ipopt"] == "Maximum_Iterations_Exceeded":
+        assert info["iterations"] == budget == sum(runs)
     x_s, info_s = nlp.solve(x0, screen=True)
-    assert info_s["iterations"] == ITER_CHUNK
+    assert info_s["iterations"] <= ITER_CHUNK
+    if info_s["ipopt"] == "Maximum_Iterations_Exceeded":
+        assert info_s["iterations"] == ITER_CHUNK
 
 
 def test_a_run_of_given_length_is_the_same_nlp(problem):

@@ -76,9 +76,9 @@ MAX_CHUNKS = 12
 #: IPOPT iterations of one run of a full solve; a run that reaches it restarts from its last
 #: iterate (μ back at ``mu_init``, the multipliers estimated afresh). Runs of 25 lost the barrier's
 #: progress too often (one polish on the robot's order-4 design took 599 iterations, 92 in longer
-#: runs); on the reference suite and the robot's, case 1's and the deployable loop's ladders
-#: (64 designs) runs of 75 and of 150 gave the same objectives, runs of 300 two worse ones
-#: (resonance-between-points at order 2 by 2.7×: another local optimum after its refinement).
+#: runs); on the reference suite and the robot's, case 1's and the deployable loop's ladders (64
+#: designs) runs of 75 and of 150 each kept 60 objectives within 1e-6, 3 better, 1 worse by ≤ 2.6e-4;
+#: runs of 300 made two worse (resonance-between-points at order 2 by 2.7×: another local optimum).
 RUN_ITER = 75
 #: The NLP uses ``bound·(1 − SOLVE_TIGHTEN)``.
 SOLVE_TIGHTEN = 1e-6

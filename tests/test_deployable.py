@@ -95,6 +95,29 @@ def test_a_statement_that_fails_makes_the_design_not_accepted(case, dc, noise_bo
                if name != "robust stability")
 
 
+_FAILS = {"robust stability": "exceeds", "DC": "breaks", "objective": "not a design", "settling": "slower than"}
+
+
+@pytest.mark.parametrize("opts", [{}, {"gain": 50.0, "noise_bound": False}])
+def test_every_statement_says_what_it_found(case, opts):
+    """A statement's text agrees with whether it holds (results.json and design files carry every
+    statement, not only the failing ones): a holding one never reads as a failure, a failing one
+    says how it fails. The paper's design as the algorithm makes it holds everything; at gain 50
+    robust stability and the roll-off fail."""
+    plant, f, problem = case
+    d = qs.synthesize(problem, "paper", **opts)
+    by = {s.name: s for s in d.certificate.statements}
+    assert {"robust stability", "DC", "objective", "roll-off", "settling"} <= set(by)
+    for name, word in _FAILS.items():
+        assert (word in by[name].text) == (not by[name].holds), (name, by[name].holds, by[name].text)
+    rs = by["robust stability"]
+    assert ("is within the bound" in rs.text) == rs.holds
+    if not opts:
+        assert all(s.holds for s in by.values()), [s.text for s in by.values() if not s.holds]
+    else:
+        assert not rs.holds and not by["roll-off"].holds
+
+
 def test_design_command_exit_status_follows_the_certificate():
     """``qsynth design --cutoff 1e9``: exit 0 exactly when the certificate is accepted, and then
     every statement holds; otherwise exit 1 and NOT accepted."""

@@ -178,8 +178,9 @@ def _statements(problem, checks, objective: float, q0: float, hf: float | None, 
     """Every statement about Q, in the order a failing one is reported."""
     bound = problem.bound
     worst = max(checks, key=lambda c: c.norm)
-    out = [Statement("robust stability", bool(worst.norm <= bound * (1 + NORM_TOL)),
-                     f"verified ‖RQ‖∞ = {worst.norm:.4f} exceeds the bound {bound:.4f}")]
+    rs_ok = bool(worst.norm <= bound * (1 + NORM_TOL))
+    out = [Statement("robust stability", rs_ok,
+                     f"verified ‖RQ‖∞ = {worst.norm:.4f} {'is within' if rs_ok else 'exceeds'} the bound {bound:.4f}")]
     assumed = [c for c in checks if c.assumption is not None]
     if assumed:
         out.append(Statement("outside the data", False, "; ".join(
@@ -189,19 +190,25 @@ def _statements(problem, checks, objective: float, q0: float, hf: float | None, 
     dc_ok = t is None or abs(q0 - t) <= DC_TOL * max(1.0, abs(t))
     target = "free" if t is None else f"Q(0) = {t:.6g}"
     out.append(Statement("DC", bool(dc_ok),
-                         f"Q(0) = {q0:.6g} breaks the DC condition dc = {problem.dc_mode!r} ({target})"))
-    out.append(Statement("objective", bool(np.isfinite(objective)),
+                         f"Q(0) = {q0:.6g} {'meets' if dc_ok else 'breaks'} the DC condition dc = {problem.dc_mode!r} "
+                         f"({target})"))
+    obj_ok = bool(np.isfinite(objective))
+    out.append(Statement("objective", obj_ok,
+                         f"the objective {problem.objective_name} of this Q is {objective:.6g}" if obj_ok else
                          f"the objective {problem.objective_name} of this Q evaluates to {objective} (a numerical "
                          "failure of its Gramian): not a design"))
     if hf is not None:
         why = " (the paper's algorithm with a given corner does not enforce it)" if method == "paper" else ""
-        out.append(Statement("roll-off", bool(hf <= problem.q_hf_bound * (1 + HF_TOL)),
+        hf_ok = bool(hf <= problem.q_hf_bound * (1 + HF_TOL))
+        out.append(Statement("roll-off", hf_ok,
                              f"|Q| reaches {hf:.3g} above {problem.q_hf_frequency:.4g} rad/s, "
-                             f"{hf / problem.q_hf_bound:.3g}× the noise bound {problem.q_hf_bound:.3g}{why}"))
+                             f"{hf / problem.q_hf_bound:.3g}× the noise bound {problem.q_hf_bound:.3g}"
+                             + ("" if hf_ok else why)))
     if problem.settle_time is not None:
-        out.append(Statement("settling", bool(tq <= problem.settle_time * (1 + POLE_TOL)),
-                             f"Q has a mode with time constant {tq:.4g} s, slower than the settling bound "
-                             f"{problem.settle_time:.4g} s"))
+        st_ok = bool(tq <= problem.settle_time * (1 + POLE_TOL))
+        out.append(Statement("settling", st_ok,
+                             f"Q's slowest mode has time constant {tq:.4g} s, "
+                             f"{'within' if st_ok else 'slower than'} the settling bound {problem.settle_time:.4g} s"))
     return out
 
 

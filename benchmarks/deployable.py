@@ -1,7 +1,8 @@
 """The deployable loop of joint 3: qsynth's designs against an H∞ model-matching design of Q.
 
 Run: ``uv run python benchmarks/deployable.py`` (``--quick``: convex 8 and fixed order 2 only;
-the full run designs convex 8, 12, 16 and 32, fixed order 2, 3 and 4, and H∞).
+the full run designs convex 8, 12, 16 and 32, convex 16 and 32 with ``slow_mode`` (Q(p) = Q_min(p)
+at the PID loop's slowest pole, rows "… slow"), fixed order 2, 3 and 4, and H∞).
 
 The robot is identified as ``qsynth reproduce`` does (Q = 0, multisine, 8 runs); every design
 solves the same problem: ‖W_d P S‖₂ with the observer's integral action (Q(1) = Q_min(1)),
@@ -12,7 +13,8 @@ accepted certificates) is the peer an engineer would design by hand with python-
 Each accepted design runs on the nonlinear robot: a 0.5 Nm step torque on joint 3, IAE over a
 fixed 2 s window, peak and settling time (2 % band) against the PID alone. The script prints the
 table, then the target: the best accepted fixed-order design of order ≤ 4 and the best accepted
-convex design each beat the H∞ row on IAE, peak and settling time; and the fixed-order design
+convex design (without and with ``slow_mode``, by IAE) each beat the H∞ row on IAE, peak and
+settling time; and the fixed-order design
 time (with the lower orders of its ladder, which it reuses) ÷ the convex-16 time, measured in
 this one run.
 """
@@ -25,26 +27,31 @@ import warnings
 
 #: The convex orders compared (the best accepted one, by IAE, is the convex row of the target).
 CONVEX_ORDERS = (8, 12, 16, 32)
+#: Convex orders also designed with ``slow_mode`` (Q(p) = Q_min(p) at the PID loop's slowest pole).
+SLOW_MODE_ORDERS = (16, 32)
 
 
 def _designs(problem, quick: bool):
     from qsynth.synth import synthesize
 
     runs = [("convex", {"order": 8})] if quick else [("convex", {"order": n}) for n in CONVEX_ORDERS]
+    runs += [] if quick else [("convex", {"order": n, "slow_mode": True}) for n in SLOW_MODE_ORDERS]
     runs += [("fixed-order", {"order": 2})] if quick else [("fixed-order", {"order": n}) for n in (2, 3, 4)]
     runs += [("hinf", {})]
     out = []
     for method, opts in runs:
         t0 = time.perf_counter()
         d = synthesize(problem, method, **opts)
-        out.append((f"{method} {opts.get('order', d.order)}", d, time.perf_counter() - t0))
+        label = f"{method} {opts.get('order', d.order)}" + (" slow" if opts.get("slow_mode") else "")
+        out.append((label, d, time.perf_counter() - t0))
         print(f"  {out[-1][0]:<16} {d.status:<11} accepted {d.accepted!s:<5} ‖W_d PS‖₂ {d.objective:.4g} "
               f"({out[-1][2]:.1f} s)", flush=True)
     return out
 
 
-def _best(rows, prefix: str):
-    ok = [r for r in rows if r["label"].startswith(prefix) and r["accepted"] and r["noise"] <= 2.0 * (1 + 1e-6)]
+def _best(rows, prefix: str, slow: bool = False):
+    ok = [r for r in rows if r["label"].startswith(prefix) and r["label"].endswith(" slow") == slow
+          and r["accepted"] and r["noise"] <= 2.0 * (1 + 1e-6)]
     return min(ok, key=lambda r: r["iae"]) if ok else None
 
 
@@ -86,14 +93,15 @@ def main() -> None:
         print(f"{label:<16} {d.accepted!s:<8} {r['rs']:>9.4f} {r['noise']:>11.3g} {r['iae']:>13.4g} {r['peak']:>10.4g} "
               f"{r['settle']:>9.3g} {r['tau']:>8.3g} {t:>7.1f}")
     hinf = next(r for r in rows if r["label"].startswith("hinf"))
-    for prefix in ("fixed-order", "convex"):
-        b = _best(rows, prefix)
+    for prefix, slow in (("fixed-order", False), ("convex", False), ("convex", True)):
+        name = prefix + (" with slow_mode" if slow else "")
+        b = _best(rows, prefix, slow)
         if b is None or not hinf["accepted"]:
-            why = f"no accepted {prefix} design" if b is None else "the H∞ design is not accepted"
-            print(f"target {prefix}: not decided ({why})")
+            why = f"no accepted {name} design" if b is None else "the H∞ design is not accepted"
+            print(f"target {name}: not decided ({why})")
             continue
         wins = {k: b[k] < hinf[k] for k in ("iae", "peak", "settle")}
-        print(f"target {prefix}: {b['label']} beats hinf on IAE {wins['iae']}, peak {wins['peak']}, settling "
+        print(f"target {name}: {b['label']} beats hinf on IAE {wins['iae']}, peak {wins['peak']}, settling "
               f"{wins['settle']} -> {'MET' if all(wins.values()) else 'NOT MET'}")
     conv16 = next((r for r in rows if r["label"] == "convex 16"), None)
     ladder = 0.0  # a fixed-order design reuses the optima of the lower orders run before it: count them

@@ -539,3 +539,16 @@ def test_named_errors_keep_their_exit_status(capsys, monkeypatch):
         monkeypatch.setattr(design_cmd, "design_command", fail)
         got, _, err = run(["design"], capsys)
         assert got == code and one_line_error(got, err, code).startswith("qsynth: error: "), (exc, err)
+
+
+def test_slow_mode_flag_reaches_the_convex_program_and_is_refused_elsewhere(capsys):
+    """``--slow-mode`` on the convex method designs with the slow-mode condition (its note when the
+    basis cannot meet it; a design otherwise); on any other method it is a one-sentence usage error."""
+    code, out, err = run(["design", "--method", "paper", "--slow-mode"], capsys)
+    assert code == 2 and "--slow-mode applies to the convex method" in err
+    code, out, err = run(["design", "--method", "convex", "--order", "16", "--slow-mode"], capsys)
+    assert code == 1 and "slow-mode condition" in out  # this basis cannot meet it: infeasible, says so
+    code, out, err = run(["design", "--method", "convex", "--order", "32", "--slow-mode", "--json"], capsys)
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["status"] == "optimal"

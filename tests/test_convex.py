@@ -140,3 +140,18 @@ def test_inaccurate_is_a_status(case1, monkeypatch):
 def test_bad_options_raise(case1, kw):
     with pytest.raises(qs.DesignError):
         synthesize_convex(case1, **kw)
+
+
+def test_basis_at_complex_points_is_the_basis_on_the_axis_and_its_system_elsewhere():
+    """``evaluate_s`` at s = jω is ``evaluate`` (bit for bit), and at a point off the axis it is the
+    realized basis system C (sI − A)⁻¹ B + D (python-control's realization, evaluated by a solve)."""
+    from qsynth.synth.basis import Section, gobf_basis
+
+    B = gobf_basis([Section(3.0), Section(20.0, 400.0), Section(150.0)])
+    w = np.geomspace(0.1, 1e3, 17)
+    np.testing.assert_array_equal(B.evaluate(w), B.evaluate_s(1j * w))
+    theta, d = np.array([0.3, -1.2, 0.7, 2.0]), 0.4
+    S = B.system(theta, d)
+    for s in (-4.0 + 0.7j, -0.5 + 30j, 2.0 + 0.0j):
+        direct = complex((S.C @ np.linalg.solve(s * np.eye(S.nstates) - S.A, S.B) + S.D)[0, 0])
+        assert complex(B.evaluate_s([s])[0] @ theta + d) == pytest.approx(direct, rel=1e-12)

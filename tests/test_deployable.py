@@ -141,3 +141,46 @@ def test_the_default_design_problem_of_the_command_line_is_the_deployable_one():
     assert opts.noise_factor == 2.0
     paper = options_from_args(build_parser().parse_args(["design"]))
     assert paper.method == "paper" and paper.dc_mode == "auto" and paper.settle == "pid"
+
+
+def _lti_settling(f, Q, horizon: float = 8.0) -> tuple[float, float]:
+    """(time to stay within 2 % of the peak [s], peak) of the step input-disturbance response
+    N (Y − N Q) U⁻¹ of the nominal loop, by python-control's step response."""
+    from qsynth.synth.loop_maps import disturbance_sensitivity
+
+    G = ct.minreal(disturbance_sensitivity(f, Q), tol=1e-9, verbose=False)
+    t, y = ct.step_response(G, np.arange(0.0, horizon, TS))
+    y = np.ravel(y)
+    peak = float(np.max(np.abs(y)))
+    return float(t[np.nonzero(np.abs(y) > 0.02 * peak)[0][-1]]), peak
+
+
+def test_slow_mode_takes_the_loops_slowest_pole_out_of_the_disturbance_response(case):
+    """``slow_mode``: Q(p) = Q_min(p) at the nominal loop's slowest pole p, which every Q keeps;
+    its residue in N (Y − N Q) U⁻¹ is N(p)² (Q_min(p) − Q(p)) Res U⁻¹(p). Checked by routes of
+    our own: the loop's poles from U⁻¹'s eigenvalues, Q and Y/N evaluated by python-control at p,
+    the step response's settling. Without the condition the design keeps a few % of that mode
+    and settles later; with it the response settles sooner and every statement still holds."""
+    plant, f, problem = case
+    free = qs.synthesize(problem, "convex", order=16)
+    slow = qs.synthesize(problem, "convex", order=16, slow_mode=True)
+    assert free.accepted and slow.accepted, slow.message
+    poles = np.linalg.eigvals(ct.ss(ct.minreal(ct.ss(f.Uinv), tol=1e-9, verbose=False)).A)
+    p = poles[np.argmax(np.abs(poles))]  # on the unit circle: the slowest pole is the largest |z|
+    assert slow.steps.slow_mode_tau == pytest.approx(-TS / np.log(abs(p)), rel=1e-9)
+    qmin = complex(f.Y(p)) / complex(f.N(p))
+    gap = lambda d: abs(1 - complex(d.Q(p)) / qmin)  # noqa: E731
+    assert gap(slow) == pytest.approx(slow.steps.slow_mode_residual, rel=1e-6, abs=1e-12)
+    assert gap(slow) <= 0.1 * gap(free)
+    t_free, _ = _lti_settling(f, free.Q)
+    t_slow, _ = _lti_settling(f, slow.Q)
+    assert t_slow < t_free - 0.5, (t_slow, t_free)
+    assert all(s.holds for s in slow.certificate.statements)
+    assert free.steps.slow_mode_tau is None and free.steps.slow_mode_residual is None
+
+
+def test_slow_mode_that_the_basis_cannot_meet_is_infeasible_and_says_so(case):
+    plant, f, problem = case
+    d = qs.synthesize(problem, "convex", order=8, slow_mode=True)
+    assert d.status == "infeasible" and not d.accepted
+    assert "slow-mode condition" in d.message

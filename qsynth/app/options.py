@@ -79,6 +79,7 @@ class DesignOptions:
     noise_corner: float | None
     json: bool
     bode: Path | None
+    slow_mode: bool = False
 
     @property
     def dc_mode(self) -> str:
@@ -92,7 +93,8 @@ class DesignOptions:
     @property
     def synth_options(self) -> dict:
         """Keyword options of :func:`qsynth.synth.synthesize` for :attr:`method`."""
-        return _method_options(self.method, self.order, self.cutoff, self.gain)
+        opts = _method_options(self.method, self.order, self.cutoff, self.gain)
+        return {**opts, "slow_mode": True} if self.slow_mode else opts
 
 
 @dataclass(frozen=True)

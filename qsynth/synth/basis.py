@@ -77,7 +77,12 @@ class Basis:
 
     def evaluate(self, omega) -> np.ndarray:
         """φ_k(jω) on a grid, shape (len(ω), n), from the closed-form section products."""
-        s = 1j * np.asarray(omega, float)[:, None]
+        return self.evaluate_s(1j * np.asarray(omega, float))
+
+    def evaluate_s(self, points) -> np.ndarray:
+        """φ_k(s) at complex points s (e.g. a pole of the loop inside the left half-plane), shape
+        (len(s), n): the same section products as :meth:`evaluate`, which is s = jω."""
+        s = np.asarray(points, complex).ravel()[:, None]
         cols = []
         chain = np.ones((s.shape[0], 1), complex)
         for sec in self.sections:

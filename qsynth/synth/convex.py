@@ -123,7 +123,7 @@ class ConvexProgram:
     """
 
     def __init__(self, problem: DesignProblem, basis: Basis, n_slots: int = 40, solver: str = "CLARABEL",
-                 solver_options: dict | None = None):
+                 solver_options: dict | None = None, interpolation: tuple | None = None):
         self.problem = problem
         self.basis = basis
         self.rolloff = bool(problem.rolloff)
@@ -170,6 +170,15 @@ class ConvexProgram:
             ne = float(np.linalg.norm(e))
             if ne > 0:
                 cons.append((e / ne) @ self.eta == float(self.dc_target) / ne)
+        self.interpolation = interpolation
+        if interpolation is not None:  # Q(s_p) = q_p at a prototype point s_p (real and imaginary rows)
+            s_p, q_p = complex(interpolation[0]), complex(interpolation[1])
+            P = self.basis.evaluate_s([s_p])
+            e = ((P if self.rolloff else np.hstack([np.ones((1, 1), complex), P])) @ self.T)[0]
+            for row, val in ((e.real, q_p.real), (e.imag, q_p.imag)):
+                nr = float(np.linalg.norm(row))
+                if nr > 1e-12 * max(1.0, float(np.linalg.norm(e))):
+                    cons.append((row / nr) @ self.eta == val / nr)
         resid = self.eta - self.z if np.all(self.dscale == 1.0) else cp.multiply(self.dscale, self.eta) - self.z
         self.cvx = cp.Problem(cp.Minimize(cp.sum_squares(resid)), cons)
         self.solves = 0
@@ -230,6 +239,12 @@ class ConvexProgram:
             return Q, {**info, "ok": False, "status": Status.INACCURATE,
                        "message": f"{self.solver} stopped with status {st!r}: not a design"}
         t = self.problem.dc_target
+        if st in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) and self.interpolation is not None:
+            return None, {**info, "ok": False, "status": Status.INFEASIBLE,
+                          "message": "no Q of this basis meets the slow-mode condition Q(p) = Q_min(p) at the loop's "
+                                     "slowest pole" + ("" if t is None else f" and the DC condition Q(0) = {t:.6g}")
+                                     + " together with the bound on ‖RQ‖ and the noise bound (the convex program is "
+                                     "infeasible); a higher order may"}
         if st in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) and t is not None and t != 0.0:
             # with a non-zero DC condition Q = 0 is not in the set: the basis may hold no Q that
             # meets Q(0) = q₀ and the bounds together
@@ -250,6 +265,7 @@ def synthesize_convex(
     solver: str = "CLARABEL",
     max_refinements: int = 10,
     solver_options: dict | None = None,
+    slow_mode: bool = False,
 ) -> Design:
     """Minimize ‖W S(Q)‖₂ over Q in the span of a basis, subject to ‖R Q‖∞ ≤ bound (eq. 11–12).
 
@@ -272,6 +288,14 @@ def synthesize_convex(
         A cvxpy conic solver (Clarabel by default).
     max_refinements : int
         Re-solves allowed by grid refinement (:func:`qsynth.synth.refine.refine`).
+    slow_mode : bool
+        Also require Q(p) = Q_min(p) = Y(p)/N(p) at the slowest pole p of the nominal loop (a
+        pole of U⁻¹, which every Q keeps): its residue in the disturbance response
+        N (Y − N Q) U⁻¹ is N(p)² (Q_min(p) − Q(p))·Res U⁻¹(p), so the slow mode leaves the
+        response and it settles at the speed of the other modes (docs/deployable.md). Two
+        equality rows (one for a real pole); met to the solver's tolerance, and the scaling a
+        refinement may apply at its end moves it by that scaling's share
+        (``steps.slow_mode_residual`` says how far).
 
     Returns
     -------
@@ -294,13 +318,23 @@ def synthesize_convex(
     a = default_pole(problem) if pole is None else float(pole)
     B = _basis_of(problem, basis, int(order), a, band)
     problem = problem.with_extra_frequencies(guard_frequencies(problem))
-    prog = ConvexProgram(problem, B, n_slots=POINTS_PER_REFINEMENT * max_refinements, solver=solver, solver_options=solver_options)
+    interp = _slow_mode_point(problem) if slow_mode else None
+    prog = ConvexProgram(problem, B, n_slots=POINTS_PER_REFINEMENT * max_refinements, solver=solver,
+                         solver_options=solver_options, interpolation=None if interp is None else interp[1:])
     def solve(prob):
         return prog.solve(prob.extra_omega)
 
     res = refine(problem, solve, max_refinements)
     steps = ConvexSteps(int(order), B.name, float(a) if basis == "laguerre" else None, int(prog.rank), int(prog.solves),
-                        str(solver), str(res.info.get("solver_status") or ""), res.record())
+                        str(solver), str(res.info.get("solver_status") or ""), res.record(),
+                        *(() if interp is None else _slow_mode_record(problem, interp, res.Q)))
+    return _result(problem, res, steps, started, max_refinements, f"the {B.name} basis of order {order}")
+
+
+def _result(problem: DesignProblem, res, steps: ConvexSteps, started: float, max_refinements: int,
+            what: str) -> Design:
+    """The Design of a refinement result (failed, at the limit, without gain, or optimal)."""
+    method = "convex"
     if res.failed:
         st = res.info.get("status", Status.SOLVER_ERROR)
         Q = res.Q if (st == Status.INACCURATE and res.Q is not None) else zero_q(problem.Ts)
@@ -310,10 +344,44 @@ def synthesize_convex(
         status = Status.FEASIBLE
         msg = (f"refinement limit of {max_refinements} reached with ‖RQ‖∞ = {res.verified.value:.4g}; "
                f"Q scaled by {res.scale:.4g} to meet the bound")
-    ng = no_gain_message(res.problem, res.Q, f"the {B.name} basis of order {order}")
+    ng = no_gain_message(res.problem, res.Q, what)
     if ng is not None:
         return make_design(res.problem, zero_q(problem.Ts), method, Status.INFEASIBLE, started, steps, ng)
     return make_design(res.problem, res.Q, method, status, started, steps, msg)
+
+
+def _value_at(G, z: complex) -> complex:
+    """G at one complex point (s, or z on a discrete time base)."""
+    import control as ct
+
+    Gs = ct.ss(G)
+    if Gs.nstates == 0:
+        return complex(Gs.D[0, 0])
+    return complex((Gs.C @ np.linalg.solve(z * np.eye(Gs.nstates) - Gs.A, Gs.B) + Gs.D)[0, 0])
+
+
+def _slow_mode_point(problem: DesignProblem) -> tuple:
+    """(p, s_p, Q_min(p)): the nominal loop's slowest pole p, its prototype point s_p (p itself in
+    continuous time; (2/Ts)(p − 1)/(p + 1) on the unit circle, the map of :class:`Axis`) and the
+    value Q must take there."""
+    from qsynth.synth.modes import slowest_nominal_pole
+
+    f = problem.factors
+    p = slowest_nominal_pole(f)
+    n_p = _value_at(f.N, p)
+    if not abs(n_p) > 0:
+        raise DesignError(f"slow_mode: N vanishes at the loop's slowest pole {p:.6g}, so no Q moves its residue")
+    s_p = p if problem.Ts is None else (2.0 / problem.Ts) * (p - 1.0) / (p + 1.0)
+    return p, complex(s_p), _value_at(f.Y, p) / n_p
+
+
+def _slow_mode_record(problem: DesignProblem, interp: tuple, Q) -> tuple:
+    """(τ of the slow pole [s], |1 − Q(p)/Q_min(p)| of the final Q) for ConvexSteps."""
+    from qsynth.synth.modes import time_constant
+
+    p, _, q_p = interp
+    resid = float("nan") if Q is None else float(abs(1.0 - _value_at(Q, p) / q_p))
+    return time_constant(p, problem.Ts), resid
 
 
 def _basis_of(problem: DesignProblem, basis: str, order: int, a: float, band):

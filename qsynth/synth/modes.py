@@ -17,6 +17,7 @@ import numpy as np
 from qsynth.core.lti import as_ss, is_discrete, minreal, timebase
 
 __all__ = ["time_constant", "slowest_time_constant", "nominal_time_constant", "closed_loop_time_constant",
+           "slowest_nominal_pole",
            "pole_radius", "poles_within", "prototype_floor", "POLE_TOL"]
 
 #: Relative slack of "every pole of Q inside the settling region" (rounding of the eigenvalues).
@@ -54,6 +55,20 @@ def nominal_time_constant(factors) -> float:
     Ui = as_ss(factors.Uinv)
     Um = minreal(Ui, tol=1e-9) if Ui.nstates else Ui
     return slowest_time_constant(Um)
+
+
+def slowest_nominal_pole(factors) -> complex:
+    """The pole of the nominal (Q = 0) loop with the largest time constant (a pole of a minimal
+    U⁻¹; of a complex pair the one with Im ≥ 0), in s or, for a discrete loop, in z."""
+    Ui = as_ss(factors.Uinv)
+    Um = minreal(Ui, tol=1e-9) if Ui.nstates else Ui
+    p = _poles(Um)
+    if p.size == 0:
+        raise ValueError("the nominal loop has no poles")
+    dt = timebase(Um) if is_discrete(Um) else None
+    taus = np.array([time_constant(z, dt) for z in p])
+    slow = p[np.isclose(taus, taus.max(), rtol=1e-9)]
+    return complex(slow[np.argmax(slow.imag)])
 
 
 def closed_loop_time_constant(factors, Q) -> float:

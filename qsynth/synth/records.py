@@ -208,6 +208,9 @@ class ConvexSteps(_Record):
     solver_status : str
         cvxpy's status of the last solve.
     refinement : RefinementRecord
+    slow_mode_tau, slow_mode_residual : float or None
+        With ``slow_mode``: the time constant of the loop's slowest pole p [s] and
+        |1 − Q(p)/Q_min(p)| of the returned Q (None without it).
     """
 
     order: int
@@ -218,6 +221,8 @@ class ConvexSteps(_Record):
     solver: str = ""
     solver_status: str = ""
     refinement: RefinementRecord = field(default=NO_REFINEMENT)
+    slow_mode_tau: float | None = None  #: τ of the loop pole the slow-mode condition is at [s] (None: off)
+    slow_mode_residual: float | None = None  #: |1 − Q(p)/Q_min(p)| of the returned Q there
 
 
 @dataclass(frozen=True)

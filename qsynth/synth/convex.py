@@ -44,6 +44,7 @@ import numpy as np
 from qsynth.core.errors import DesignError
 from qsynth.synth.basis import Basis, Section, gobf_basis, make_basis
 from qsynth.synth.design import Design, make_design
+from qsynth.synth.loop_maps import value_at
 from qsynth.synth.modes import prototype_floor
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import ConvexSteps
@@ -350,16 +351,6 @@ def _result(problem: DesignProblem, res, steps: ConvexSteps, started: float, max
     return make_design(res.problem, res.Q, method, status, started, steps, msg)
 
 
-def _value_at(G, z: complex) -> complex:
-    """G at one complex point (s, or z on a discrete time base)."""
-    import control as ct
-
-    Gs = ct.ss(G)
-    if Gs.nstates == 0:
-        return complex(Gs.D[0, 0])
-    return complex((Gs.C @ np.linalg.solve(z * np.eye(Gs.nstates) - Gs.A, Gs.B) + Gs.D)[0, 0])
-
-
 def _slow_mode_point(problem: DesignProblem) -> tuple:
     """(p, s_p, Q_min(p)): the nominal loop's slowest pole p, its prototype point s_p (p itself in
     continuous time; (2/Ts)(p − 1)/(p + 1) on the unit circle, the map of :class:`Axis`) and the
@@ -368,11 +359,11 @@ def _slow_mode_point(problem: DesignProblem) -> tuple:
 
     f = problem.factors
     p = slowest_nominal_pole(f)
-    n_p = _value_at(f.N, p)
+    n_p = value_at(f.N, p)
     if not abs(n_p) > 0:
         raise DesignError(f"slow_mode: N vanishes at the loop's slowest pole {p:.6g}, so no Q moves its residue")
     s_p = p if problem.Ts is None else (2.0 / problem.Ts) * (p - 1.0) / (p + 1.0)
-    return p, complex(s_p), _value_at(f.Y, p) / n_p
+    return p, complex(s_p), value_at(f.Y, p) / n_p
 
 
 def _slow_mode_record(problem: DesignProblem, interp: tuple, Q) -> tuple:
@@ -380,7 +371,7 @@ def _slow_mode_record(problem: DesignProblem, interp: tuple, Q) -> tuple:
     from qsynth.synth.modes import time_constant
 
     p, _, q_p = interp
-    resid = float("nan") if Q is None else float(abs(1.0 - _value_at(Q, p) / q_p))
+    resid = float("nan") if Q is None else float(abs(1.0 - value_at(Q, p) / q_p))
     return time_constant(p, problem.Ts), resid
 
 

@@ -18,10 +18,21 @@ from qsynth.core.errors import DesignError
 from qsynth.core.lti import as_ss, freqresp, is_discrete, log_grid
 from qsynth.factors.coprime import CoprimeFactors
 
-__all__ = ["dc_gain", "integrates", "disturbance_sensitivity", "noise_gain", "default_weight", "INTEGRATOR_TOL", "noise_rho", "noise_q_bound"]
+__all__ = ["dc_gain", "value_at", "integrates", "disturbance_sensitivity", "noise_gain", "default_weight", "INTEGRATOR_TOL", "noise_rho", "noise_q_bound"]
 
 #: |Y(0)| below this fraction of max |Y| on the default band counts as Y(0) = 0 (general factors).
 INTEGRATOR_TOL = 1e-9
+
+
+def value_at(sys, point: complex) -> complex:
+    """G at one complex point (s, or z for a discrete system): C (point·I − A)⁻¹ B + D, exactly
+    (:func:`dc_gain` is the point s = 0 / z = 1 in real arithmetic)."""
+    G = as_ss(sys)
+    if G.nstates == 0:
+        return complex(G.D[0, 0])
+    A = np.asarray(G.A, float)
+    h = np.linalg.solve(point * np.eye(A.shape[0]) - A, np.asarray(G.B, float))
+    return complex((np.asarray(G.C, float) @ h)[0, 0] + G.D[0, 0])
 
 
 def dc_gain(sys) -> float:

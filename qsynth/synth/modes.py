@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from qsynth.core.errors import DesignError
 from qsynth.core.lti import as_ss, is_discrete, minreal, timebase
 
 __all__ = ["time_constant", "slowest_time_constant", "nominal_time_constant", "closed_loop_time_constant",
@@ -50,21 +51,24 @@ def slowest_time_constant(G) -> float:
     return max(time_constant(z, dt) for z in _poles(Gs))
 
 
+def _nominal_loop(factors):
+    """A minimal U⁻¹: its poles are the nominal (Q = 0) loop's."""
+    Ui = as_ss(factors.Uinv)
+    return minreal(Ui, tol=1e-9) if Ui.nstates else Ui
+
+
 def nominal_time_constant(factors) -> float:
     """The slowest time constant of the nominal (Q = 0) loop [s]: the poles of a minimal U⁻¹."""
-    Ui = as_ss(factors.Uinv)
-    Um = minreal(Ui, tol=1e-9) if Ui.nstates else Ui
-    return slowest_time_constant(Um)
+    return slowest_time_constant(_nominal_loop(factors))
 
 
 def slowest_nominal_pole(factors) -> complex:
     """The pole of the nominal (Q = 0) loop with the largest time constant (a pole of a minimal
     U⁻¹; of a complex pair the one with Im ≥ 0), in s or, for a discrete loop, in z."""
-    Ui = as_ss(factors.Uinv)
-    Um = minreal(Ui, tol=1e-9) if Ui.nstates else Ui
+    Um = _nominal_loop(factors)
     p = _poles(Um)
     if p.size == 0:
-        raise ValueError("the nominal loop has no poles")
+        raise DesignError("the nominal loop has no poles, so it has no slowest mode")
     dt = timebase(Um) if is_discrete(Um) else None
     taus = np.array([time_constant(z, dt) for z in p])
     slow = p[np.isclose(taus, taus.max(), rtol=1e-9)]

@@ -2,7 +2,8 @@
 
 Run: ``uv run python benchmarks/deployable.py`` (``--quick``: convex 8 and fixed order 2 only;
 the full run designs convex 8, 12, 16 and 32, convex 16 and 32 with ``slow_mode`` (Q(p) = Q_min(p)
-at the PID loop's slowest pole, rows "… slow"), fixed order 2, 3 and 4, and H∞).
+at the PID loop's slowest pole, rows "… slow"), fixed order 2, 3 and 4 without and with
+``slow_mode``, and H∞).
 
 The robot is identified as ``qsynth reproduce`` does (Q = 0, multisine, 8 runs); every design
 solves the same problem: ‖W_d P S‖₂ with the observer's integral action (Q(1) = Q_min(1)),
@@ -13,10 +14,9 @@ accepted certificates) is the peer an engineer would design by hand with python-
 Each accepted design runs on the nonlinear robot: a 0.5 Nm step torque on joint 3, IAE over a
 fixed 2 s window, peak and settling time (2 % band) against the PID alone. The script prints the
 table, then the target: the best accepted fixed-order design of order ≤ 4 and the best accepted
-convex design (without and with ``slow_mode``, by IAE) each beat the H∞ row on IAE, peak and
-settling time; and the fixed-order design
-time (with the lower orders of its ladder, which it reuses) ÷ the convex-16 time, measured in
-this one run.
+convex design (each without and with ``slow_mode``, by IAE) each beat the H∞ row on IAE, peak and
+settling time; and the fixed-order design time (with the lower orders of its ladder, which it
+reuses) ÷ the convex-16 time, measured in this one run.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ def _designs(problem, quick: bool):
     runs = [("convex", {"order": 8})] if quick else [("convex", {"order": n}) for n in CONVEX_ORDERS]
     runs += [] if quick else [("convex", {"order": n, "slow_mode": True}) for n in SLOW_MODE_ORDERS]
     runs += [("fixed-order", {"order": 2})] if quick else [("fixed-order", {"order": n}) for n in (2, 3, 4)]
+    runs += [] if quick else [("fixed-order", {"order": n, "slow_mode": True}) for n in (2, 3, 4)]
     runs += [("hinf", {})]
     out = []
     for method, opts in runs:
@@ -93,7 +94,7 @@ def main() -> None:
         print(f"{label:<16} {d.accepted!s:<8} {r['rs']:>9.4f} {r['noise']:>11.3g} {r['iae']:>13.4g} {r['peak']:>10.4g} "
               f"{r['settle']:>9.3g} {r['tau']:>8.3g} {t:>7.1f}")
     hinf = next(r for r in rows if r["label"].startswith("hinf"))
-    for prefix, slow in (("fixed-order", False), ("convex", False), ("convex", True)):
+    for prefix, slow in (("fixed-order", False), ("fixed-order", True), ("convex", False), ("convex", True)):
         name = prefix + (" with slow_mode" if slow else "")
         b = _best(rows, prefix, slow)
         if b is None or not hinf["accepted"]:
@@ -104,11 +105,13 @@ def main() -> None:
         print(f"target {name}: {b['label']} beats hinf on IAE {wins['iae']}, peak {wins['peak']}, settling "
               f"{wins['settle']} -> {'MET' if all(wins.values()) else 'NOT MET'}")
     conv16 = next((r for r in rows if r["label"] == "convex 16"), None)
-    ladder = 0.0  # a fixed-order design reuses the optima of the lower orders run before it: count them
+    ladder = {False: 0.0, True: 0.0}  # a fixed-order design reuses the lower orders run before it: count them
     for r in rows:
         if r["label"].startswith("fixed-order") and conv16:
-            ladder += r["time"]
-            print(f"time {r['label']} (with the lower orders of its ladder) ÷ convex 16: {ladder / conv16['time']:.2f}×")
+            slow = r["label"].endswith(" slow")
+            ladder[slow] += r["time"]
+            print(f"time {r['label']} (with the lower orders of its ladder) ÷ convex 16: "
+                  f"{ladder[slow] / conv16['time']:.2f}×")
 
 
 if __name__ == "__main__":

@@ -543,12 +543,25 @@ def test_named_errors_keep_their_exit_status(capsys, monkeypatch):
 
 def test_slow_mode_flag_reaches_the_convex_program_and_is_refused_elsewhere(capsys):
     """``--slow-mode`` on the convex method designs with the slow-mode condition (its note when the
-    basis cannot meet it; a design otherwise); on any other method it is a one-sentence usage error."""
-    code, out, err = run(["design", "--method", "paper", "--slow-mode"], capsys)
-    assert code == 2 and "--slow-mode applies to the convex method" in err
+    basis cannot meet it; a design otherwise); on the paper's and the H∞ method it is a
+    one-sentence usage error."""
+    for method in ("paper", "hinf"):
+        code, out, err = run(["design", "--method", method, "--slow-mode"], capsys)
+        assert code == 2 and "--slow-mode applies to the convex and fixed-order methods" in err, err
     code, out, err = run(["design", "--method", "convex", "--order", "16", "--slow-mode"], capsys)
     assert code == 1 and "slow-mode condition" in out  # this basis cannot meet it: infeasible, says so
     code, out, err = run(["design", "--method", "convex", "--order", "32", "--slow-mode", "--json"], capsys)
     assert code == 0, err
     d = json.loads(out)
     assert d["status"] == "optimal"
+
+
+@pytest.mark.slow
+def test_slow_mode_flag_reaches_the_fixed_order_nlp(capsys):
+    """``--method fixed-order --slow-mode``: order 1 has no parameter left once the DC and the
+    slow-mode conditions are met (exit 1, says so); order 2 designs with them."""
+    code, out, err = run(["design", "--method", "fixed-order", "--order", "1", "--slow-mode"], capsys)
+    assert code == 1 and "none is left to optimize" in out, out
+    code, out, err = run(["design", "--method", "fixed-order", "--order", "2", "--slow-mode", "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["accepted"] is True

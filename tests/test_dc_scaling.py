@@ -59,3 +59,27 @@ def test_the_dc_part_alone_may_break_a_bound(monkeypatch):
     want = 0.55 + ((1 - SCALE_SAFETY - 0.9985) / a) ** 0.5
     assert g == pytest.approx(want, rel=1e-5)
     assert refine._ratio(Line(), Qs) <= 1.0 - SCALE_SAFETY
+
+
+def test_a_solvers_own_line_is_searched_instead_of_the_plain_scaling(monkeypatch):
+    """A solver whose Q meets more conditions than the problem's DC condition (the fixed-order
+    slow-mode condition) hands refinement its own line g ↦ Q(g) (``info["line"]``); the scaling
+    searches that line even without a DC condition and returns a point of it. Here Q(g) has
+    D = 0.5 + 0.5 g (Q(1) = Q, D = 1) and the ratio is |D|/0.9 (homogeneous, as the norms are):
+    the largest feasible g has D = 0.9 (1 − safety), g = 0.8, where the plain scaling g·Q has g = 0.9."""
+    import control as ct
+
+    import qsynth.synth.refine as refine
+
+    class NoDC:
+        dc_target = None
+
+    monkeypatch.setattr(refine, "_ratio", lambda problem, Q: abs(float(Q.D[0, 0])) / 0.9)
+    line = lambda g: ct.ss([], [], [], [[0.5 + 0.5 * g]])  # noqa: E731
+    Q = line(1.0)
+    Qs, g = refine._scale_to_bound(NoDC(), Q, refine._ratio(NoDC(), Q), line)
+    assert float(Qs.D[0, 0]) == pytest.approx(0.5 + 0.5 * g, rel=1e-12)  # a point of the line
+    assert g == pytest.approx((0.9 * (1 - SCALE_SAFETY) - 0.5) / 0.5, rel=1e-5)
+    assert refine._ratio(NoDC(), Qs) <= 1.0 - SCALE_SAFETY
+    _, g_plain = refine._scale_to_bound(NoDC(), Q, refine._ratio(NoDC(), Q))  # without the line: g·Q
+    assert g_plain == pytest.approx(0.9 * (1 - SCALE_SAFETY), rel=1e-6) and abs(g_plain - g) > 0.05

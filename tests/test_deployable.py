@@ -184,3 +184,27 @@ def test_slow_mode_that_the_basis_cannot_meet_is_infeasible_and_says_so(case):
     d = qs.synthesize(problem, "convex", order=8, slow_mode=True)
     assert d.status == "infeasible" and not d.accepted
     assert "slow-mode condition" in d.message
+
+
+def test_fixed_order_slow_mode_meets_the_condition_by_our_own_evaluation_and_settles_sooner(case, designs):
+    """``slow_mode`` on the fixed-order NLP: Q(p) = Q_min(p) at the loop's slowest pole (two
+    equality rows through Q evaluated at p's prototype point; refinement's last scaling runs along
+    a line that keeps it). Checked as for the convex method: p from U⁻¹'s eigenvalues, Q and Y/N
+    by python-control at p, the step response's settling against the same order without it, and
+    every statement of the certificate."""
+    plant, f, problem = case
+    free = _design(case, designs, "fixed-order", {"order": 2})
+    slow = _design(case, designs, "fixed-order", {"order": 2, "slow_mode": True})
+    assert free.accepted and slow.accepted, slow.message
+    poles = np.linalg.eigvals(ct.ss(ct.minreal(ct.ss(f.Uinv), tol=1e-9, verbose=False)).A)
+    p = poles[np.argmax(np.abs(poles))]
+    assert slow.steps.slow_mode_tau == pytest.approx(-TS / np.log(abs(p)), rel=1e-9)
+    qmin = complex(f.Y(p)) / complex(f.N(p))
+    gap = abs(1 - complex(slow.Q(p)) / qmin)
+    assert gap == pytest.approx(slow.steps.slow_mode_residual, rel=1e-6, abs=1e-12)
+    assert gap <= 1e-8
+    t_free, _ = _lti_settling(f, free.Q)
+    t_slow, _ = _lti_settling(f, slow.Q)
+    assert t_slow < t_free - 0.2, (t_slow, t_free)
+    assert all(s.holds for s in slow.certificate.statements)
+    assert free.steps.slow_mode_residual is None

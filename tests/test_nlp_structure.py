@@ -23,11 +23,12 @@ def _point(s, rng):
     return np.concatenate([rng.uniform(1, 3, s.n_log), rng.normal(size=s.nx - s.n_log)])
 
 
-@pytest.mark.parametrize("order, rolloff, has_dc, has_settle", [(1, False, False, False), (4, False, True, False),
-                                                                 (3, True, False, True), (4, False, True, True)])
-def test_assembled_derivatives_are_casadis_own(order, rolloff, has_dc, has_settle):
+@pytest.mark.parametrize("order, rolloff, has_dc, has_settle, slow", [
+    (1, False, False, False, 0), (4, False, True, False, 0), (3, True, False, True, 0), (4, False, True, True, 0),
+    (4, False, True, True, 2), (3, True, False, False, 1)])
+def test_assembled_derivatives_are_casadis_own(order, rolloff, has_dc, has_settle, slow):
     pairs = [0, 2, -1, 5, 6, -1]  # some objective points share a constraint frequency, some do not
-    s = NLPStructure(order, rolloff, 6, 9, {}, has_dc, has_settle, pairs)
+    s = NLPStructure(order, rolloff, 6, 9, {}, has_dc, has_settle, pairs, slow)
     x, p = ca.MX.sym("x", s.nx), ca.MX.sym("p", s.np)
     lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", s.ng)
     f, g = s.functions(x, p)
@@ -120,6 +121,38 @@ def test_solution_holds_on_every_row_not_only_the_working_set(order):
     x, info = nlp.solve(x0)
     assert info["ok"] and info["success"]
     assert np.max(nlp.ratios(x, w, c)) ** 2 <= 1 + 1e-7
+
+
+@pytest.mark.parametrize("order, rolloff, settle", [(3, False, None), (4, True, 0.2), (5, False, 0.2)])
+def test_slow_mode_rows_are_q_at_the_point_evaluated_by_python_control(problem, order, rolloff, settle):
+    """The slow-mode rows are (Q(s_p) − q_p)/|q_p| (Re, Im) with Q the realized system of the
+    decision vector evaluated by python-control at the complex point s_p; at s = jω the complex
+    sections are the frequency response's; and the start's projection meets Q(s_p) = q_p and the
+    DC condition by the same route."""
+    s_p, q_p = complex(-4.0, 0.8), complex(0.24, 0.05)
+    kw = dict(omega=problem.omega, rolloff=rolloff, settle=settle)
+    free = FixedOrderNLP(qs.DesignProblem(problem.factors, problem.R, **kw), order, 16, slow_point=(s_p, q_p))
+    pb = qs.DesignProblem(problem.factors, problem.R, dc="observer", **kw)
+    nlp = FixedOrderNLP(pb, order, 16, slow_point=(s_p, q_p))
+    st = free.structure(0)
+    rng = np.random.default_rng(order)
+    for _ in range(3):
+        x = np.concatenate([rng.uniform(nlp.lbx[: nlp.n_log] + 0.5, nlp.ubx[: nlp.n_log] - 0.5),
+                            rng.normal(size=nlp.nx - nlp.n_log)])
+        _, g = st.functions(x, free.parameters(()))
+        want = (complex(free.q_of(x)(s_p)) - q_p) / abs(q_p)  # no DC condition: q_of is the sections' Q
+        np.testing.assert_allclose(np.array(g).ravel()[-2:], [want.real, want.imag], rtol=1e-8, atol=1e-10)
+        xs, ps = st._mapped_parts["x"], st._mapped_parts["p"]  # the settling shift σ is a parameter
+        for v in np.geomspace(1.0, 1e3, 5):
+            cols = ca.Function("cols", [xs, ps], [ca.vertcat(*[c for pair in st.q_basis_at(xs, 0.0, v) for c in pair]),
+                                                  ca.vertcat(*[c for pair in st.q_basis(xs, v) for c in pair])])
+            at_jw, ref = (np.array(c).ravel() for c in cols(x, free.parameters(())))
+            np.testing.assert_allclose(at_jw, ref, rtol=1e-12, atol=1e-14)
+        xp = nlp.dc_projected(x)
+        Qp = nlp.q_of(xp)
+        assert complex(Qp(s_p)) == pytest.approx(q_p, rel=1e-9)
+        assert nlp.slow_residual(xp) <= 1e-9
+        assert complex(Qp(0.0)).real == pytest.approx(pb.dc_target, rel=1e-9)
 
 
 @pytest.mark.parametrize("order, settle", [(1, None), (4, None), (3, 0.2)])

@@ -125,8 +125,8 @@ def _check_design(args) -> None:
             "--B 0 (a frictionless joint) is not supported: the PID factorization (paper eq. 15) needs B > 0 "
             "for N = Kt/(J s + B) to be stable, and the general factorization of the double integrator "
             "Kt/(J s²) fails its Bezout check numerically; give a small damping instead, e.g. --B 1e-3")
-    if getattr(args, "slow_mode", False) and args.method != "convex":
-        raise UsageError(f"--slow-mode applies to the convex method, not '{args.method}'")
+    if getattr(args, "slow_mode", False) and args.method not in ("convex", "fixed-order"):
+        raise UsageError(f"--slow-mode applies to the convex and fixed-order methods, not '{args.method}'")
     if args.method in ("paper", "hinf"):
         if args.order is not None:
             who = "the paper's algorithm" if args.method == "paper" else "the H∞ method"

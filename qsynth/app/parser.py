@@ -146,7 +146,7 @@ def _design_synthesis(d) -> None:
     g.add_argument("--cutoff", type=positive("cutoff"), help="paper: filter corner [rad/s] (default: highest feasible)")
     g.add_argument("--gain", type=positive("gain"), help="paper: fix the gain factor of step 2c (default: computed)")
     g.add_argument("--slow-mode", action="store_true",
-                   help="convex: also require Q(p) = Q_min(p) at the PID loop's slowest pole p, which takes that "
+                   help="convex, fixed-order: also require Q(p) = Q_min(p) at the PID loop's slowest pole p, which takes that "
                    "mode out of the disturbance response (faster settling, a larger peak; docs/deployable.md)")
     g.add_argument("--margin", type=fraction("margin"), default=DEFAULT_MARGIN,
                    help=f"‖RQ‖∞ ≤ 1 − margin (default {DEFAULT_MARGIN:g})")

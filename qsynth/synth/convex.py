@@ -44,8 +44,7 @@ import numpy as np
 from qsynth.core.errors import DesignError
 from qsynth.synth.basis import Basis, Section, gobf_basis, make_basis
 from qsynth.synth.design import Design, make_design
-from qsynth.synth.loop_maps import value_at
-from qsynth.synth.modes import prototype_floor
+from qsynth.synth.modes import prototype_floor, slow_mode_point, slow_mode_record
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import ConvexSteps
 from qsynth.synth.refine import (
@@ -319,7 +318,7 @@ def synthesize_convex(
     a = default_pole(problem) if pole is None else float(pole)
     B = _basis_of(problem, basis, int(order), a, band)
     problem = problem.with_extra_frequencies(guard_frequencies(problem))
-    interp = _slow_mode_point(problem) if slow_mode else None
+    interp = slow_mode_point(problem) if slow_mode else None
     prog = ConvexProgram(problem, B, n_slots=POINTS_PER_REFINEMENT * max_refinements, solver=solver,
                          solver_options=solver_options, interpolation=None if interp is None else interp[1:])
     def solve(prob):
@@ -328,7 +327,7 @@ def synthesize_convex(
     res = refine(problem, solve, max_refinements)
     steps = ConvexSteps(int(order), B.name, float(a) if basis == "laguerre" else None, int(prog.rank), int(prog.solves),
                         str(solver), str(res.info.get("solver_status") or ""), res.record(),
-                        *(() if interp is None else _slow_mode_record(problem, interp, res.Q)))
+                        *(() if interp is None else slow_mode_record(problem, interp, res.Q)))
     return _result(problem, res, steps, started, max_refinements, f"the {B.name} basis of order {order}")
 
 
@@ -349,30 +348,6 @@ def _result(problem: DesignProblem, res, steps: ConvexSteps, started: float, max
     if ng is not None:
         return make_design(res.problem, zero_q(problem.Ts), method, Status.INFEASIBLE, started, steps, ng)
     return make_design(res.problem, res.Q, method, status, started, steps, msg)
-
-
-def _slow_mode_point(problem: DesignProblem) -> tuple:
-    """(p, s_p, Q_min(p)): the nominal loop's slowest pole p, its prototype point s_p (p itself in
-    continuous time; (2/Ts)(p − 1)/(p + 1) on the unit circle, the map of :class:`Axis`) and the
-    value Q must take there."""
-    from qsynth.synth.modes import slowest_nominal_pole
-
-    f = problem.factors
-    p = slowest_nominal_pole(f)
-    n_p = value_at(f.N, p)
-    if not abs(n_p) > 0:
-        raise DesignError(f"slow_mode: N vanishes at the loop's slowest pole {p:.6g}, so no Q moves its residue")
-    s_p = p if problem.Ts is None else (2.0 / problem.Ts) * (p - 1.0) / (p + 1.0)
-    return p, complex(s_p), value_at(f.Y, p) / n_p
-
-
-def _slow_mode_record(problem: DesignProblem, interp: tuple, Q) -> tuple:
-    """(τ of the slow pole [s], |1 − Q(p)/Q_min(p)| of the final Q) for ConvexSteps."""
-    from qsynth.synth.modes import time_constant
-
-    p, _, q_p = interp
-    resid = float("nan") if Q is None else float(abs(1.0 - value_at(Q, p) / q_p))
-    return time_constant(p, problem.Ts), resid
 
 
 def _basis_of(problem: DesignProblem, basis: str, order: int, a: float, band):

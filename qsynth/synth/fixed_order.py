@@ -35,6 +35,7 @@ from qsynth.synth.fixed_order_starts import (
     start_poles,
 )
 from qsynth.synth.fixed_order_structure import IPOPT_DEFAULTS, MIN_DAMPING
+from qsynth.synth.modes import slow_mode_point, slow_mode_record
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import NO_REFINEMENT, FixedOrderSteps, StartRecord
 from qsynth.synth.refine import (
@@ -62,6 +63,8 @@ MAX_ORDER = ORDER_RANGES["fixed-order"][1]
 #: A solve whose grid objective exceeds its start's by more than this (relative) is discarded and
 #: the start kept; below it the difference is IPOPT's barrier tolerance, not a worse point.
 KEEP_TOL = 1e-7
+#: A start as given meets the slow-mode condition when |1 − Q(p)/Q_min(p)| is at most this.
+SLOW_TOL = 1e-6
 #: A refined point may exceed the noise bound on |Q| by this much (relative: IPOPT's tolerance,
 #: well below the 1e-3 at which a Design notes it) and stay a candidate.
 HF_TOL = 1e-4
@@ -72,11 +75,12 @@ def _system_key(q) -> tuple:
     return tuple(np.asarray(M, float).tobytes() for M in (Q.A, Q.B, Q.C, Q.D)) + (str(Q.dt),)
 
 
-def _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options):
+def _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, slow_mode=False):
     ipo = tuple(sorted((k, str(v)) for k, v in (ipopt_options or {}).items()))
     # starts by content, not id(): an id can be reused by a later object once the first is freed
     st = None if starts is None else tuple(_system_key(q) for q in starts)
-    return ("fixed-order", int(order), st, int(n_random), int(seed), int(max_refinements), int(reduce_from), ipo)
+    return ("fixed-order", int(order), st, int(n_random), int(seed), int(max_refinements), int(reduce_from), ipo,
+            bool(slow_mode))
 
 
 def synthesize_fixed_order(
@@ -89,6 +93,7 @@ def synthesize_fixed_order(
     reduce_from: int = 16,
     ipopt_options: dict | None = None,
     ladder: bool = True,
+    slow_mode: bool = False,
 ) -> Design:
     """Best stable Q of McMillan degree ≤ ``order`` for eq. 11–12 on the grid, by IPOPT.
 
@@ -110,6 +115,12 @@ def synthesize_fixed_order(
     ladder : bool
         Use the result of order n − 1 (same options; memoized on ``problem``) as a start, which
         makes the result monotone in n (module docstring).
+    slow_mode : bool
+        Also require Q(p) = Q_min(p) at the slowest pole p of the nominal loop, as the convex
+        method's ``slow_mode`` does (:func:`qsynth.synth.convex.synthesize_convex`): one or two
+        equality rows of the NLP through Q evaluated at p's prototype point, so the loop's slow
+        mode leaves the disturbance response. ``steps.slow_mode_residual`` says how closely the
+        returned Q meets it.
 
     Returns
     -------
@@ -122,7 +133,7 @@ def synthesize_fixed_order(
     """
     started = time.perf_counter()
     _check_options(order, n_random, max_refinements, reduce_from)
-    key = _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options)
+    key = _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, slow_mode)
     if ladder and key in memo_of(problem):
         return memo_of(problem)[key]
     n = int(order)
@@ -131,11 +142,18 @@ def synthesize_fixed_order(
         return make_design(problem, zero_q(problem.Ts), "fixed-order", Status.TRIVIAL, started, FixedOrderSteps(n),
                            triv)
     gp = problem.with_extra_frequencies(guard_frequencies(problem))
-    named, lower = _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, ladder)
-    nlp = FixedOrderNLP(gp, n, POINTS_PER_REFINEMENT * max_refinements, ipopt_options)
+    point = slow_mode_point(gp) if slow_mode else None
+    few = _too_few_parameters(gp, n, point)
+    if few is not None:
+        return memo(problem, key, make_design(problem, zero_q(problem.Ts), "fixed-order", Status.INFEASIBLE, started,
+                                              FixedOrderSteps(n), few), ladder)
+    named, lower = _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, ladder,
+                           slow_mode)
+    nlp = FixedOrderNLP(gp, n, POINTS_PER_REFINEMENT * max_refinements, ipopt_options,
+                        None if point is None else point[1:])
     records: dict[int, dict] = {i: {"label": label} for i, (label, _) in enumerate(named)}
     candidates = []  # (objective_grid, index, Q, RefinementResult or None, info or None)
-    screened = _screen(problem, gp, nlp, named, records, candidates)
+    screened = _screen(problem, gp, nlp, named, records, candidates, point)
     for _, idx, xs in sorted(screened, key=lambda c: (c[0], c[1]))[:N_POLISH]:
         c = _polish(problem, gp, nlp, xs, records[idx], max_refinements)
         if c is not None:
@@ -143,8 +161,8 @@ def synthesize_fixed_order(
     start_records = tuple(StartRecord(**records[i]) for i in range(len(named)))
     base = dict(order=n, starts=start_records, solves=nlp.solves, lower_orders=tuple(lower),
                 pole_ceiling=nlp.band_top, min_damping=MIN_DAMPING)
-    return memo(problem, key, _result(problem, gp, named, records, candidates, base, started, max_refinements),
-                ladder)
+    d = _result(problem, gp, named, records, candidates, base, started, max_refinements, point)
+    return memo(problem, key, d, ladder)
 
 
 def _check_options(order, n_random, max_refinements, reduce_from) -> None:
@@ -158,12 +176,13 @@ def _check_options(order, n_random, max_refinements, reduce_from) -> None:
         raise DesignError(f"reduce_from = {reduce_from!r} must be a positive integer")
 
 
-def _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, ladder):
+def _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, ladder,
+            slow_mode=False):
     """(label, Q) of every start of order n, and the objectives of the accepted lower orders."""
     named, lower = [], []
     if ladder and n > 1:
         prev = synthesize_fixed_order(problem, n - 1, starts, n_random, seed, max_refinements, reduce_from,
-                                      ipopt_options, ladder)
+                                      ipopt_options, ladder, slow_mode)
         lower = list(prev.steps.lower_orders) + [prev.objective_grid] if prev.accepted else list(prev.steps.lower_orders)
         if prev.accepted and prev.Q.nstates:
             named.append((f"order {n - 1} optimum", prev.Q))
@@ -174,7 +193,22 @@ def _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ip
     return named + random_starts(problem, n, n_random, seed), lower
 
 
-def _screen(problem, gp, nlp, named, records, candidates) -> list:
+def _too_few_parameters(problem, n: int, point) -> str | None:
+    """A sentence when Q of order n has no more parameters (n poles, n or n + 1 numerator gains)
+    than the equality conditions it must meet (DC: 1; slow mode: 1 at a real pole, 2 at a
+    complex one), so nothing is left to optimize; else None."""
+    if point is None:
+        return None
+    rows = (problem.dc_target is not None) + (1 if abs(point[1].imag) <= 1e-12 * abs(point[1]) else 2)
+    free = 2 * n + (0 if problem.rolloff else 1)
+    if free > rows:
+        return None
+    what = "the slow-mode condition Q(p) = Q_min(p)" + (" and the DC condition" if problem.dc_target is not None else "")
+    return (f"a fixed-order Q of order {n} has {free} parameters and {what} take {rows}: none is left to "
+            f"optimize; use order {n + 1} or more")
+
+
+def _screen(problem, gp, nlp, named, records, candidates, point=None) -> list:
     """One chunk of IPOPT from every start; a start that verifies as given joins ``candidates``.
     Returns (rank objective, index, point) of every start that could be reduced to order n."""
     n = nlp.n
@@ -185,7 +219,7 @@ def _screen(problem, gp, nlp, named, records, candidates) -> list:
         if Qr is None:
             rec["failure"] = "balanced truncation failed"
             continue
-        if _verifies(problem, gp, Qr):
+        if _verifies(problem, gp, Qr, point):
             Jg = problem.objective_grid(Qr)
             rec.update(verified_as_given=True, objective_as_given=Jg)
             candidates.append((Jg, idx, Qr, None, None))
@@ -202,10 +236,13 @@ def _screen(problem, gp, nlp, named, records, candidates) -> list:
     return screened
 
 
-def _verifies(problem, gp, Q) -> bool:
-    """Q as given meets every constraint of ``gp``: the cheap conditions first, and with one
-    rational R the grid's ‖RQ‖ (a lower bound of the exact norm) before the Hamiltonian."""
+def _verifies(problem, gp, Q, point=None) -> bool:
+    """Q as given meets every constraint of ``gp`` (and the slow-mode condition at ``point``,
+    within :data:`SLOW_TOL`): the cheap conditions first, and with one rational R the grid's
+    ‖RQ‖ (a lower bound of the exact norm) before the Hamiltonian."""
     if (problem.rolloff and abs(Q.D[0, 0]) != 0) or not (hf_holds(gp, Q) and dc_holds(gp, Q)):
+        return False
+    if point is not None and not slow_mode_record(gp, point, Q)[1] <= SLOW_TOL:
         return False
     if gp.single_rational and not gp.rs_grid(Q) <= problem.bound:
         return False
@@ -232,6 +269,8 @@ def _step_solver(nlp, state: dict):
             x = x0
             info = {**info, "ok": True, "kept_start": True, "success": False}
         state["x"] = x
+        if nlp.slow_point is not None:  # refinement's last scaling keeps the slow-mode condition too
+            info = {**info, "line": lambda g, x=x: nlp.q_of(nlp.line_point(x, g))}
         return nlp.q_of(x), info
 
     return solve
@@ -258,7 +297,7 @@ def _polish(problem, gp, nlp, xs, rec: dict, max_refinements: int):
     return J, res.Q, res, res.info
 
 
-def _result(problem, gp, named, records, candidates, base, started, max_refinements) -> Design:
+def _result(problem, gp, named, records, candidates, base, started, max_refinements, point=None) -> Design:
     """The Design of the best candidate (or SOLVER_ERROR without one, INFEASIBLE without gain)."""
     method, n = "fixed-order", base["order"]
     if not candidates:
@@ -267,6 +306,8 @@ def _result(problem, gp, named, records, candidates, base, started, max_refineme
                            + "; ".join(sorted({r.get('failure', 'IPOPT failed') for r in records.values()})) + ")")
     J, idx, Q, res, info = min(candidates, key=lambda c: (c[0], c[1]))
     label = named[idx][0]
+    if point is not None:
+        base = {**base, **dict(zip(("slow_mode_tau", "slow_mode_residual"), slow_mode_record(gp, point, Q)))}
     if res is not None:
         success = bool(info.get("success", False)) and not info.get("kept_start", False)
         steps = FixedOrderSteps(**base, best_start=label, best_is_start_as_given=False,

@@ -117,9 +117,14 @@ class FixedOrderNLP:
         Spare constraint frequencies for refinement.
     ipopt_options : dict, optional
         Merged into :data:`IPOPT_DEFAULTS` (``max_iter`` is per chunk: :data:`ITER_CHUNK`).
+    slow_point : (complex, complex), optional
+        (s_p, q_p): the slow-mode condition Q(s_p) = q_p at the prototype point s_p
+        (:func:`qsynth.synth.modes.slow_mode_point`), one equality row for a real s_p, two for a
+        complex one; starts are projected onto it with the DC condition.
     """
 
-    def __init__(self, problem: DesignProblem, order: int, n_slots: int, ipopt_options: dict | None = None):
+    def __init__(self, problem: DesignProblem, order: int, n_slots: int, ipopt_options: dict | None = None,
+                 slow_point: tuple | None = None):
         self.problem = problem
         self.n = int(order)
         self.rolloff = bool(problem.rolloff)
@@ -140,10 +145,13 @@ class FixedOrderNLP:
         self.has_hf = problem.q_hf_bound is not None
         self.dc_target = problem.dc_target
         self.sigma = settle_shift(problem.settle_time, problem.Ts, self.top)
+        self.slow_point = None if slow_point is None else (complex(slow_point[0]), complex(slow_point[1]))
+        sp = self.slow_point
+        self.slow_rows = 0 if sp is None else (1 if abs(sp[0].imag) <= 1e-12 * abs(sp[0]) else 2)
         k = np.clip(np.searchsorted(self.wc, w), 0, self.wc.size - 1)  # the constraint grid holds the objective's
         pairs = np.where(self.wc[k] == w, k, -1)
         self._shape = (self.n, self.rolloff, w.size, self.wc.size, ipopt_options,
-                       self.dc_target is not None, self.sigma > 0, pairs)
+                       self.dc_target is not None, self.sigma > 0, pairs, self.slow_rows)
         # the NLP's sizes (those of NLPStructure); its structures are built when a solve needs one
         self.nq, self.nr = self.n // 2, self.n % 2
         self.n_log = 2 * self.nq + self.nr
@@ -207,17 +215,58 @@ class FixedOrderNLP:
         Q = self.problem.impose_dc(Q) if self.dc_target is not None else Q
         return self.axis.realize(Q)
 
+    def equalities(self, x) -> tuple[np.ndarray, np.ndarray] | None:
+        """(E, t) of the numerator's equality conditions E x[n_log:] = t for the poles of ``x``:
+        the DC condition Re Q(0) = q₀ and the slow-mode condition Q(s_p) = q_p (one or two rows);
+        None without either."""
+        rows, t = [], []
+        if self.dc_target is not None:
+            rows.append(self.columns(x, np.array([0.0]))[0].real)
+            t.append(float(self.dc_target))
+        if self.slow_point is not None:
+            s_p, q_p = self.slow_point
+            P = gobf_basis(self.sections(x)).evaluate_s(np.array([s_p]))[0] * self.scales(x)
+            e = P if self.rolloff else np.append(P, 1.0)
+            rows.append(e.real)
+            t.append(q_p.real)
+            if self.slow_rows == 2:
+                rows.append(e.imag)
+                t.append(q_p.imag)
+        return (np.array(rows), np.array(t)) if rows else None
+
     def dc_projected(self, x) -> np.ndarray:
-        """``x`` with the minimum-norm change of its numerator that makes Q(0) = q₀ (the DC
-        condition; unchanged when the problem has none)."""
+        """``x`` with the minimum-norm change of its numerator that meets the equality conditions
+        (:meth:`equalities`: Q(0) = q₀, and Q(s_p) = q_p with ``slow_point``; unchanged without
+        them)."""
         x = np.array(x, float)
-        if self.dc_target is None:
+        eq = self.equalities(x)
+        if eq is None:
             return x
-        e = self.columns(x, np.array([0.0]))[0].real
-        ee = float(e @ e)
-        if ee > 0:
-            x[self.n_log:] -= e * (float(e @ x[self.n_log:]) - self.dc_target) / ee
+        E, t = eq
+        if np.any(np.linalg.norm(E, axis=1) > 0):
+            x[self.n_log:] -= np.linalg.lstsq(E, E @ x[self.n_log:] - t, rcond=None)[0]
         return x
+
+    def line_point(self, x, g: float) -> np.ndarray:
+        """x_c + g (x − x_c) with x_c the minimum-norm numerator (poles of ``x``) that meets the
+        equality conditions: every point of the line meets them when ``x`` does, and Q is affine
+        in g (the line of :func:`qsynth.synth.refine._scale_to_bound`)."""
+        x = np.asarray(x, float)
+        base = x.copy()
+        base[self.n_log:] = 0.0
+        xd = self.dc_projected(base)
+        y = x.copy()
+        y[self.n_log:] = xd[self.n_log:] + float(g) * (x[self.n_log:] - xd[self.n_log:])
+        return y
+
+    def slow_residual(self, x) -> float:
+        """|1 − Q(s_p)/q_p| at ``x`` (0 without ``slow_point``)."""
+        if self.slow_point is None:
+            return 0.0
+        s_p, q_p = self.slow_point
+        P = gobf_basis(self.sections(x)).evaluate_s(np.array([s_p]))[0] * self.scales(x)
+        e = P if self.rolloff else np.append(P, 1.0)
+        return float(abs(1.0 - complex(e @ np.asarray(x, float)[self.n_log:]) / q_p))
 
     def objective_grid(self, x) -> float:
         """‖WS‖₂ on the grid at ``x`` (the NLP objective, unscaled): √Σ|a_k − b_k Q(jω_k)|² with Q
@@ -244,7 +293,7 @@ class FixedOrderNLP:
         constraints (scaling is exact: |R g Q| = g |R Q|)."""
         x = np.array(x, float)
         v = self.constraint_peak(x, problem)
-        if self.dc_target is not None and self.dc_target != 0.0:
+        if (self.dc_target is not None and self.dc_target != 0.0) or self.slow_point is not None:
             return self._dc_feasible_scaled(x, v, problem)
         if np.isfinite(v) and v > 1 - START_MARGIN:
             x[self.n_log:] *= (1 - START_MARGIN) / v
@@ -253,20 +302,16 @@ class FixedOrderNLP:
         return x
 
     def _dc_feasible_scaled(self, x, v: float, problem: DesignProblem, steps: int = 30) -> np.ndarray:
-        """With Q(0) = q₀ ≠ 0 a plain scaling breaks the DC condition: shrink the numerator toward
-        its minimum-norm part with Q(0) = q₀ instead, x(g) = x_dc + g (x − x_dc). |R Q(g)| is the
+        """With Q(0) = q₀ ≠ 0 (or the slow-mode condition) a plain scaling breaks the condition:
+        shrink the numerator toward its minimum-norm part that meets it instead, x(g) = x_dc + g (x − x_dc). |R Q(g)| is the
         modulus of an affine function of g, so the peak is convex in g: bisection finds the
         largest g ≤ 1 strictly inside."""
         if np.isfinite(v) and v <= 1 - START_MARGIN:
             return x
-        base = x.copy()
-        base[self.n_log:] = 0.0
-        xd = self.dc_projected(base)
+        xd = self.line_point(x, 0.0)
 
         def point(g):
-            y = x.copy()
-            y[self.n_log:] = xd[self.n_log:] + g * (x[self.n_log:] - xd[self.n_log:])
-            return y
+            return self.line_point(x, g)
 
         vd = self.constraint_peak(xd, problem)
         if not vd <= 1 - START_MARGIN:  # no point of the line is strictly inside: keep the lower peak
@@ -338,8 +383,8 @@ class FixedOrderNLP:
     # -- solve --------------------------------------------------------------------------
     def structure(self, slots: int):
         """The shared structure of this NLP with ``slots`` refinement slots (built on first use)."""
-        n, rolloff, n_obj, n_wc, ipopt_options, has_dc, has_settle, pairs = self._shape
-        return nlp_structure(n, rolloff, n_obj, n_wc + int(slots), ipopt_options, has_dc, has_settle, pairs)
+        n, rolloff, n_obj, n_wc, ipopt_options, has_dc, has_settle, pairs, slow = self._shape
+        return nlp_structure(n, rolloff, n_obj, n_wc + int(slots), ipopt_options, has_dc, has_settle, pairs, slow)
 
     def _extra(self, extra_omega) -> tuple[np.ndarray, int]:
         """The refinement frequencies in ``extra_omega`` (sorted) and the slots that hold them: a
@@ -361,8 +406,11 @@ class FixedOrderNLP:
 
     def _tail(self) -> list:
         """The parameters after the constraint rows: J_s, the ceiling, q₀ and σ where they apply."""
+        sp = [] if self.slow_point is None else [self.slow_point[0].real, self.slow_point[0].imag,
+                                                  self.slow_point[1].real, self.slow_point[1].imag,
+                                                  1.0 / abs(self.slow_point[1])]
         return [self.js, self.top] + ([float(self.dc_target)] if self.dc_target is not None else []) + (
-            [self.sigma] if self.sigma > 0 else [])
+            [self.sigma] if self.sigma > 0 else []) + sp
 
     def parameters(self, extra_omega=()) -> np.ndarray:
         """The parameter vector of :class:`~qsynth.synth.fixed_order_structure.NLPStructure` with
@@ -425,7 +473,7 @@ class FixedOrderNLP:
         working set at the solution join and IPOPT goes on from there (at most
         :data:`ROWS_ROUNDS` rounds and :data:`MAX_CHUNKS` · :data:`ITER_CHUNK` iterations in all,
         in IPOPT runs of :data:`RUN_ITER`, each from the last iterate)."""
-        n, rolloff, n_obj, _, ipopt_options, has_dc, has_settle, _ = self._shape
+        n, rolloff, n_obj, _, ipopt_options, has_dc, has_settle, _, slow = self._shape
         w, c = self.rows(extra_omega)
         t0 = time.perf_counter()
         x = np.clip(np.asarray(x0, float), self.lbx, self.ubx)
@@ -436,7 +484,7 @@ class FixedOrderNLP:
             rounds += 1
             idx = np.flatnonzero(keep)
             n_rows = SLOT_STEP * -(-idx.size // SLOT_STEP)
-            shared = nlp_structure(n, rolloff, n_obj, n_rows, ipopt_options, has_dc, has_settle)
+            shared = nlp_structure(n, rolloff, n_obj, n_rows, ipopt_options, has_dc, has_settle, slow_rows=slow)
             p = self._row_parameters(w[idx], c[idx], n_rows)
             while budget - iterations >= ITER_CHUNK:
                 self.solves += 1

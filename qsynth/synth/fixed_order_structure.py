@@ -106,7 +106,10 @@ class NLPStructure:
     """
 
     def __init__(self, order: int, rolloff: bool, n_obj: int, n_con: int, ipopt_options: dict,
-                 has_dc: bool = False, has_settle: bool = False, pairs=None):
+                 has_dc: bool = False, has_settle: bool = False, pairs=None, slow_rows: int = 0):
+        if slow_rows not in (0, 1, 2):
+            raise DesignError(f"slow_rows = {slow_rows!r} must be 0, 1 (a real point) or 2 (a complex one)")
+        self.slow_rows = int(slow_rows)
         self.pairs = tuple(int(c) for c in pairs) if pairs is not None else (-1,) * int(n_obj)
         self.has_dc = bool(has_dc)
         self.has_settle = bool(has_settle)
@@ -116,7 +119,8 @@ class NLPStructure:
         self.n_log = 2 * self.nq + self.nr
         self.nx = self.n_log + self.n + (0 if self.rolloff else 1)
         self.n_obj, self.n_con = int(n_obj), int(n_con)
-        self.np = 5 * self.n_obj + 2 * self.n_con + 2 + (1 if self.has_dc else 0) + (1 if self.has_settle else 0)
+        self.np = (5 * self.n_obj + 2 * self.n_con + 2 + (1 if self.has_dc else 0) + (1 if self.has_settle else 0)
+                   + (5 if self.slow_rows else 0))
         x, p, f, g_amp, js, top, q_dc = self._mapped()
         self.n_amp = int(g_amp.shape[0])
         log_zmin = float(np.log(2 * MIN_DAMPING))
@@ -132,6 +136,10 @@ class NLPStructure:
         if self.has_dc:  # Re Q(j0) − q₀ = 0 (the DC condition)
             dr, _ = self.q_expr(x, ca.DM([0.0]))
             g_dc.append(dr - q_dc)
+        if self.slow_rows:  # (Q(s_p) − q_p)/|q_p| = 0 at the slow-mode point (Re; Im too when complex)
+            sp = p[self.np - 5: self.np]  # s_p (re, im), q_p (re, im), 1/|q_p|: IPOPT's tolerance is absolute
+            qr, qi = self.q_expr_at(x, sp[0], sp[1])
+            g_dc += [(qr - sp[2]) * sp[4], (qi - sp[3]) * sp[4]][: self.slow_rows]
         g_small = ca.vertcat(*g_lin, *g_top, *g_box, *g_dc)
         g = ca.vertcat(g_amp, g_small)
         self.ng = int(g.shape[0])
@@ -325,6 +333,39 @@ class NLPStructure:
             qr, qi = qr + x[k] * cr, qi + x[k] * ci
         return qr, qi
 
+    def q_basis_at(self, x, sr, si) -> list:
+        """(Re, Im) of every numerator column at the complex point s = sr + j si: the sections of
+        :meth:`q_basis` written for any s (a1 s/den, a0/den, the all-pass den(−s)/den(s); p/(s + p)
+        and (s − p)/(s + p)); at s = jω the same values as :meth:`q_basis`."""
+        s2r, s2i = sr * sr - si * si, 2 * sr * si
+        chr_, chi = 1.0, 0.0
+        cols = []
+        for j in range(self.nq):
+            a1, a0 = self.quadratic(x, j)
+            dr, di = s2r + a1 * sr + a0, s2i + a1 * si  # den(s)
+            m = dr * dr + di * di
+            ir, ii = dr / m, -di / m
+            cols.append(_cmul(chr_, chi, *_cmul(a1 * sr, a1 * si, ir, ii)))
+            cols.append(_cmul(chr_, chi, a0 * ir, a0 * ii))
+            chr_, chi = _cmul(chr_, chi, *_cmul(s2r - a1 * sr + a0, s2i - a1 * si, ir, ii))
+        for j in range(self.nr):
+            pp = self.real_pole(x, j)
+            dr, di = sr + pp, si
+            m = dr * dr + di * di
+            ir, ii = dr / m, -di / m
+            cols.append(_cmul(chr_, chi, pp * ir, pp * ii))
+            chr_, chi = _cmul(chr_, chi, *_cmul(sr - pp, si, ir, ii))
+        if not self.rolloff:
+            cols.append((1.0, 0.0))
+        return cols
+
+    def q_expr_at(self, x, sr, si):
+        """(Re Q(s), Im Q(s)) at the complex point s = sr + j si."""
+        qr, qi = 0.0, 0.0
+        for k, (cr, ci) in enumerate(self.q_basis_at(x, sr, si), start=self.n_log):
+            qr, qi = qr + x[k] * cr, qi + x[k] * ci
+        return qr, qi
+
     def _curvature(self, xs, w, ss) -> ca.Function:
         """H(x, ω, σ, α, u_r, u_i) = α (∇q_r ∇q_rᵀ + ∇q_i ∇q_iᵀ) + u_r ∇²q_r + u_i ∇²q_i at one
         frequency (q = Q(jω)). Every per-frequency Hessian is of this form; Q is linear in the
@@ -355,15 +396,17 @@ _MAX_STRUCTURES = 24
 
 
 def nlp_structure(order, rolloff, n_obj, n_con, ipopt_options, has_dc: bool = False,
-                  has_settle: bool = False, pairs=None) -> NLPStructure:
+                  has_settle: bool = False, pairs=None, slow_rows: int = 0) -> NLPStructure:
     """The structure of this shape (built on first use). ``pairs[k]``: the constraint point at the
-    ω of objective point k, or −1 (their Hessians are then evaluated together)."""
+    ω of objective point k, or −1 (their Hessians are then evaluated together); ``slow_rows``: the
+    equality rows of the slow-mode condition (0, 1 at a real point, 2 at a complex one)."""
     pairs = tuple(int(c) for c in pairs) if pairs is not None else None
     key = (int(order), bool(rolloff), int(n_obj), int(n_con),
-           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc), bool(has_settle), pairs)
+           tuple(sorted((k, repr(v)) for k, v in (ipopt_options or {}).items())), bool(has_dc), bool(has_settle), pairs,
+           int(slow_rows))
     s = _STRUCTURES.pop(key, None)
     if s is None:
-        s = NLPStructure(order, rolloff, n_obj, n_con, ipopt_options or {}, has_dc, has_settle, pairs)
+        s = NLPStructure(order, rolloff, n_obj, n_con, ipopt_options or {}, has_dc, has_settle, pairs, int(slow_rows))
     _STRUCTURES[key] = s
     while len(_STRUCTURES) > _MAX_STRUCTURES:
         _STRUCTURES.pop(next(iter(_STRUCTURES)))

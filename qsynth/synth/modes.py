@@ -18,7 +18,7 @@ from qsynth.core.errors import DesignError
 from qsynth.core.lti import as_ss, is_discrete, minreal, timebase
 
 __all__ = ["time_constant", "slowest_time_constant", "nominal_time_constant", "closed_loop_time_constant",
-           "slowest_nominal_pole",
+           "slowest_nominal_pole", "slow_mode_point", "slow_mode_record",
            "pole_radius", "poles_within", "prototype_floor", "POLE_TOL"]
 
 #: Relative slack of "every pole of Q inside the settling region" (rounding of the eigenvalues).
@@ -73,6 +73,32 @@ def slowest_nominal_pole(factors) -> complex:
     taus = np.array([time_constant(z, dt) for z in p])
     slow = p[np.isclose(taus, taus.max(), rtol=1e-9)]
     return complex(slow[np.argmax(slow.imag)])
+
+
+def slow_mode_point(problem) -> tuple:
+    """(p, s_p, Q_min(p)) of ``slow_mode``: the nominal loop's slowest pole p, its prototype point
+    s_p (p itself in continuous time; (2/Ts)(p − 1)/(p + 1) on the unit circle, the map of
+    :class:`~qsynth.core.axis.Axis`) and the value Q must take there. Its residue in the
+    disturbance response N (Y − N Q) U⁻¹ is N(p)² (Q_min(p) − Q(p)) Res U⁻¹(p)."""
+    from qsynth.synth.loop_maps import value_at
+
+    f = problem.factors
+    p = slowest_nominal_pole(f)
+    n_p = value_at(f.N, p)
+    if not abs(n_p) > 0:
+        raise DesignError(f"slow_mode: N vanishes at the loop's slowest pole {p:.6g}, so no Q moves its residue")
+    s_p = p if problem.Ts is None else (2.0 / problem.Ts) * (p - 1.0) / (p + 1.0)
+    return p, complex(s_p), value_at(f.Y, p) / n_p
+
+
+def slow_mode_record(problem, point: tuple, Q) -> tuple:
+    """(τ of the slow pole [s], |1 − Q(p)/Q_min(p)| of ``Q``) for a synthesizer's steps record
+    (``point`` from :func:`slow_mode_point`)."""
+    from qsynth.synth.loop_maps import value_at
+
+    p, _, q_p = point
+    resid = float("nan") if Q is None else float(abs(1.0 - value_at(Q, p) / q_p))
+    return time_constant(p, problem.Ts), resid
 
 
 def closed_loop_time_constant(factors, Q) -> float:

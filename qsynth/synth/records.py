@@ -174,6 +174,9 @@ class FixedOrderSteps(_Record):
         Largest pole magnitude allowed [rad/s] (the top of the problem's band).
     min_damping : float
         Smallest damping ratio allowed for a complex pole pair of Q.
+    slow_mode_tau, slow_mode_residual : float or None
+        With ``slow_mode``: the time constant of the loop's slowest pole p [s] and
+        |1 − Q(p)/Q_min(p)| of the returned Q (None without it).
     """
 
     order: int
@@ -188,6 +191,8 @@ class FixedOrderSteps(_Record):
     lower_orders: tuple = ()
     pole_ceiling: float = math.nan
     min_damping: float = math.nan
+    slow_mode_tau: float | None = None  #: τ of the loop pole the slow-mode condition is at [s] (None: off)
+    slow_mode_residual: float | None = None  #: |1 − Q(p)/Q_min(p)| of the returned Q there
 
 
 @dataclass(frozen=True)

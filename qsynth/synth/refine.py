@@ -214,8 +214,9 @@ def refine(
         ratio = max(rs.value / bound, 0.0 if hf is None else hf / prob.q_hf_bound)
         if ratio <= 1.0:
             return RefinementResult(Q, prob, rs, tuple(history), it, True, 1.0, info)
+        line = info.get("line")
         if ratio <= 1 + polish_tol:
-            Qs, g = _scale_to_bound(prob, Q, ratio)
+            Qs, g = _scale_to_bound(prob, Q, ratio, line)
             if g > 0 and _ratio(prob, Qs) <= 1.0:
                 return RefinementResult(Qs, prob, rs, tuple(history), it, True, g, info)
             # the scaling cannot meet both bounds (with a DC condition its fixed DC part may
@@ -228,7 +229,7 @@ def refine(
         prob = prob.with_extra_frequencies(new)
     ratio = _ratio(prob, Q)
     if np.isfinite(ratio) and ratio > 0:
-        Qs, g = _scale_to_bound(prob, Q, ratio)
+        Qs, g = _scale_to_bound(prob, Q, ratio, info.get("line"))
     else:
         Qs, g = scale_q(Q, 0.0), 0.0
     return RefinementResult(Qs, prob, rs, tuple(history), len(history) - 1, False, g, info)
@@ -245,7 +246,7 @@ def _violations(prob: DesignProblem, Q, rs: RSNorm, hf, hf_w) -> list[float]:
     return new
 
 
-def _scale_to_bound(problem: DesignProblem, Q, ratio: float, tries: int = 5):
+def _scale_to_bound(problem: DesignProblem, Q, ratio: float, line=None, tries: int = 5):
     """Scale Q by g = 1/ratio (ratio = max(‖RQ‖∞/bound, sup|Q|/q_hf)) and re-verify the scaled Q
     (both realizations): the exact norm of a stiff realization can move by more than the safety
     factor between Q and g·Q, so the scaling is repeated until the verified value is inside.
@@ -253,10 +254,14 @@ def _scale_to_bound(problem: DesignProblem, Q, ratio: float, tries: int = 5):
     With a non-zero DC condition (dc = "observer": Q(0) = Q_min(0)) g·Q would break it, so the
     scaled Q is ``impose_dc(g·Q)`` = g·Q + (1 − g)·q₀·K with K fixed: affine in g, so both norms
     are convex in g and the largest g that verifies is found by bisection.
+
+    A solver whose Q meets more equality conditions than the problem's DC condition (the
+    slow-mode condition) hands its own line in ``info["line"]``: g ↦ Q(g), affine in g with
+    Q(1) = Q and every Q(g) meeting the conditions; the same search runs along it.
     """
     t = problem.dc_target
-    if t is not None and t != 0.0:
-        return _dc_scale_to_bound(problem, Q)
+    if line is not None or (t is not None and t != 0.0):
+        return _dc_scale_to_bound(problem, Q, line=line)
     g = (1 - SCALE_SAFETY) / ratio
     for _ in range(tries):
         Qs = scale_q(Q, g)
@@ -267,7 +272,7 @@ def _scale_to_bound(problem: DesignProblem, Q, ratio: float, tries: int = 5):
     return scale_q(Q, g), g
 
 
-def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 12, rtol: float = 1e-6):
+def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 12, rtol: float = 1e-6, line=None):
     """The largest g (to ``rtol``) with ratio(impose_dc(g·Q)) ≤ 1 − SCALE_SAFETY, by regula falsi
     from the feasible end: the ratio v(g) is convex, so the chord from a feasible point (g_lo, v_lo)
     to (1, v(1)) lies above v, and where the chord reaches the target v is below it. Every step
@@ -280,7 +285,7 @@ def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 12, rtol: float =
     target = 1.0 - SCALE_SAFETY
 
     def at(g):
-        Qg = problem.impose_dc(scale_q(Q, g))
+        Qg = line(g) if line is not None else problem.impose_dc(scale_q(Q, g))
         return Qg, _ratio(problem, Qg)
 
     Q1, v1 = at(1.0)

@@ -83,3 +83,43 @@ def test_a_solvers_own_line_is_searched_instead_of_the_plain_scaling(monkeypatch
     assert refine._ratio(NoDC(), Qs) <= 1.0 - SCALE_SAFETY
     _, g_plain = refine._scale_to_bound(NoDC(), Q, refine._ratio(NoDC(), Q))  # without the line: g·Q
     assert g_plain == pytest.approx(0.9 * (1 - SCALE_SAFETY), rel=1e-6) and abs(g_plain - g) > 0.05
+
+
+@pytest.mark.parametrize("case", ["rises-towards-1", "flat-minimum-next-to-1", "probe-feasible"])
+def test_the_probe_next_to_1_decides_without_a_line_search(monkeypatch, case):
+    """Where the DC part (g = 0) and Q (g = 1) both break a bound, one verification at
+    g = 1 − LINE_XTOL decides without the golden-section search: where v does not fall towards
+    g < 1 the convex v is above the target on the whole line (g = 0, found in three
+    verifications); where the probe meets the target the search climbs from it to the same
+    largest feasible g a dense scan of the line finds."""
+    import control as ct
+    import numpy as np
+
+    import qsynth.synth.refine as refine
+
+    target = 1.0 - SCALE_SAFETY
+    v = {"rises-towards-1": lambda g: 1.05 - 0.01 * g,          # falls to 1.04 at g = 1: no feasible g
+         "flat-minimum-next-to-1": lambda g: 400 * (g - 0.9995) ** 2 + 1.001,  # lowest 1.001 > target
+         "probe-feasible": lambda g: 400 * (g - 0.995) ** 2 + target - 0.004}[case]
+    calls = []
+
+    class Line:
+        dc_target = 1.0
+
+        @staticmethod
+        def impose_dc(Q):
+            return Q
+
+    def ratio(problem, Q):
+        calls.append(float(Q.D[0, 0]))
+        return v(float(Q.D[0, 0]))
+
+    monkeypatch.setattr(refine, "_ratio", ratio)
+    Qs, g = refine._dc_scale_to_bound(Line(), ct.ss([], [], [], [[1.0]]))
+    if case == "probe-feasible":
+        dense = np.linspace(0.0, 1.0, 2_000_001)
+        want = dense[v(dense) <= target].max()
+        assert g == pytest.approx(want, abs=2e-6)
+        assert v(g) <= target
+    else:
+        assert g == 0.0 and len(calls) == 3

@@ -298,6 +298,18 @@ def _dc_scale_to_bound(problem: DesignProblem, Q, steps: int = 12, rtol: float =
         # lowest point (bounded golden section) is a feasible end where any point of the line is
         if not np.isfinite(v1):
             return Qlo, 0.0
+        # one probe next to g = 1 decides most cases: where v does not fall towards g < 1, the
+        # convex v has its lowest point in [1 − LINE_XTOL, 1], above the target; where the probe
+        # already meets the target it is the feasible end
+        g_p = 1.0 - LINE_XTOL
+        Qp, vp = at(g_p)
+        if not vp < v1:
+            return Q0, 0.0
+        if vp <= target:
+            lo, Qlo, vlo = g_p, Qp, vp
+        else:
+            lo = None
+    if lo is None:
         res = minimize_scalar(lambda g: at(g)[1], bounds=(0.0, 1.0), method="bounded",
                               options={"xatol": LINE_XTOL})
         lo = float(res.x)

@@ -23,7 +23,8 @@ from qsynth.core.errors import DesignError
 from qsynth.core.limits import ORDER_RANGES
 from qsynth.core.lti import as_ss
 from qsynth.synth.design import Design, make_design
-from qsynth.synth.fixed_order_nlp import DISCRETE_CEILING, START_MARGIN, FixedOrderNLP
+from qsynth.synth.fixed_order_feasible import START_MARGIN, constraint_peak, feasible_scaled
+from qsynth.synth.fixed_order_nlp import DISCRETE_CEILING, FixedOrderNLP
 from qsynth.synth.fixed_order_starts import (
     dc_holds,
     default_starts,
@@ -228,7 +229,7 @@ def _screen(problem, gp, nlp, named, records, candidates, point=None) -> list:
         x1, info = nlp.solve(x0, screen=True)
         J1, x1f = np.inf, x1
         if info["ok"]:
-            x1f = nlp.feasible_scaled(x1, gp)
+            x1f = feasible_scaled(nlp, x1, gp)
             J1 = nlp.objective_grid(x1f)
         rec.update(objective_start=J0, objective_screened=J1, screen_status=info.get("ipopt", ""),
                    rank_objective=min(J0, J1))
@@ -253,16 +254,16 @@ def _step_solver(nlp, state: dict):
     """The solve of one refinement step from ``state["x"]``, which it updates: never a point
     worse than the feasible-scaled start."""
     def solve(prob):
-        x0 = nlp.feasible_scaled(state["x"], prob)
+        x0 = feasible_scaled(nlp, state["x"], prob)
         J0 = nlp.objective_grid(x0)
         x, info = nlp.solve(x0, prob.extra_omega)
         state["iterations"] += int(info.get("iterations", 0))
         # the start counts only when it is feasible (with a DC condition and the noise bound
         # the scaling cannot always bring it inside; then IPOPT's point must do)
-        start_ok = nlp.constraint_peak(x0, prob) <= 1.0
+        start_ok = constraint_peak(nlp, x0, prob) <= 1.0
         keep = not info["ok"] and start_ok
         if info["ok"]:
-            xf = nlp.feasible_scaled(x, prob)
+            xf = feasible_scaled(nlp, x, prob)
             keep = start_ok and nlp.objective_grid(xf) > J0 * (1 + KEEP_TOL)
             x = xf
         if keep:  # never hand back a point worse than the feasible-scaled start

@@ -64,6 +64,7 @@ import numpy as np
 from qsynth.core.errors import DesignError
 from qsynth.core.lti import freqresp
 from qsynth.synth.basis import Section, gobf_basis
+from qsynth.synth.fixed_order_feasible import START_MARGIN, feasible_scaled
 from qsynth.synth.fixed_order_structure import ITER_CHUNK, MIN_DAMPING, nlp_structure, settle_shift
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.status import Status
@@ -91,8 +92,6 @@ CEILING_MARGIN = 1e-3
 #: Refinement slots come in steps of this many (the structure with the fewest that hold the
 #: frequencies is used: an empty slot still costs its share of every IPOPT iteration).
 SLOT_STEP = 16
-#: Starts are scaled to ``bound·(1 − START_MARGIN)`` on the grid: strictly inside the constraint.
-START_MARGIN = 1e-3
 #: The working set of constraint rows (:meth:`FixedOrderNLP.working_set`): every ``ROWS_EVERY``-th
 #: constraint frequency, every one at ≥ ``ROWS_LEVEL`` of its bound and every local maximum of
 #: c|Q| above ``ROWS_PEAK_LEVEL`` (with their neighbours).
@@ -276,55 +275,6 @@ class FixedOrderNLP:
         q = self.columns(x, self.problem.omega) @ x[self.n_log:]
         return float(np.sqrt(np.sum(np.abs(a - b * q) ** 2)))
 
-    def constraint_peak(self, x, problem: DesignProblem) -> float:
-        """max over ``problem``'s constraint grid of |RQ|/bound and |Q|/q_hf (≤ 1: feasible)."""
-        Q = self.q_of(x)
-        wc = problem.constraint_omega
-        qv = freqresp(Q, wc)
-        v = np.max(np.abs(problem.R_response(wc) * qv)) / problem.bound
-        if problem.q_hf_bound is not None:
-            m = problem.hf_mask(wc)
-            if m.any():
-                v = max(v, float(np.max(np.abs(qv[m]))) / problem.q_hf_bound)
-        return float(v)
-
-    def feasible_scaled(self, x, problem: DesignProblem) -> np.ndarray:
-        """``x`` with its numerator scaled so that it is strictly inside ``problem``'s grid
-        constraints (scaling is exact: |R g Q| = g |R Q|)."""
-        x = np.array(x, float)
-        v = self.constraint_peak(x, problem)
-        if (self.dc_target is not None and self.dc_target != 0.0) or self.slow_point is not None:
-            return self._dc_feasible_scaled(x, v, problem)
-        if np.isfinite(v) and v > 1 - START_MARGIN:
-            x[self.n_log:] *= (1 - START_MARGIN) / v
-        elif not np.isfinite(v):
-            x[self.n_log:] = 0.0
-        return x
-
-    def _dc_feasible_scaled(self, x, v: float, problem: DesignProblem, steps: int = 30) -> np.ndarray:
-        """With Q(0) = q₀ ≠ 0 (or the slow-mode condition) a plain scaling breaks the condition:
-        shrink the numerator toward its minimum-norm part that meets it instead, x(g) = x_dc + g (x − x_dc). |R Q(g)| is the
-        modulus of an affine function of g, so the peak is convex in g: bisection finds the
-        largest g ≤ 1 strictly inside."""
-        if np.isfinite(v) and v <= 1 - START_MARGIN:
-            return x
-        xd = self.line_point(x, 0.0)
-
-        def point(g):
-            return self.line_point(x, g)
-
-        vd = self.constraint_peak(xd, problem)
-        if not vd <= 1 - START_MARGIN:  # no point of the line is strictly inside: keep the lower peak
-            return x if (np.isfinite(v) and v <= vd) else xd
-        lo, hi = 0.0, 1.0
-        for _ in range(steps):
-            mid = 0.5 * (lo + hi)
-            if self.constraint_peak(point(mid), problem) <= 1 - START_MARGIN:
-                lo = mid
-            else:
-                hi = mid
-        return point(lo)
-
     def head_of_poles(self, poles) -> np.ndarray:
         """Decision-vector head for ``poles`` (n of them, conjugate-closed), moved strictly
         inside the feasible pole set (box, ceiling, damping floor)."""
@@ -374,7 +324,7 @@ class FixedOrderNLP:
         cands.append(lstsq(b[:, None] * Pw, a))
         best, bestJ = None, np.inf
         for c in cands:
-            xc = self.feasible_scaled(self.dc_projected(np.concatenate([head, c])), pb)
+            xc = feasible_scaled(self, self.dc_projected(np.concatenate([head, c])), pb)
             J = self.objective_grid(xc)
             if J < bestJ:
                 best, bestJ = xc, J

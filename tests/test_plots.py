@@ -115,6 +115,21 @@ def test_settled_metrics_offset_has_no_iae():
     assert m.final == pytest.approx(0.5, rel=1e-3)
 
 
+def test_settled_metrics_final_within_the_encoders_resolution_is_back_at_zero():
+    """A response whose peak is so small that 2 % of it is below the encoder's resolution ends a
+    few µrad off zero (a quantum): it has returned to zero as far as the drive can tell, as the
+    settling band (never narrower than ``floor``) already says; a real offset above the floor
+    has not."""
+    t, e = _first_order_step(20.0, tau=0.1)
+    # peak 0.2 mrad: 2 % of it is 4 µrad, and the response ends one 4.4 µrad step off zero
+    e = 2e-4 * e / np.max(np.abs(e)) + 4.4e-6 * (t >= 2.0)
+    m = settled_metrics(t, e, t_step=0.1, floor=2 * 1e-5)
+    assert m.settled and m.returns_to_zero and np.isfinite(m.iae)
+    assert abs(m.final) > 0.02 * m.peak
+    off = settled_metrics(t, e + 5e-5 * (t >= 0.1), t_step=0.1, floor=2e-5)
+    assert not off.returns_to_zero and off.iae == np.inf
+
+
 def test_oscillation_measures_frequency_and_amplitude():
     t = np.arange(0, 5, 4e-4)
     y = 0.3 + 4e-4 * np.sin(2 * np.pi * 230.5 * t + 0.3)

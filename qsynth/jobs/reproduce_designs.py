@@ -19,7 +19,7 @@ from qsynth.models.deviation_model import deviation_model
 from qsynth.synth import DesignProblem, synthesize
 from qsynth.synth.compare import order_table
 
-__all__ = ["deployable_problem", "robot_q", "CONVEX_ORDERS", "FIXED_ORDERS", "DIST_CONVEX", "DIST_FIXED", "QUICK_CONVEX", "QUICK_FIXED",
+__all__ = ["deployable_problem", "robot_q", "CONVEX_ORDERS", "FIXED_ORDERS", "DIST_CONVEX", "DIST_FIXED", "QUICK_CONVEX", "QUICK_FIXED", "SLOW_CONVEX", "SLOW_FIXED",
            "PAPER_CUTOFF", "DIST_TORQUE", "DIST_ONSET", "COMMAND_STEP", "COMMAND_ONSET", "joint3_designs", "step_command_record"]
 
 CONVEX_ORDERS = (2, 4, 8, 16)
@@ -27,6 +27,9 @@ CONVEX_ORDERS = (2, 4, 8, 16)
 #: the convex order is the one of least disturbance IAE on the robot among 8, 12, 16 and 32
 #: (``benchmarks/deployable.py`` designs and runs them all).
 DIST_CONVEX, DIST_FIXED = 12, 4
+#: Orders of the deployable designs with ``slow_mode`` (Q(p) = Q_min(p) at the PID loop's slowest
+#: pole, docs/deployable.md), which settle sooner: convex 16 and fixed order 4 (the full run only).
+SLOW_CONVEX, SLOW_FIXED = 16, 4
 FIXED_ORDERS = (2, 4)
 QUICK_CONVEX, QUICK_FIXED = (4,), (2,)
 #: Filter corner [rad/s] of the paper-algorithm design of joint 3 that the report runs against
@@ -70,13 +73,17 @@ def _designs(problem: DesignProblem, f3, ident: IdentificationResult, quick: boo
     say(f"3/5 designs for joint 3 on the fitted R (the paper's objective): paper, convex {convex}, fixed-order {fixed}")
     n_convex, n_fixed = (QUICK_CONVEX[-1], QUICK_FIXED[-1]) if quick else (DIST_CONVEX, DIST_FIXED)
     deploy = deployable_problem(f3, ident)
+    slow = () if quick else (("fixed-order", {"order": SLOW_FIXED, "slow_mode": True},
+                              f"fixed-order · deployable slow {SLOW_FIXED}"),
+                             ("convex", {"order": SLOW_CONVEX, "slow_mode": True}, f"convex · deployable slow {SLOW_CONVEX}"))
     say(f"3/5 deployable designs for joint 3 (‖W_d P S‖₂, dc = observer, certified on the data, noise bound, "
-        f"settling): paper, convex {n_convex}, fixed-order {n_fixed}, H∞")
+        f"settling): paper, convex {n_convex}, fixed-order {n_fixed}, H∞"
+        + ("" if quick else f"; with slow_mode convex {SLOW_CONVEX}, fixed-order {SLOW_FIXED}"))
     pool = Pool(1) if pool is None else pool
     # the longest tasks first, so that they start first
-    deploy_tasks = {m: pool.submit(_synth_task, deploy, m, opts, label) for m, opts, label in (
-        ("fixed-order", {"order": n_fixed}, f"fixed-order · deployable {n_fixed}"),
-        ("convex", {"order": n_convex}, f"convex · deployable {n_convex}"),
+    deploy_tasks = {label: pool.submit(_synth_task, deploy, m, opts, label) for m, opts, label in (
+        ("fixed-order", {"order": n_fixed}, f"fixed-order · deployable {n_fixed}"), *slow[:1],
+        ("convex", {"order": n_convex}, f"convex · deployable {n_convex}"), *slow[1:],
         ("hinf", {}, "hinf · deployable"),
         ("paper", {}, "paper · deployable"))}
     fixed_task = pool.submit(_table_task, problem, (), fixed, (), False)
@@ -84,8 +91,9 @@ def _designs(problem: DesignProblem, f3, ident: IdentificationResult, quick: boo
     if after_submit is not None:
         after_submit()
     out = table_task.result() + fixed_task.result()
-    for m in ("paper", "convex", "fixed-order", "hinf"):
-        out += deploy_tasks[m].result()
+    order = ("paper", "convex", "fixed-order", "hinf")  # the rows: by method, slow_mode after each
+    for label in sorted(deploy_tasks, key=lambda k: (order.index(k.split(" ")[0]), " slow " in k)):
+        out += deploy_tasks[label].result()
     return out
 
 

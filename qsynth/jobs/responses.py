@@ -148,7 +148,7 @@ class SettledMetrics:
     ``final`` e at the end of the record [rad]; ``settling_time`` [s after the onset]: the
     last time |e − final| exceeds ``band``·peak; ``settled``: that time lies in the first half
     of the record after the onset (the second half stays within the band). ``iae``
-    ∫|e| dt [rad·s] over the record when e returns to zero (|final| ≤ band·peak), else
+    ∫|e| dt [rad·s] over the record when e returns to zero (|final| within the band), else
     inf (a steady offset makes the IAE grow with the window; ``final`` is then the number
     to read). ``iae_transient`` ∫|e − final| dt [rad·s]: window-independent either way. ``iae_half_change``: relative change of the IAE between half the window and
     the whole window (the size of what a longer window could still add). ``window`` [s].
@@ -190,7 +190,7 @@ def settled_metrics(t, e, t_step: float = 0.0, band: float = SETTLE_BAND, stable
     t_set = float(t[out[-1]] - t_step) if out.size else 0.0
     span = float(t[-1] - t_step)
     settled = t_set <= 0.5 * span
-    back = abs(final) <= band * peak
+    back = abs(final) <= max(band * peak, floor)  # within what the encoder resolves: back at zero
     iae_full = float(np.sum(a) * dt)
     half = t <= t_step + 0.5 * span
     iae_half = float(np.sum(a[half]) * dt)

@@ -79,7 +79,17 @@ def test_spec_differences_name_each_parameter():
     assert files.spec_differences(a, b) == ["seed: 0 → 3"]  # a tuple and its JSON list are the same value
 
 
-def test_held_signals_wait_for_the_end_of_the_block():
+@pytest.fixture
+def python_sigint():
+    """SIGINT with Python's own handler for the test, whatever the process inherited (a job
+    started in the background of a non-interactive shell inherits SIGINT ignored, and Python then
+    installs no handler of its own); the inherited disposition is put back afterwards."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_held_signals_wait_for_the_end_of_the_block(python_sigint):
     seen = []
     with pytest.raises(KeyboardInterrupt):
         with HeldSignals() as held:
@@ -92,6 +102,16 @@ def test_held_signals_wait_for_the_end_of_the_block():
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
             signal.raise_signal(signal.SIGINT)
         assert held.pending == []
+
+
+def test_an_ignored_sigint_is_neither_held_nor_raised(python_sigint):
+    """A process that inherited SIGINT ignored keeps ignoring it: nothing is held, and the end of
+    the block raises nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with HeldSignals() as held:
+        signal.raise_signal(signal.SIGINT)
+        assert held.pending == [] and signal.SIGINT not in held._old
+    assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
 
 def test_held_signals_hold_nothing_outside_the_main_thread():

@@ -36,7 +36,7 @@ from qsynth.synth.fixed_order_starts import (
     start_poles,
 )
 from qsynth.synth.fixed_order_structure import IPOPT_DEFAULTS, MIN_DAMPING
-from qsynth.synth.modes import slow_mode_point, slow_mode_record
+from qsynth.synth.modes import slow_mode_point, slow_mode_record, slow_mode_rows
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import NO_REFINEMENT, FixedOrderSteps, StartRecord
 from qsynth.synth.refine import (
@@ -200,7 +200,7 @@ def _too_few_parameters(problem, n: int, point) -> str | None:
     complex one), so nothing is left to optimize; else None."""
     if point is None:
         return None
-    rows = (problem.dc_target is not None) + (1 if abs(point[1].imag) <= 1e-12 * abs(point[1]) else 2)
+    rows = (problem.dc_target is not None) + slow_mode_rows(point[1])
     free = 2 * n + (0 if problem.rolloff else 1)
     if free > rows:
         return None

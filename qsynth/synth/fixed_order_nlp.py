@@ -66,6 +66,7 @@ from qsynth.core.lti import freqresp
 from qsynth.synth.basis import Section, gobf_basis
 from qsynth.synth.fixed_order_feasible import START_MARGIN, feasible_scaled
 from qsynth.synth.fixed_order_structure import ITER_CHUNK, MIN_DAMPING, nlp_structure, settle_shift
+from qsynth.synth.modes import slow_mode_rows
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.status import Status
 
@@ -146,7 +147,7 @@ class FixedOrderNLP:
         self.sigma = settle_shift(problem.settle_time, problem.Ts, self.top)
         self.slow_point = None if slow_point is None else (complex(slow_point[0]), complex(slow_point[1]))
         sp = self.slow_point
-        self.slow_rows = 0 if sp is None else (1 if abs(sp[0].imag) <= 1e-12 * abs(sp[0]) else 2)
+        self.slow_rows = 0 if sp is None else slow_mode_rows(sp[0])
         k = np.clip(np.searchsorted(self.wc, w), 0, self.wc.size - 1)  # the constraint grid holds the objective's
         pairs = np.where(self.wc[k] == w, k, -1)
         self._shape = (self.n, self.rolloff, w.size, self.wc.size, ipopt_options,
@@ -223,9 +224,8 @@ class FixedOrderNLP:
             rows.append(self.columns(x, np.array([0.0]))[0].real)
             t.append(float(self.dc_target))
         if self.slow_point is not None:
-            s_p, q_p = self.slow_point
-            P = gobf_basis(self.sections(x)).evaluate_s(np.array([s_p]))[0] * self.scales(x)
-            e = P if self.rolloff else np.append(P, 1.0)
+            q_p = self.slow_point[1]
+            e = self._slow_columns(x)
             rows.append(e.real)
             t.append(q_p.real)
             if self.slow_rows == 2:
@@ -258,14 +258,17 @@ class FixedOrderNLP:
         y[self.n_log:] = xd[self.n_log:] + float(g) * (x[self.n_log:] - xd[self.n_log:])
         return y
 
+    def _slow_columns(self, x) -> np.ndarray:
+        """Q(s_p) = columns @ x[n_log:] at the slow-mode point, for the poles of ``x``."""
+        P = gobf_basis(self.sections(x)).evaluate_s(np.array([self.slow_point[0]]))[0] * self.scales(x)
+        return P if self.rolloff else np.append(P, 1.0)
+
     def slow_residual(self, x) -> float:
         """|1 − Q(s_p)/q_p| at ``x`` (0 without ``slow_point``)."""
         if self.slow_point is None:
             return 0.0
-        s_p, q_p = self.slow_point
-        P = gobf_basis(self.sections(x)).evaluate_s(np.array([s_p]))[0] * self.scales(x)
-        e = P if self.rolloff else np.append(P, 1.0)
-        return float(abs(1.0 - complex(e @ np.asarray(x, float)[self.n_log:]) / q_p))
+        q = complex(self._slow_columns(x) @ np.asarray(x, float)[self.n_log:])
+        return float(abs(1.0 - q / self.slow_point[1]))
 
     def objective_grid(self, x) -> float:
         """‖WS‖₂ on the grid at ``x`` (the NLP objective, unscaled): √Σ|a_k − b_k Q(jω_k)|² with Q

@@ -18,7 +18,7 @@ from qsynth.core.errors import DesignError
 from qsynth.core.lti import as_ss, is_discrete, minreal, timebase
 
 __all__ = ["time_constant", "slowest_time_constant", "nominal_time_constant", "closed_loop_time_constant",
-           "slowest_nominal_pole", "slow_mode_point", "slow_mode_record",
+           "slowest_nominal_pole", "slow_mode_point", "slow_mode_record", "slow_mode_rows",
            "pole_radius", "poles_within", "prototype_floor", "POLE_TOL"]
 
 #: Relative slack of "every pole of Q inside the settling region" (rounding of the eigenvalues).
@@ -89,6 +89,12 @@ def slow_mode_point(problem) -> tuple:
         raise DesignError(f"slow_mode: N vanishes at the loop's slowest pole {p:.6g}, so no Q moves its residue")
     s_p = p if problem.Ts is None else (2.0 / problem.Ts) * (p - 1.0) / (p + 1.0)
     return p, complex(s_p), value_at(f.Y, p) / n_p
+
+
+def slow_mode_rows(s_p: complex) -> int:
+    """Equality rows of the slow-mode condition Q(s_p) = q_p: 1 at a real point, 2 at a complex one."""
+    s_p = complex(s_p)
+    return 1 if abs(s_p.imag) <= 1e-12 * abs(s_p) else 2
 
 
 def slow_mode_record(problem, point: tuple, Q) -> tuple:

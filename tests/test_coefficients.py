@@ -54,23 +54,30 @@ def test_sections_of_a_constructed_order_10_q():
     Q = ct.ss(ct.zpk(z, p, 3e4))
     Qd = ct.sample_system(Q, TS, method="tustin")
     _check(Qd)
+    # the direct form of the same Q is the one that loses digits: its poles at 1–5000 rad/s sit
+    # within 4e-4 of z = 1, where the polynomial's coefficients decide the roots badly
+    # (measured 8e-5 against 4e-11 for the sections: a margin of 2000 over this bound)
+    c = discrete_coefficients(Q, TS)
+    assert c.sos.sections == second_order_sections(Qd).sections
+    assert c.sos_rel_error < 1e-9
+    assert c.direct_form_rel_error > 1e3 * c.sos_rel_error
 
 
 def test_sections_of_a_designed_convex_q_of_order_16():
     plant, gains = qs.presets.paper_case1()
     f = qs.factorize(plant, gains)
     R = qs.deviation(f, qs.perturbed_plant(plant, 1.6, 1.2, delay=0.6e-3), pade_order=3)
-    # without the default noise bound: the test needs a Q whose direct form loses digits, and
-    # the bound |Q| ≤ 2e-3 above 3000 rad/s keeps this one tame (direct-form error 3.5e-11)
+    # without the default noise bound, which keeps |Q| small above 3000 rad/s: a Q of high order
+    # with poles spread over the band
     d = qs.synthesize(qs.DesignProblem(f, R, noise_factor=None), "convex", order=16)
     assert d.order >= 8
     Qd = ct.sample_system(d.Q, TS, method="tustin")
     _check(Qd)
     c = discrete_coefficients(d.Q, TS)
     assert c.sos.sections == second_order_sections(Qd).sections
-    # the direct form of the same Q is the one that loses digits
-    assert c.direct_form_rel_error > 1e3 * np.max(
-        np.abs(sos_response(c.sos, _grid()) - _response(Qd, _grid()))) / np.max(np.abs(_response(Qd, _grid())))
+    assert c.sos_rel_error < 1e-9
+    # how many digits this Q's direct form loses is rounding (9e-11 on one machine, 3.5e-11 on
+    # another); the constructed Q above is the one whose loss is structural
 
 
 def test_zpk_gain_of_a_biproper_and_a_strictly_proper_q():

@@ -18,7 +18,7 @@ from qsynth.core.errors import DesignError
 from qsynth.core.lti import as_ss, is_discrete, minreal, timebase
 
 __all__ = ["time_constant", "slowest_time_constant", "nominal_time_constant", "closed_loop_time_constant",
-           "slowest_nominal_pole", "slow_mode_point", "slow_mode_record", "slow_mode_rows",
+           "model_loop_time_constant", "slowest_nominal_pole", "slow_mode_point", "slow_mode_record", "slow_mode_rows",
            "pole_radius", "poles_within", "prototype_floor", "POLE_TOL"]
 
 #: Relative slack of "every pole of Q inside the settling region" (rounding of the eigenvalues).
@@ -122,6 +122,28 @@ def closed_loop_time_constant(factors, Q) -> float:
     Gm = ct.minreal(G, tol=1e-8, verbose=False) if G.nstates else G
     p = np.linalg.eigvals(np.asarray(Gm.A, float)) if Gm.nstates else np.array([], complex)
     Ts = getattr(factors, "Ts", None)
+    return max((time_constant(z, Ts) for z in p), default=0.0)
+
+
+def model_loop_time_constant(R, Q) -> float:
+    """The slowest time constant of the loop with Q on the plant a rational model R describes [s].
+
+    That plant is P̃ = (N + Y R)/(D − X R) (R = (D P̃ − N)/(Y + X P̃) solved for P̃), and the loop
+    of the 2-DOF controller around it closes R and Q on each other: its modes are the roots of
+    1 + R Q (with R's states, which carry the PID's loop on P̃, and Q's), beside the factors' fixed
+    fast pole of the derivative filter. They are the eigenvalues of the unity feedback of R Q, with
+    no cancellation to decide. The nominal loop's poles (:func:`closed_loop_time_constant`) are
+    not among them unless R = 0: a settling bound met on the nominal loop says nothing by itself
+    about P̃, whose slowest mode this is (tests/test_model_loop_modes.py compares it with the
+    lumped controller closed around the sampled P̃ by ``control.interconnect``)."""
+    import control as ct
+
+    Rs, Qs = as_ss(R), as_ss(Q)
+    L = Rs * Qs
+    if L.nstates == 0:
+        return 0.0
+    p = np.linalg.eigvals(np.asarray(ct.feedback(L, 1, sign=-1).A, float))
+    Ts = timebase(L) if is_discrete(L) else None
     return max((time_constant(z, Ts) for z in p), default=0.0)
 
 

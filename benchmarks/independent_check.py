@@ -19,8 +19,8 @@ loop assembly:
   qsynth's R, and sup |R Q| on those points against the certificate's exact norm;
 * the loop: the controller as a state-space system (``TwoDOFController.as_statespace``) closed
   around the sampled true plant with ``control.interconnect``; its largest pole modulus and
-  slowest time constant, beside the certificate's for the loop on the plant R describes (the
-  roots of 1 + RQ) and for the nominal loop;
+  slowest time constant, beside that of the roots of 1 + RQ
+  (:func:`qsynth.synth.modes.model_loop_time_constant`) and the certificate's, the nominal loop's;
 * a 0.2 Nm input step simulated on that linear loop for 3 s (``control.forced_response``):
   IAE and peak against the PID's, and the settling time of the project's tables (last time
   |e - final| exceeds 2 % of the peak), also with their floor of two encoder quanta;
@@ -101,6 +101,7 @@ def main(argv=None) -> int:
     from qsynth.jobs.robot_setup import RobotSetup
     from qsynth.models.plant_deviation import deviation, perturbed_plant
     from qsynth.synth import synthesize
+    from qsynth.synth.modes import model_loop_time_constant
     from qsynth.synth.problem import DesignProblem
 
     setup = RobotSetup()
@@ -131,7 +132,7 @@ def main(argv=None) -> int:
     print(f"PID on the true plant: slowest mode τ {tau0:.4f} s, {STEP} Nm step peak {pk0 * 1e6:.0f} µrad, "
           f"settles {_settle(t, e0, ENCODER_FLOOR):.3f} s")
     head = (f"{'design':<22} {'status':<9} {'time s':>6} {'cert ‖RQ‖':>10} {'own sup|RQ|':>11} {'max|pole|':>9} "
-            f"{'τ own s':>7} {'τ on R s':>8} {'τ nom s':>7} {'IAE÷PID':>8} {'peak÷PID':>8} {'settle s':>8} {'floor s':>7} "
+            f"{'τ own s':>7} {'τ 1+RQ s':>8} {'τ nom s':>7} {'IAE÷PID':>8} {'peak÷PID':>8} {'settle s':>8} {'floor s':>7} "
             f"{'|u/q|÷PID':>9}")
     print(head)
     designs = (("convex", dict(order=16)), ("fixed-order", dict(order=3)), ("hinf", {}),
@@ -150,7 +151,7 @@ def main(argv=None) -> int:
         uq = float(np.max(np.abs(_response(K[0, 1], z[hi])) / uq0))
         tau = -Ts / np.log(rho) if rho < 1 else float("inf")
         print(f"{label:<22} {str(d.status):<9} {dt:6.1f} {d.rs_norm:10.6f} {rq:11.6f} {rho:9.6f} {tau:7.4f} "
-              f"{d.model_loop_time_constant:8.4f} {d.closed_loop_time_constant:7.4f} {np.sum(np.abs(e)) * Ts / iae0:8.4f} {np.max(np.abs(e)) / pk0:8.4f} "
+              f"{model_loop_time_constant(R, d.Q):8.4f} {d.closed_loop_time_constant:7.4f} {np.sum(np.abs(e)) * Ts / iae0:8.4f} {np.max(np.abs(e)) / pk0:8.4f} "
               f"{_settle(t, e):8.3f} {_settle(t, e, ENCODER_FLOOR):7.3f} {uq:9.5f}")
     return 0
 

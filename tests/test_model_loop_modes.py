@@ -1,4 +1,4 @@
-"""The certificate's slowest mode of the loop on the models' plants: the roots of 1 + R Q.
+"""The slowest mode of the loop on the plant an exact R describes: the roots of 1 + R Q.
 
 Checked against the loop built without that formula: the lumped controller
 (``TwoDOFController.as_statespace``) closed around the sampled perturbed plant (its own
@@ -40,7 +40,7 @@ def _true_loop_tau(setup, true, n_delay, Q) -> float:
 
 @pytest.mark.parametrize("name", sorted(PLANTS))
 @pytest.mark.parametrize("method, opts", [("convex", {"order": 8}), ("hinf", {})])
-def test_certificate_states_the_slowest_mode_of_the_loop_on_the_model_plant(setup, name, method, opts):
+def test_slowest_mode_of_the_loop_on_the_perturbed_plant(setup, name, method, opts):
     J, B, n_delay, mode = PLANTS[name]
     f = setup.sampled_factors(3)
     true = perturbed_plant(setup.plant(3), J, B, n_delay * setup.Ts, resonance=mode)
@@ -48,9 +48,7 @@ def test_certificate_states_the_slowest_mode_of_the_loop_on_the_model_plant(setu
     d = synthesize(problem, method, **opts)
     assert d.accepted and d.order > 0
     tau = _true_loop_tau(setup, true, n_delay, d.Q)
-    assert d.model_loop_time_constant == pytest.approx(tau, rel=1e-6)
-    assert f"the loop on the models' plants τ = {d.model_loop_time_constant:.4g} s" in d.certificate.paragraph()
-    assert d.certificate.as_dict()["model_loop_time_constant"] == d.model_loop_time_constant
+    assert model_loop_time_constant(problem.models[0].model, d.Q) == pytest.approx(tau, rel=1e-6)
 
 
 def test_without_q_it_is_the_pid_loop_on_that_plant(setup):

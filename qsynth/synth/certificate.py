@@ -20,8 +20,7 @@ A certificate is a list of statements about one Q, each with whether it holds:
 
 It is *accepted* when the synthesizer's status offers Q as a design and every statement holds;
 then, and only then, a Design built on it is accepted. Every certificate also states the slowest
-mode of Q, of the nominal closed loop with Q, and of the loop with Q on the plant each model's
-rational R describes (:mod:`qsynth.synth.modes`).
+mode of Q and of the nominal closed loop with Q (:mod:`qsynth.synth.modes`).
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ from qsynth.core.defaults import DEFAULT_TS, NOISE_REPORT_FRACTION
 from qsynth.core.lti import as_ss
 from qsynth.models.deviation_model import ModelCheck
 from qsynth.synth.loop_maps import dc_gain, disturbance_sensitivity, noise_gain
-from qsynth.synth.modes import POLE_TOL, closed_loop_time_constant, model_loop_time_constant, slowest_time_constant
+from qsynth.synth.modes import POLE_TOL, closed_loop_time_constant, slowest_time_constant
 from qsynth.synth.status import Status
 
 __all__ = ["Certificate", "Statement", "verify", "DC_TOL", "NORM_TOL", "HF_TOL", "noise_frequency", "hf_peak"]
@@ -101,9 +100,6 @@ class Certificate:
     accepted: bool
     reasons: tuple = ()  #: why not accepted (empty when accepted)
     notes: tuple = ()  #: statements that fail without being binding
-    #: slowest mode of the loop with Q on the plant each model's rational R (given or fit)
-    #: describes, the largest over the models [s] (:func:`~qsynth.synth.modes.model_loop_time_constant`)
-    model_loop_time_constant: float = float("nan")
 
     def _holds(self, name: str) -> bool:
         return all(st.holds for st in self.statements if st.name == name)
@@ -128,8 +124,7 @@ class Certificate:
         dc = f"DC: Q(0) = {self.q_dc:.6g} (dc = {self.dc_mode!r}), |PS(0)| = {self.dc_disturbance_gain:.3g}. "
         settle = (f"Modes: the slowest pole of Q has τ = {self.q_time_constant:.4g} s"
                   + ("" if self.settle_time is None else f" (bound {self.settle_time:.4g} s)")
-                  + f", the nominal loop with Q τ = {self.closed_loop_time_constant:.4g} s, the loop on the "
-                  f"models' plants τ = {self.model_loop_time_constant:.4g} s.")
+                  + f", the nominal loop with Q τ = {self.closed_loop_time_constant:.4g} s.")
         why = "" if self.accepted else " Not accepted because: " + "; ".join(self.reasons) + "."
         return head + body + roll + dc + settle + why
 
@@ -141,7 +136,6 @@ class Certificate:
                     q_dc=self.q_dc, dc_disturbance_gain=self.dc_disturbance_gain,
                     q_hf_peak_frequency=self.q_hf_peak_frequency, settle_time=self.settle_time,
                     q_time_constant=self.q_time_constant, closed_loop_time_constant=self.closed_loop_time_constant,
-                    model_loop_time_constant=self.model_loop_time_constant,
                     statements=[dict(name=st.name, holds=st.holds, text=st.text) for st in self.statements])
 
 
@@ -270,5 +264,4 @@ def verify(problem, Q, status: Status = Status.FEASIBLE, method: str = "") -> Ce
         noise_gain_nominal=float(noise_gain(f, 0.0, [wn])[0]), noise_frequency=float(wn), dc_mode=problem.dc_mode,
         q_dc=q0, dc_disturbance_gain=abs(dc_gain(disturbance_sensitivity(f, Q))), settle_time=problem.settle_time,
         q_time_constant=tq, closed_loop_time_constant=closed_loop_time_constant(f, Q), statements=tuple(statements),
-        accepted=not reasons, reasons=tuple(reasons), notes=tuple(notes),
-        model_loop_time_constant=max(model_loop_time_constant(m.model, Q) for m in problem.models))
+        accepted=not reasons, reasons=tuple(reasons), notes=tuple(notes))

@@ -76,9 +76,8 @@ class Design:
     ``rs_peak_frequency``, ``bound``, ``status``, ``objective_name``, ``output_norm`` (‖W S‖₂),
     ``disturbance_norm`` (‖W_d P S‖₂), ``q_dc``, ``dc_mode``, ``dc_disturbance_gain`` (|P S(0)|),
     ``noise_gain`` and ``noise_gain_nominal`` (|u/q| at 0.5 π/Ts), ``q_hf_bound``, ``q_hf_frequency``,
-    ``weight_band``, ``settle_time``, ``q_time_constant``, ``closed_loop_time_constant`` and
-    ``model_loop_time_constant`` (the slowest modes of Q, of the nominal loop with Q and of the loop
-    with Q on the models' plants [s]).
+    ``weight_band``, ``settle_time``, ``q_time_constant`` and ``closed_loop_time_constant`` (the
+    slowest modes of Q and of the nominal loop with Q [s]).
     """
 
     method: str
@@ -118,7 +117,7 @@ _FROM_CERTIFICATE = frozenset({
     "order", "objective", "objective_grid", "rs_norm", "rs_norm_grid", "rs_peak_frequency", "rs_exact", "bound",
     "status", "weight_band", "objective_name", "output_norm", "disturbance_norm", "q_dc", "dc_mode",
     "dc_disturbance_gain", "noise_gain", "noise_gain_nominal", "q_hf_bound", "q_hf_frequency", "settle_time",
-    "q_time_constant", "closed_loop_time_constant", "model_loop_time_constant"})
+    "q_time_constant", "closed_loop_time_constant"})
 
 
 def make_design(problem, Q, method: str, status: str, started: float, steps=None, message: str = "") -> Design:

@@ -126,16 +126,21 @@ def closed_loop_time_constant(factors, Q) -> float:
 
 
 def model_loop_time_constant(R, Q) -> float:
-    """The slowest time constant of the loop with Q on the plant a rational model R describes [s].
+    """The slowest time constant of the loop with Q on the plant P̃ whose exact deviation is R [s].
 
-    That plant is P̃ = (N + Y R)/(D − X R) (R = (D P̃ − N)/(Y + X P̃) solved for P̃), and the loop
-    of the 2-DOF controller around it closes R and Q on each other: its modes are the roots of
-    1 + R Q (with R's states, which carry the PID's loop on P̃, and Q's), beside the factors' fixed
-    fast pole of the derivative filter. They are the eigenvalues of the unity feedback of R Q, with
-    no cancellation to decide. The nominal loop's poles (:func:`closed_loop_time_constant`) are
-    not among them unless R = 0: a settling bound met on the nominal loop says nothing by itself
-    about P̃, whose slowest mode this is (tests/test_model_loop_modes.py compares it with the
-    lumped controller closed around the sampled P̃ by ``control.interconnect``)."""
+    R = (D P̃ − N)/(Y + X P̃) solved for P̃ gives P̃ = (N + Y R)/(D − X R), and the loop of the 2-DOF
+    controller around P̃ closes R and Q on each other: its modes are the roots of 1 + R Q (R's states
+    carry the PID's own loop on P̃, Q's its own), beside the factors' fast pole of the derivative
+    filter — the eigenvalues of the unity feedback of R Q. The nominal loop's poles
+    (:func:`closed_loop_time_constant`) are not among them: an exact R takes the value D/X at each
+    of them, and they cancel. So a settling bound met on the nominal loop says nothing by itself
+    about P̃ (tests/test_model_loop_modes.py compares this with the lumped controller closed around
+    the sampled P̃ by ``control.interconnect``).
+
+    Only for an R computed from a plant (:func:`qsynth.models.plant_deviation.deviation`): a fitted R
+    need not meet those interpolation conditions, and the "plant" it describes need not even be
+    strictly proper, so this number is not a certificate statement.
+    """
     import control as ct
 
     Rs, Qs = as_ss(R), as_ss(Q)

@@ -24,7 +24,6 @@ def design_row(r: Joint3Row) -> dict:
         "settling_time": None if m is None else m.settling_time,
         "iae_fixed": None if m is None else m.iae_fixed,
         "closed_loop_time_constant": d.certificate.closed_loop_time_constant,
-        "model_loop_time_constant": d.certificate.model_loop_time_constant,
         "final_deviation": None if m is None else m.final,
         "dist_window": None if m is None else m.window,
         "stable_on_robot": None if m is None else m.stable,

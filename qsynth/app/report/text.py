@@ -29,7 +29,6 @@ DESIGN_COLUMNS = [("method", "method", "s"), ("order", "Q order", "d"), ("weight
                   ("iae_transient_ratio", "∫|e−final| ÷ PID", ".4f"),
                   ("peak_ratio", "dist peak ÷ PID", ".4f"), ("settling_time", "settle s", ".2f"),
                   ("closed_loop_time_constant", "τ loop s", ".3g"),
-                  ("model_loop_time_constant", "τ on R s", ".3g"),
                   ("final_deviation", "final rad", ".2e"), ("command_iae_ratio", "cmd IAE ÷ paper", ".4f"),
                   ("status", "status", "s"), ("solve_time", "solve s", ".2f")]
 
@@ -157,8 +156,7 @@ def summary(result: ReproduceResult, tables: dict[str, str]) -> str:
         "'· deployable' ones minimize the paper's ‖W S‖₂ on the fit (its comparison); the '· deployable' rows "
         "minimize ‖W_d P S‖₂ with Q(1) = Q_min(1), certified on the data, with the noise bound |u/q| ≤ 2× the "
         "PID's and no mode slower than the PID loop's; 'dist IAE' is ∫|e| over 2 s after the onset, 'τ loop' "
-        "the slowest time constant of the nominal closed loop, 'τ on R' that of the loop on the plant the fitted "
-        "R describes (the roots of 1 + RQ); '‖RQ‖∞ exact (fit)' is each Q's exact norm on the fitted R, '‖RQ‖ data "
+        "the slowest closed-loop time constant; '‖RQ‖∞ exact (fit)' is each Q's exact norm on the fitted R, '‖RQ‖ data "
         f"cert.' its certificate on the data; |u/q| at 0.5 Nyquist ({dj.noise_frequency:.4g} rad/s) of the PID "
         f"{dj.noise_gain_pid:.4g}; pointwise bound {dj.pointwise:.4g}:\n" + tables["designs"],
         disturbance_sentence(dj),

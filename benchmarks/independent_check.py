@@ -73,16 +73,6 @@ def _response(G, z):
     return out
 
 
-def _loop(K, Pd, Ts):
-    """[r, d] -> [q, u] of the controller K ([r, q] -> [u, xi, beta]) around Pd (input u + d)."""
-    import control as ct
-
-    P = ct.ss(Pd.A, Pd.B, Pd.C, Pd.D, Ts, inputs=["v"], outputs=["q"])
-    Kn = ct.ss(K.A, K.B, K.C[:1], K.D[:1], Ts, inputs=["r", "q"], outputs=["u"])
-    return ct.interconnect([P, Kn, ct.summing_junction(["u", "d"], "v", dt=Ts)], inplist=["r", "d"],
-                           outlist=["q", "u"])
-
-
 def _settle(t, e, floor=0.0):
     import numpy as np
 
@@ -92,16 +82,22 @@ def _settle(t, e, floor=0.0):
 
 def main(argv=None) -> int:
     args = _parse_args(argv)
+    import sys
     import time
+    from pathlib import Path
 
     import control as ct
     import numpy as np
+
+    # the test module's own sampled plant and loop (not qsynth's), so the script checks what it tests
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_model_loop_modes import lumped_loop, sampled_plant
 
     from qsynth.controller.twodof import TwoDOFController
     from qsynth.jobs.robot_setup import RobotSetup
     from qsynth.models.plant_deviation import deviation, perturbed_plant
     from qsynth.synth import synthesize
-    from qsynth.synth.modes import model_loop_time_constant
+    from qsynth.synth.modes import model_loop_time_constant, time_constant
     from qsynth.synth.problem import DesignProblem
 
     setup = RobotSetup()
@@ -110,7 +106,7 @@ def main(argv=None) -> int:
                            resonance=tuple(args.mode))
     R = deviation(f, true)
     problem = DesignProblem(f, R, objective="input-disturbance", dc="observer", settle="pid")
-    Pd = ct.ss(ct.c2d(ct.ss(true.tf), Ts, "zoh") * ct.tf([1.0], [1.0] + [0.0] * (args.delay_samples + 1), Ts))
+    Pd = sampled_plant(true, args.delay_samples, Ts)
     w = np.linspace(0.0, np.pi / Ts, args.points + 1)[1:-1]
     z = np.exp(1j * w * Ts)
     N, D, X, Y, P = (_response(g, z) for g in (f.N, f.D, f.X, f.Y, Pd))
@@ -121,14 +117,14 @@ def main(argv=None) -> int:
     print(f"true plant: {true.label}; R of order {R.nstates}; own R against qsynth's on {w.size} points: "
           f"largest relative difference {r_diff:.2e}")
     K0 = TwoDOFController.from_factors(f, ct.ss([], [], [], [[0.0]], Ts)).as_statespace()
-    L0 = _loop(K0, Pd, Ts)
+    L0 = lumped_loop(K0, Pd, Ts)
     n = int(round(WINDOW / Ts))
     t = np.arange(n) * Ts
     e0 = ct.forced_response(L0[0, 1], T=t, U=STEP * np.ones(n)).outputs
     iae0, pk0 = float(np.sum(np.abs(e0)) * Ts), float(np.max(np.abs(e0)))
     hi = w > 0.5 * np.pi / Ts
     uq0 = np.abs(_response(K0[0, 1], z[hi]))
-    tau0 = -Ts / np.log(np.max(np.abs(np.linalg.eigvals(L0.A))))
+    tau0 = max(time_constant(p, Ts) for p in np.linalg.eigvals(L0.A))
     print(f"PID on the true plant: slowest mode τ {tau0:.4f} s, {STEP} Nm step peak {pk0 * 1e6:.0f} µrad, "
           f"settles {_settle(t, e0, ENCODER_FLOOR):.3f} s")
     head = (f"{'design':<22} {'status':<9} {'time s':>6} {'cert ‖RQ‖':>10} {'own sup|RQ|':>11} {'max|pole|':>9} "
@@ -145,13 +141,14 @@ def main(argv=None) -> int:
         label = f"{method} {d.order}" + (" slow_mode" if opts.get("slow_mode") else "")
         rq = float(np.max(np.abs(r_own * _response(d.Q, z))))
         K = TwoDOFController.from_factors(f, d.Q).as_statespace()
-        L = _loop(K, Pd, Ts)
+        L = lumped_loop(K, Pd, Ts)
         rho = float(np.max(np.abs(np.linalg.eigvals(L.A))))
         e = ct.forced_response(L[0, 1], T=t, U=STEP * np.ones(n)).outputs
         uq = float(np.max(np.abs(_response(K[0, 1], z[hi])) / uq0))
-        tau = -Ts / np.log(rho) if rho < 1 else float("inf")
+        tau = max(time_constant(p, Ts) for p in np.linalg.eigvals(L.A))
         print(f"{label:<22} {str(d.status):<9} {dt:6.1f} {d.rs_norm:10.6f} {rq:11.6f} {rho:9.6f} {tau:7.4f} "
-              f"{model_loop_time_constant(R, d.Q):8.4f} {d.closed_loop_time_constant:7.4f} {np.sum(np.abs(e)) * Ts / iae0:8.4f} {np.max(np.abs(e)) / pk0:8.4f} "
+              f"{model_loop_time_constant(R, d.Q):8.4f} {d.closed_loop_time_constant:7.4f} "
+              f"{np.sum(np.abs(e)) * Ts / iae0:8.4f} {np.max(np.abs(e)) / pk0:8.4f} "
               f"{_settle(t, e):8.3f} {_settle(t, e, ENCODER_FLOOR):7.3f} {uq:9.5f}")
     return 0
 

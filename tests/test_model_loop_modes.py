@@ -28,13 +28,25 @@ def setup():
     return RobotSetup()
 
 
-def _true_loop_tau(setup, true, n_delay, Q) -> float:
-    Ts, f = setup.Ts, setup.sampled_factors(3)
-    Pd = ct.ss(ct.c2d(ct.ss(true.tf), Ts, "zoh") * ct.tf([1.0], [1.0] + [0.0] * (n_delay + 1), Ts))
-    K = TwoDOFController.from_factors(f, Q).as_statespace()
+def sampled_plant(true, n_delay: int, Ts: float) -> ct.StateSpace:
+    """The plant the controller sees, without qsynth's sampling: ``control.c2d`` (zero-order hold)
+    of the continuous plant times z^-(n_delay + 1) (its delay and the one-sample computation delay)."""
+    return ct.ss(ct.c2d(ct.ss(true.tf), Ts, "zoh") * ct.tf([1.0], [1.0] + [0.0] * (n_delay + 1), Ts))
+
+
+def lumped_loop(K, Pd, Ts: float) -> ct.StateSpace:
+    """[r, d] -> [q, u] of the lumped controller K ([r, q] -> [u, xi, beta]) around Pd (input u + d),
+    by ``control.interconnect`` (not qsynth's loop assembly)."""
     P = ct.ss(Pd.A, Pd.B, Pd.C, Pd.D, Ts, inputs=["v"], outputs=["q"])
     Kn = ct.ss(K.A, K.B, K.C[:1], K.D[:1], Ts, inputs=["r", "q"], outputs=["u"])
-    L = ct.interconnect([P, Kn, ct.summing_junction(["u", "d"], "v", dt=Ts)], inplist=["r", "d"], outlist=["q"])
+    return ct.interconnect([P, Kn, ct.summing_junction(["u", "d"], "v", dt=Ts)], inplist=["r", "d"],
+                           outlist=["q", "u"])
+
+
+def _true_loop_tau(setup, true, n_delay, Q) -> float:
+    Ts = setup.Ts
+    K = TwoDOFController.from_factors(setup.sampled_factors(3), Q).as_statespace()
+    L = lumped_loop(K, sampled_plant(true, n_delay, Ts), Ts)
     return max(time_constant(z, Ts) for z in np.linalg.eigvals(L.A))
 
 

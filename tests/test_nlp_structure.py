@@ -42,8 +42,13 @@ def test_assembled_derivatives_are_casadis_own(order, rolloff, has_dc, has_settl
                 pv[5 * 6 + c] = pv[k]
         lfv, lgv = float(rng.uniform(0.5, 2)), rng.uniform(0, 1, s.ng)
         gf, jg, hl = (ca.DM(v).full() for v in ref(xv, pv, lfv, lgv))
-        _, grad = s.derivatives["grad_f"](xv, pv)
-        _, jac = s.derivatives["jac_g"](xv, pv)
+        f_ref, g_ref = (ca.DM(v).full() for v in s.functions(xv, pv))
+        f_ipopt, grad = s.derivatives["grad_f"](xv, pv)
+        g_ipopt, jac = s.derivatives["jac_g"](xv, pv)
+        # what IPOPT evaluates (compiled where a C compiler is found) is the reference graph's f and g
+        # (the same operations in the same order: equal to the last bit on this machine; to rounding asserted)
+        for mine, theirs in ((f_ipopt, f_ref), (g_ipopt, g_ref), (s.objective(xv, pv), f_ref)):
+            np.testing.assert_allclose(ca.DM(mine).full(), theirs, rtol=1e-13, atol=1e-300)
         hess = s.derivatives["hess_lag"](xv, pv, lfv, lgv)
         for mine, theirs in ((grad, gf), (jac, jg), (hess, hl)):
             mine = ca.DM(mine).full()

@@ -1,9 +1,10 @@
 """The per-frequency functions of the fixed-order NLP compiled to C, kept in qsynth's cache folder.
 
 IPOPT spends most of an iteration evaluating the per-frequency terms of
-:mod:`qsynth.synth.fixed_order_structure` (the Hessian of the Lagrangian above all). CasADi's
-virtual machine evaluates them about ten times slower than the same operations compiled, so the
-small SX functions of one shape are generated as C (``casadi.CodeGenerator``), compiled once by
+:mod:`qsynth.synth.fixed_order_structure` (the Hessian of the Lagrangian above all, then f and g,
+which it evaluates at every trial point: twice an iteration). CasADi's virtual machine evaluates
+them about ten times slower than the same operations compiled, so the small SX functions of one
+shape (the terms of f and g and their derivatives) are generated as C (``casadi.CodeGenerator``), compiled once by
 the system C compiler into :func:`qsynth.core.cache.jit_directory` under a hash of their source,
 the flags, the compiler and CasADi's version, and loaded with ``casadi.external``; a later
 process loads the library instead of compiling it. The compiled code runs the operations of the

@@ -152,13 +152,16 @@ class NLPStructure:
         opts = {**IPOPT_DEFAULTS, **(ipopt_options or {}), "max_iter": ITER_CHUNK}
         #: nlpsol's ``grad_f``, ``jac_g`` and ``hess_lag`` (:meth:`_mapped_derivatives`)
         self.derivatives = self._mapped_derivatives(g_small)
-        sopts = {"print_time": False, "error_on_fail": False, "ipopt": opts, **self.derivatives}
+        # f and g are compiled functions CasADi cannot differentiate: no multipliers of p (nothing
+        # here reads them), so nlpsol builds no gradient of its own
+        sopts = {"print_time": False, "error_on_fail": False, "calc_lam_p": False, "no_nlp_grad": True,
+                 "ipopt": opts, **self.derivatives}
         self.solver = ca.nlpsol("fixed_order", "ipopt", {"x": x, "f": f, "g": g, "p": p}, sopts)
         self._nlp, self._sopts = {"x": x, "f": f, "g": g, "p": p}, sopts
         self._runs = {ITER_CHUNK: self.solver}
         self.objective = ca.Function("J", [x, p], [f])
         #: (f, g) of (x, p) as CasADi's own graph: what the assembled derivatives are checked against
-        self.functions = ca.Function("fg", [x, p], [f, g])
+        self.functions = ca.Function("fg", [x, p], [self._reference[0], ca.vertcat(self._reference[1], g_small)])
 
     def solver_for(self, max_iter: int):
         """The same NLP's IPOPT with ``max_iter`` iterations in one run (built on first use, about
@@ -210,8 +213,10 @@ class NLPStructure:
             hess_pair=ca.Function("hess_pair_pt", [xs, po, pc, ss, lk, lf], [2 * curv(
                 xs, po[0], ss, lf * (po[3] ** 2 + po[4] ** 2) + kap, lf * ur + kap * qr, lf * ui + kap * qi)], cse),
         )
-        # the derivatives, evaluated every iteration, compiled (f and g stay SX: nlpsol differentiates them)
-        return {**fns, **compiled({k: fns[k] for k in ("grad_f", "jac_g", "hess_f", "hess_g", "hess_pair")})}
+        # every term IPOPT evaluates, compiled; the SX f and g stay for the reference graph
+        # (``functions``), which CasADi differentiates in the tests of the assembled derivatives
+        return {**fns, "f_sx": fns["f"], "g_sx": fns["g"],
+                **compiled({k: fns[k] for k in ("f", "g", "grad_f", "jac_g", "hess_f", "hess_g", "hess_pair")})}
 
     def _mapped(self):
         """The same NLP with the per-frequency terms as small SX functions mapped over the grid,
@@ -241,6 +246,8 @@ class NLPStructure:
         G = mapped("g", nc, x, P_con, sig)
         m = G.shape[0]
         g_amp = ca.vec(G.T)
+        # the same f and rows from the SX functions: the graph CasADi differentiates (``functions``)
+        self._reference = (ca.sum2(mapped("f_sx", no, x, P_obj, sig)) * s2, ca.vec(mapped("g_sx", nc, x, P_con, sig).T))
         J = mapped("jac_g", nc, x, P_con, sig)  # m × (nx·nc): the row blocks of the points side by side
         jac_amp = ca.vertcat(*[ca.reshape(J[j, :], nx, nc).T for j in range(m)])
         self._mapped_parts = dict(x=x, p=p, f=f, grad_f=grad_f, g_amp=g_amp, jac_amp=jac_amp, fp=fp, P_obj=P_obj,

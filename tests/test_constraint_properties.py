@@ -128,6 +128,35 @@ def test_fixed_order_is_verified_despite_the_resonance():
         assert any(abs(np.log(x / wr)) < 0.01 for x in ref.frequencies)
 
 
+def test_near_bound_points_split_every_interval_where_rq_comes_near_the_bound():
+    """The points a densifying refinement adds: the third-points of exactly the constraint-grid
+    intervals where |RQ| on the 10× denser grid reaches (1 − DENSE_LEVEL)·bound (the highest
+    DENSE_MAX of them), each strictly inside its interval; our own dense evaluation decides which."""
+    from qsynth.core.lti import freqresp
+    from qsynth.synth.refine import DENSE_LEVEL, DENSE_MAX, _near_bound_points
+
+    from qsynth.synth.refine import scale_q
+
+    _, _, _, prob = _resonance_problem()
+    Q = synthesize_convex(prob, order=8).Q
+    w = prob.constraint_omega
+    sub = np.geomspace(w[:-1], w[1:], 11, axis=1)  # 11 points per interval, ends included
+    peak = np.abs(prob.R_response(sub.ravel()) * freqresp(Q, sub.ravel())).reshape(sub.shape).max(axis=1)
+    Q = scale_q(Q, prob.bound / peak.max())  # on the bound at its peak: some intervals come near it
+    peak *= prob.bound / peak.max()
+    near = set(np.nonzero(peak >= (1 - DENSE_LEVEL) * prob.bound)[0])
+    assert near  # the design is on its bound somewhere
+    pts = np.array(_near_bound_points(prob, Q, prob.bound))
+    k = np.searchsorted(w, pts) - 1
+    assert np.all(w[k] < pts) and np.all(pts < w[k + 1])
+    t = np.log(pts / w[k]) / np.log(w[k + 1] / w[k])
+    np.testing.assert_allclose(np.sort(t.reshape(-1, 2), axis=1), np.tile([1 / 3, 2 / 3], (t.size // 2, 1)), atol=1e-9)
+    got = set(k[::2])
+    assert len(got) == min(len(near), DENSE_MAX) and got <= near
+    if len(near) > DENSE_MAX:  # the highest intervals are the ones split
+        assert min(peak[list(got)]) >= max(peak[list(near - got)])
+
+
 def test_frequency_data_R_is_verified_on_dense_grid():
     """Delay kept exact (R as frequency data): verification on the 10× denser data grid."""
     plant, gains = qs.presets.paper_case1()

@@ -254,3 +254,34 @@ def test_r_response_cache_is_bounded_and_not_pickled(problem, monkeypatch):
     assert sum(v.nbytes for v in refined.response_cache.values()) <= 3 * 16 * 100
     newest = np.geomspace(1.0, 100.0, 100) * (1 + 4e-3)
     assert refined.R_response(newest) is refined.response_cache[newest.tobytes()]
+
+
+def test_the_best_end_of_its_runs_holds_every_row_and_is_kept(problem, monkeypatch):
+    """A full solve reports the best run end (at the iteration limit) that holds every row, and the
+    refinement step hands back that point when it is better than the solve's last one (a restarted
+    run can leave a good point and end at a worse one): never a point worse than either."""
+    from qsynth.synth.fixed_order import _step_solver
+    from qsynth.synth.fixed_order_starts import random_starts, start_poles
+
+    opts = {"tol": 1e-30, "acceptable_iter": 0, "dual_inf_tol": 1e-30, "constr_viol_tol": 1e-30,
+            "compl_inf_tol": 1e-30}  # no run converges: every run ends at its limit
+    monkeypatch.setattr(fn, "RUN_ITER", 25)  # many restarts: runs that end inside every row
+    nlp = FixedOrderNLP(problem, 2, 16, opts)
+    (_, Q0), = random_starts(problem, 2, 1, 3)
+    x0 = nlp.start_point(Q0, start_poles(Q0, 2, nlp.top, nlp.axis))
+    x, info = nlp.solve(x0)
+    w, c = nlp.rows()
+    assert info["best"] is not None
+    J, xb = info["best"]
+    assert np.max(nlp.ratios(xb, w, c)) ** 2 <= 1 + fn.ROWS_VIOLATION and nlp.objective_grid(xb) == J
+    if info["ipopt"] == "Maximum_Iterations_Exceeded" and np.max(nlp.ratios(x, w, c)) ** 2 <= 1 + fn.ROWS_VIOLATION:
+        assert J <= nlp.objective_grid(x)  # the last run end is one of the ends
+    # the refinement step keeps the better point: a solve whose last point is worse than its best
+    worse = np.array(xb, float)
+    worse[nlp.n_log:] *= 0.5  # inside every row, and a worse objective
+    assert np.max(nlp.ratios(worse, w, c)) <= 1.0 and nlp.objective_grid(worse) > J
+    monkeypatch.setattr(nlp, "solve", lambda x0, extra=(), screen=False: (worse, {**info, "best": (J, xb)}))
+    state = {"x": x0, "iterations": 0}
+    Q, step_info = _step_solver(nlp, state)(problem)
+    assert np.array_equal(state["x"], xb) and not step_info["success"]
+    assert problem.objective_grid(Q) == pytest.approx(J, rel=1e-9)

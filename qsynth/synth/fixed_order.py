@@ -40,6 +40,7 @@ from qsynth.synth.modes import slow_mode_point, slow_mode_record, slow_mode_rows
 from qsynth.synth.problem import DesignProblem
 from qsynth.synth.records import NO_REFINEMENT, FixedOrderSteps, StartRecord
 from qsynth.synth.refine import (
+    DENSE_MAX,
     POINTS_PER_REFINEMENT,
     guard_frequencies,
     no_gain_message,
@@ -150,7 +151,7 @@ def synthesize_fixed_order(
                                               FixedOrderSteps(n), few), ladder)
     named, lower = _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, ladder,
                            slow_mode)
-    nlp = FixedOrderNLP(gp, n, POINTS_PER_REFINEMENT * max_refinements, ipopt_options,
+    nlp = FixedOrderNLP(gp, n, (POINTS_PER_REFINEMENT + 2 * DENSE_MAX) * max_refinements, ipopt_options,
                         None if point is None else point[1:])
     records: dict[int, dict] = {i: {"label": label} for i, (label, _) in enumerate(named)}
     candidates = []  # (objective_grid, index, Q, RefinementResult or None, info or None)
@@ -264,7 +265,11 @@ def _step_solver(nlp, state: dict):
         keep = not info["ok"] and start_ok
         if info["ok"]:
             xf = feasible_scaled(nlp, x, prob)
-            keep = start_ok and nlp.objective_grid(xf) > J0 * (1 + KEEP_TOL)
+            Jf = nlp.objective_grid(xf)
+            if info["best"] is not None and info["best"][0] < Jf:  # a run ended at a better point
+                xf, Jf = info["best"][1], info["best"][0]
+                info = {**info, "success": False, "ipopt": f"{info['ipopt']} (the best end of its runs kept)"}
+            keep = start_ok and Jf > J0 * (1 + KEEP_TOL)
             x = xf
         if keep:  # never hand back a point worse than the feasible-scaled start
             x = x0
@@ -282,7 +287,7 @@ def _polish(problem, gp, nlp, xs, rec: dict, max_refinements: int):
     of a verified candidate, or None (the reason in ``rec``)."""
     rec["polished"] = True
     state = {"x": xs, "iterations": 0}
-    res = refine(gp, _step_solver(nlp, state), max_refinements)
+    res = refine(gp, _step_solver(nlp, state), max_refinements, densify=True)
     rec.update(final_status=res.info.get("ipopt", ""), iterations=state["iterations"], refinements=res.refinements)
     if res.failed or res.Q is None:
         rec["failure"] = res.info.get("message", "") or "solver failure"

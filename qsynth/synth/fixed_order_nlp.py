@@ -5,53 +5,15 @@ Starts are strictly feasible: projected onto the DC condition (the minimum-norm 
 numerator) and scaled into the grid constraint; every Q handed back goes through
 :meth:`DesignProblem.impose_dc`, which removes IPOPT's residual exactly. The constraint rows
 (the grid's and the refinement frequencies) enter as parameters, and IPOPT sees a working set of
-them (last item below) in a structure whose row count is the next multiple of ``SLOT_STEP``
+them (:meth:`FixedOrderNLP.working_set`) in a structure whose row count is the next multiple of ``SLOT_STEP``
 (spare rows with c = 0 are inactive), so one IPOPT instance serves every solve of that size; an
 empty row costs as much per iteration as a used one.
 
-Why IPOPT ran out of iterations before, and what fixed it (measured on the reference suite,
-:mod:`qsynth.jobs.suite`, with ``benchmarks/fixed_order_suite.py``):
-
-* **Scale and the barrier.** The objective was normalized by Q = 0, so at the optimum it was
-  3e-3 while IPOPT's barrier started at μ = 0.1 on ~600 constraints: the first iterations
-  threw the warm start away (the objective rose 200× in two steps) and crawled back along a
-  curved valley with steps of 1e2–1e3 cut down by the line search. J_s is now the pointwise
-  (non-causal) bound of the problem, a lower bound of the optimum, so f = O(1…10) there, and
-  μ starts at ``IPOPT_DEFAULTS['mu_init']``, small because every start is strictly feasible.
-* **The pole box.** Poles drifted to 10× above the grid, where the gridded objective no longer
-  sees them and the problem is flat; the ceiling is now the grid's top, and the damping
-  floor removes the flat valley of nearly undamped modes.
-* Tried and rejected: a Gauss–Newton Hessian of the Lagrangian (positive semidefinite by
-  construction). With the scaling above it converged on 73 % of the suite's runs at orders
-  1–4 against 92 % with CasADi's exact Hessian: it drops the curvature of |RQ|² in the pole
-  parameters, which is what decides the optimum once constraints are active.
-* Building the NLP cost more than solving it (0.3 s against ~10 ms per IPOPT call): every
-  problem number is now a parameter of one structure per shape, built once per process, and
-  the screening and the full solve share it (the screening runs one chunk of ``ITER_CHUNK``
-  iterations from each start, a full solve runs of ``RUN_ITER``).
-* Building grew with the grid (seconds at order 4 on ~1000 frequencies: CasADi differentiated
-  the whole expanded graph twice). The per-frequency terms are now small functions mapped over
-  the grid, and the gradient, Jacobian and Hessian of the Lagrangian are assembled from their
-  per-frequency derivatives (:mod:`qsynth.synth.fixed_order_structure`): the same numbers to
-  rounding, built in a fraction of a second, evaluated about as fast.
-* Evaluating those per-frequency derivatives in CasADi's virtual machine took two thirds of an
-  IPOPT iteration (the Hessian alone half of it). They are now compiled to C once per shape and
-  kept in qsynth's cache folder (:mod:`qsynth.synth.compiled_points`): the same operations, the
-  same numbers, the Hessian about thirty times faster; without a C compiler the virtual machine
-  evaluates them as before.
-* IPOPT's own work per iteration (MUMPS and its vectors, not the function evaluations) grows
-  with the constraint rows: about 3.4 ms an iteration with 400 rows of 9 variables against
-  0.6 ms with 16, on a toy problem of that shape. Most rows are far from their bound at every
-  iterate, so IPOPT sees a working set (:meth:`FixedOrderNLP.working_set`): every 4th
-  constraint frequency, the ones near their bound and the local maxima of c|Q| with their
-  neighbours; an omitted row the solution breaks joins the set and IPOPT goes on from there,
-  so the solution holds on every row, as before. On the reference suite's orders 1–4 (48 runs,
-  ``benchmarks/fixed_order_suite.py --fast --orders 4``) the median time of a call fell from
-  8.0× to 4.5× the convex program of order 16; 44 objectives are unchanged within 1e-6, two
-  better (by 3.9e-4 and 2.3e-6) and two worse (by 3.9e-5 and 2.2e-4, both at order 2: IPOPT's
-  path from the same starts ends in another local optimum). Every 8th row instead of every
-  4th was as fast on the suite but changed five objectives by up to 1.7 %.
-
+How this NLP came to converge and to run fast, and what was tried and not kept (measured on the
+reference suite and the robot's ladders), is in ``docs/fixed_order.md``: the objective's scale
+and the barrier, the pole box, the exact Hessian, one structure per shape, per-frequency
+derivatives compiled to C, the working set of rows, and why a full solve keeps the best end of
+its runs (``info["best"]`` of :meth:`FixedOrderNLP.solve`).
 """
 
 from __future__ import annotations
@@ -103,6 +65,10 @@ ROWS_PEAK_LEVEL = 0.285
 ROWS_ROUNDS = 8
 #: An omitted row counts as broken above 1 + this in c²|Q|² (or above the kept rows' own violation).
 ROWS_VIOLATION = 1e-7
+#: A run's end is a candidate for ``info["best"]`` (:meth:`FixedOrderNLP.solve`) when it holds every
+#: amplitude row and breaks the NLP's other rows by at most this (they are O(1): the slow-mode rows
+#: are relative to |q_p|).
+BEST_INFEASIBILITY = 1e-6
 
 
 class FixedOrderNLP:
@@ -425,13 +391,18 @@ class FixedOrderNLP:
         solution breaks an omitted row by more than IPOPT breaks a kept one, those rows and the
         working set at the solution join and IPOPT goes on from there (at most
         :data:`ROWS_ROUNDS` rounds and :data:`MAX_CHUNKS` · :data:`ITER_CHUNK` iterations in all,
-        in IPOPT runs of :data:`RUN_ITER`, each from the last iterate)."""
+        in IPOPT runs of :data:`RUN_ITER`, each from the last iterate).
+
+        ``info["best"]`` is (objective, x) of the best run end (at the iteration limit) that
+        holds every row, or None: a restarted run can leave a good point (the robot's order-4
+        polish from the order-3 optimum reached 0.589 after 75 iterations, inside every row,
+        and ended at 1.90 after 300), and the caller keeps the better of the two."""
         n, rolloff, n_obj, _, ipopt_options, has_dc, has_settle, _, slow = self._shape
         w, c = self.rows(extra_omega)
         t0 = time.perf_counter()
         x = np.clip(np.asarray(x0, float), self.lbx, self.ubx)
         keep = self.working_set(self.ratios(x, w, c))
-        iterations, status, success, rounds = 0, "", False, 0
+        iterations, status, success, rounds, best = 0, "", False, 0, None
         budget = ITER_CHUNK if screen else MAX_CHUNKS * ITER_CHUNK
         while budget - iterations >= ITER_CHUNK and rounds < ROWS_ROUNDS:
             rounds += 1
@@ -462,6 +433,10 @@ class FixedOrderNLP:
                 x = xn
                 if success or status != "Maximum_Iterations_Exceeded":
                     break
+                if not screen and _holds(shared, sol) and float(np.max(self.ratios(x, w, c))) ** 2 <= 1.0 + ROWS_VIOLATION:
+                    J = self.objective_grid(x)
+                    if best is None or J < best[0]:
+                        best = (J, x)
             if screen or not success:
                 break
             v2 = self.ratios(x, w, c) ** 2
@@ -471,7 +446,15 @@ class FixedOrderNLP:
                 break
             keep |= broken | self.working_set(np.sqrt(v2))
         return x, {"ok": True, "ipopt": status, "success": success, "iterations": iterations, "rounds": rounds,
-                   "time": time.perf_counter() - t0, "status": Status.OPTIMAL, "message": ""}
+                   "time": time.perf_counter() - t0, "status": Status.OPTIMAL, "message": "", "best": best}
+
+def _holds(shared, sol) -> bool:
+    """IPOPT's last iterate of a run meets the NLP's own rows after the amplitude rows (the DC and
+    slow-mode conditions, the damping floor, the ceiling) to :data:`BEST_INFEASIBILITY`."""
+    g = np.asarray(sol["g"], float).ravel()[shared.n_amp:]
+    lo, hi = shared.lbg[shared.n_amp:], shared.ubg[shared.n_amp:]
+    return bool(np.all(np.isfinite(g)) and np.all(g >= lo - BEST_INFEASIBILITY) and np.all(g <= hi + BEST_INFEASIBILITY))
+
 
 def lstsq(M: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Real least squares of a complex system (stacked real and imaginary parts)."""

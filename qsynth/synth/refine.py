@@ -12,6 +12,13 @@ cutting-plane method on the semi-infinite constraint of eq. (12):
    grid spacing away, and the largest local maxima of |RQ| above the bound on a 10× denser
    grid (:meth:`DesignProblem.with_extra_frequencies`), and solve again.
 
+A synthesizer whose Q moves its poles between solves (fixed order) passes ``densify``: when the
+constraint is active over a band, each re-solve slides the peak of |RQ| into the next gap of the
+grid (on the robot's deployable loop a pole pair at the damping floor near 200 rad/s broke the
+bound by 3–5 % at a new frequency in each of six refinements, and the design ended scaled,
+FEASIBLE). From the second refinement on such a synthesizer also gets the third-points of every
+interval where |RQ| comes within 1 % of the bound, and the next solve finds no gap there.
+
 For a rational R the constraint also holds on guard frequencies beyond the design grid
 (:func:`guard_frequencies`), because the exact norm looks at every frequency.
 
@@ -186,6 +193,7 @@ def refine(
     solve: Callable[[DesignProblem], tuple],
     max_refinements: int = 10,
     polish_tol: float = POLISH_TOL,
+    densify: bool = False,
 ) -> RefinementResult:
     """Solve, verify, add the violating frequencies, solve again.
 
@@ -198,6 +206,9 @@ def refine(
         Re-solves allowed after the first.
     polish_tol : float
         See the module docstring.
+    densify : bool
+        From refinement :data:`DENSIFY_AFTER` on, also add the third-points of every grid interval
+        where |RQ| comes within :data:`DENSE_LEVEL` of the bound (module docstring).
     """
     bound = problem.bound
     prob = problem
@@ -223,7 +234,7 @@ def refine(
             # break the noise bound alone): refine the grid instead
         if it == max_refinements:
             break
-        new = _violations(prob, Q, rs, hf, hf_w)
+        new = _violations(prob, Q, rs, hf, hf_w, densify and it >= DENSIFY_AFTER)
         if not new:
             break
         prob = prob.with_extra_frequencies(new)
@@ -235,12 +246,42 @@ def refine(
     return RefinementResult(Qs, prob, rs, tuple(history), len(history) - 1, False, g, info)
 
 
-def _violations(prob: DesignProblem, Q, rs: RSNorm, hf, hf_w) -> list[float]:
+#: With ``densify``, refinements from this one on also add the near-bound intervals (below).
+DENSIFY_AFTER = 2
+#: A constraint-grid interval is near the bound when |RQ| on the 10× denser grid inside it reaches
+#: (1 − DENSE_LEVEL)·bound.
+DENSE_LEVEL = 1e-2
+#: At most this many near-bound intervals (the highest first) get their two third-points per refinement.
+DENSE_MAX = 24
+
+
+def _near_bound_points(problem: DesignProblem, Q, bound: float) -> list[float]:
+    """The two points at a third and two thirds of every constraint-grid interval where |RQ|
+    reaches (1 − DENSE_LEVEL)·bound on the 10× denser grid (at most DENSE_MAX intervals, highest
+    first): where the next solve would find a gap when Q's poles move."""
+    w = problem.constraint_omega
+    if not problem.R_is_rational:
+        w = w[(w >= problem.omega[0]) & (w <= problem.omega[-1])]
+    dense = np.exp(np.interp(np.linspace(0, w.size - 1, 10 * (w.size - 1) + 1), np.arange(w.size), np.log(w)))
+    v = np.abs(problem.R_response(dense) * freqresp(Q, dense))
+    interval = np.minimum(np.arange(dense.size) // 10, w.size - 2)
+    peak = np.zeros(w.size - 1)
+    np.maximum.at(peak, interval, v)
+    k = np.nonzero(peak >= (1 - DENSE_LEVEL) * bound)[0]
+    k = k[np.argsort(peak[k])[::-1]][:DENSE_MAX]
+    lw = np.log(w)
+    return [float(np.exp(lw[j] + t * (lw[j + 1] - lw[j]))) for j in k for t in (1 / 3, 2 / 3)]
+
+
+def _violations(prob: DesignProblem, Q, rs: RSNorm, hf, hf_w, densify: bool = False) -> list[float]:
     """Constraint frequencies to add: around the verified ‖RQ‖∞ peak and the local maxima of |RQ|
-    above the bound, and around the peak of |Q| above the noise bound."""
+    above the bound (with ``densify`` also :func:`_near_bound_points`), and around the peak of |Q|
+    above the noise bound."""
     new = []
     if rs.value > prob.bound and np.isfinite(rs.peak_frequency):
         new += _new_points(prob, rs.peak_frequency) + _local_peaks(prob, Q, prob.bound)
+        if densify:
+            new += _near_bound_points(prob, Q, prob.bound)
     if hf is not None and hf > prob.q_hf_bound and hf_w is not None and np.isfinite(hf_w):
         new += [p for p in _new_points(prob, hf_w) if prob.hf_mask(np.array([p]))[0]]
     return new

@@ -433,7 +433,8 @@ class FixedOrderNLP:
                 x = xn
                 if success or status != "Maximum_Iterations_Exceeded":
                     break
-                if not screen and _holds(shared, sol) and float(np.max(self.ratios(x, w, c))) ** 2 <= 1.0 + ROWS_VIOLATION:
+                inside = float(np.max(self.ratios(x, w, c))) ** 2 <= 1.0 + ROWS_VIOLATION
+                if not screen and inside and _holds(shared, sol):
                     J = self.objective_grid(x)
                     if best is None or J < best[0]:
                         best = (J, x)
@@ -448,12 +449,14 @@ class FixedOrderNLP:
         return x, {"ok": True, "ipopt": status, "success": success, "iterations": iterations, "rounds": rounds,
                    "time": time.perf_counter() - t0, "status": Status.OPTIMAL, "message": "", "best": best}
 
+
 def _holds(shared, sol) -> bool:
     """IPOPT's last iterate of a run meets the NLP's own rows after the amplitude rows (the DC and
     slow-mode conditions, the damping floor, the ceiling) to :data:`BEST_INFEASIBILITY`."""
     g = np.asarray(sol["g"], float).ravel()[shared.n_amp:]
     lo, hi = shared.lbg[shared.n_amp:], shared.ubg[shared.n_amp:]
-    return bool(np.all(np.isfinite(g)) and np.all(g >= lo - BEST_INFEASIBILITY) and np.all(g <= hi + BEST_INFEASIBILITY))
+    tol = BEST_INFEASIBILITY
+    return bool(np.all(np.isfinite(g)) and np.all(g >= lo - tol) and np.all(g <= hi + tol))
 
 
 def lstsq(M: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -94,6 +94,7 @@ def main(argv=None) -> int:
     from test_model_loop_modes import lumped_loop, sampled_plant
 
     from qsynth.controller.twodof import TwoDOFController
+    from qsynth.core.lti import freqresp  # qsynth's R, only to compare the own R with
     from qsynth.jobs.robot_setup import RobotSetup
     from qsynth.models.plant_deviation import deviation, perturbed_plant
     from qsynth.synth import synthesize
@@ -111,8 +112,6 @@ def main(argv=None) -> int:
     z = np.exp(1j * w * Ts)
     N, D, X, Y, P = (_response(g, z) for g in (f.N, f.D, f.X, f.Y, Pd))
     r_own = (D * P - N) / (Y + X * P)
-    from qsynth.core.lti import freqresp
-
     r_diff = float(np.max(np.abs(r_own - freqresp(R, w)) / np.abs(r_own)))
     print(f"true plant: {true.label}; R of order {R.nstates}; own R against qsynth's on {w.size} points: "
           f"largest relative difference {r_diff:.2e}")

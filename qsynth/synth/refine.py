@@ -135,13 +135,20 @@ MAX_LOCAL_PEAKS = 8
 POINTS_PER_REFINEMENT = 3 + MAX_LOCAL_PEAKS
 
 
-def _local_peaks(problem: DesignProblem, Q, bound: float) -> list[float]:
-    """Local maxima of |R Q| above ``bound`` on a grid 10× denser than the constraint grid."""
+def _dense_rq(problem: DesignProblem, Q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(w, dense, |R Q| on dense): the constraint grid (inside the data's band for frequency-data
+    R) and the grid 10× denser in log ω, its points 10·k on w[k]."""
     w = problem.constraint_omega
     if not problem.R_is_rational:
         w = w[(w >= problem.omega[0]) & (w <= problem.omega[-1])]
     dense = np.exp(np.interp(np.linspace(0, w.size - 1, 10 * (w.size - 1) + 1), np.arange(w.size), np.log(w)))
-    v = np.abs(problem.R_response(dense) * freqresp(Q, dense))
+    return w, dense, np.abs(problem.R_response(dense) * freqresp(Q, dense))
+
+
+def _local_peaks(problem: DesignProblem, Q, bound: float, dense_rq=None) -> list[float]:
+    """Local maxima of |R Q| above ``bound`` on a grid 10× denser than the constraint grid
+    (``dense_rq``: :func:`_dense_rq` of the same Q, when already evaluated)."""
+    _, dense, v = _dense_rq(problem, Q) if dense_rq is None else dense_rq
     k = np.nonzero((v[1:-1] > bound) & (v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]))[0] + 1
     k = k[np.argsort(v[k])[::-1]][:MAX_LOCAL_PEAKS]
     return [float(x) for x in dense[k]]
@@ -255,15 +262,12 @@ DENSE_LEVEL = 1e-2
 DENSE_MAX = 24
 
 
-def _near_bound_points(problem: DesignProblem, Q, bound: float) -> list[float]:
+def _near_bound_points(problem: DesignProblem, Q, bound: float, dense_rq=None) -> list[float]:
     """The two points at a third and two thirds of every constraint-grid interval where |RQ|
     reaches (1 − DENSE_LEVEL)·bound on the 10× denser grid (at most DENSE_MAX intervals, highest
-    first): where the next solve would find a gap when Q's poles move."""
-    w = problem.constraint_omega
-    if not problem.R_is_rational:
-        w = w[(w >= problem.omega[0]) & (w <= problem.omega[-1])]
-    dense = np.exp(np.interp(np.linspace(0, w.size - 1, 10 * (w.size - 1) + 1), np.arange(w.size), np.log(w)))
-    v = np.abs(problem.R_response(dense) * freqresp(Q, dense))
+    first): where the next solve would find a gap when Q's poles move (``dense_rq`` as in
+    :func:`_local_peaks`)."""
+    w, dense, v = _dense_rq(problem, Q) if dense_rq is None else dense_rq
     interval = np.minimum(np.arange(dense.size) // 10, w.size - 2)
     peak = np.zeros(w.size - 1)
     np.maximum.at(peak, interval, v)
@@ -279,9 +283,10 @@ def _violations(prob: DesignProblem, Q, rs: RSNorm, hf, hf_w, densify: bool = Fa
     above the noise bound."""
     new = []
     if rs.value > prob.bound and np.isfinite(rs.peak_frequency):
-        new += _new_points(prob, rs.peak_frequency) + _local_peaks(prob, Q, prob.bound)
+        dense_rq = _dense_rq(prob, Q)  # one evaluation of |RQ| on the dense grid for both
+        new += _new_points(prob, rs.peak_frequency) + _local_peaks(prob, Q, prob.bound, dense_rq)
         if densify:
-            new += _near_bound_points(prob, Q, prob.bound)
+            new += _near_bound_points(prob, Q, prob.bound, dense_rq)
     if hf is not None and hf > prob.q_hf_bound and hf_w is not None and np.isfinite(hf_w):
         new += [p for p in _new_points(prob, hf_w) if prob.hf_mask(np.array([p]))[0]]
     return new

@@ -140,7 +140,8 @@ def test_order_4_reaches_convex_order_16():
 
 def test_monotone_in_order_and_never_worse_than_a_start():
     """Order n is never worse than order n − 1 (the ladder start) nor than any start that
-    verifies as given, nor than any polished start's final point."""
+    verifies as given, nor than any polished start's final point; a polish that stopped above
+    the best candidate (a converged step) stopped above the result."""
     prob = reference_problem("delay-1.2ms")
     prev = np.inf
     for n in (1, 2, 3):
@@ -151,6 +152,10 @@ def test_monotone_in_order_and_never_worse_than_a_start():
         as_given = [r.objective_as_given for r in d.steps.starts if r.verified_as_given]
         finals = [r.objective_final for r in d.steps.starts if r.objective_final is not None]
         assert d.objective_grid <= min(as_given + finals) * (1 + REALIZATION_TOL)
+        for r in d.steps.starts:
+            if r.objective_stopped is not None:
+                assert r.objective_final is None and "stopped" in r.failure
+                assert r.objective_stopped > d.objective_grid
         if n > 1:
             assert d.steps.lower_orders and d.steps.lower_orders[-1] >= d.objective_grid * (1 - REALIZATION_TOL)
 

@@ -288,3 +288,33 @@ def test_the_best_end_of_its_runs_holds_every_row_and_is_kept(problem, monkeypat
     Q, step_info = _step_solver(nlp, state)(problem)
     assert np.array_equal(state["x"], xb) and not step_info["success"]
     assert problem.objective_grid(Q) == pytest.approx(J, rel=1e-9)
+
+
+def test_a_polish_stops_only_at_a_converged_step_above_the_best_candidate(problem, monkeypatch):
+    """The refinement step stops its polish (``ok`` False, the objective in ``state["stopped"]``)
+    when IPOPT converged to a point above the best verified candidate: refinement only adds rows,
+    so the polish cannot end below it. It goes on when the solve ran out of iterations (no optimum
+    yet: a later step can still end lower) and when the point is not above the candidate."""
+    from qsynth.synth.fixed_order import STOP_TOL, _step_solver
+    from qsynth.synth.fixed_order_feasible import feasible_scaled
+    from qsynth.synth.fixed_order_starts import random_starts, start_poles
+
+    nlp = FixedOrderNLP(problem, 2, 16)
+    (_, Q0), = random_starts(problem, 2, 1, 3)
+    x0 = feasible_scaled(nlp, nlp.start_point(Q0, start_poles(Q0, 2, nlp.top, nlp.axis)), problem)
+    J = nlp.objective_grid(x0)
+    converged = {"ok": True, "success": True, "ipopt": "Solve_Succeeded", "iterations": 7, "best": None}
+    ran_out = {**converged, "success": False, "ipopt": "Maximum_Iterations_Exceeded"}
+
+    def step(info, best):
+        monkeypatch.setattr(nlp, "solve", lambda x, extra=(), screen=False: (np.array(x0), dict(info)))
+        state = {"x": np.array(x0), "iterations": 0}
+        _, out = _step_solver(nlp, state, best)(problem)
+        return state, out
+
+    state, out = step(converged, J * (1 - 10 * STOP_TOL))  # converged above the candidate: stop
+    assert not out["ok"] and out["stopped"] and state["stopped"] == J
+    for info, best in ((ran_out, J / 2), (converged, J), (converged, np.inf)):
+        state, out = step(info, best)
+        assert out["ok"] and "stopped" not in state and np.array_equal(state["x"], x0)
+

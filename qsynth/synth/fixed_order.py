@@ -10,7 +10,9 @@ and the convex Q, random pole sets) and the guarantees they give are in
 
 This module is the driver: it screens every start with one chunk of IPOPT iterations, polishes
 the best ``N_POLISH`` with the full solve and grid refinement (:func:`qsynth.synth.refine.refine`),
-and hands back the best verified candidate as a :class:`Design`.
+and hands back the best verified candidate as a :class:`Design`. A polish stops once one of its
+refinement steps converges above the best verified candidate so far (refinement only adds
+constraint rows, so it cannot end below that point; ``StartRecord.objective_stopped``).
 """
 
 from __future__ import annotations
@@ -70,6 +72,9 @@ SLOW_TOL = 1e-6
 #: A refined point may exceed the noise bound on |Q| by this much (relative: IPOPT's tolerance,
 #: well below the 1e-3 at which a Design notes it) and stay a candidate.
 HF_TOL = 1e-4
+#: A polish stops at a refinement step that converged more than this (relative) above the best
+#: verified candidate so far: IPOPT's tolerance, not a worse optimum, lies below it.
+STOP_TOL = 1e-6
 
 
 def _system_key(q) -> tuple:
@@ -157,7 +162,8 @@ def synthesize_fixed_order(
     candidates = []  # (objective_grid, index, Q, RefinementResult or None, info or None)
     screened = _screen(problem, gp, nlp, named, records, candidates, point)
     for _, idx, xs in sorted(screened, key=lambda c: (c[0], c[1]))[:N_POLISH]:
-        c = _polish(problem, gp, nlp, xs, records[idx], max_refinements)
+        best = min((c[0] for c in candidates), default=np.inf)
+        c = _polish(problem, gp, nlp, xs, records[idx], max_refinements, best)
         if c is not None:
             candidates.append((c[0], idx) + c[1:])
     start_records = tuple(StartRecord(**records[i]) for i in range(len(named)))
@@ -251,9 +257,15 @@ def _verifies(problem, gp, Q, point=None) -> bool:
     return gp.rs_verified(Q).value <= problem.bound
 
 
-def _step_solver(nlp, state: dict):
+def _step_solver(nlp, state: dict, best: float = np.inf):
     """The solve of one refinement step from ``state["x"]``, which it updates: never a point
-    worse than the feasible-scaled start."""
+    worse than the feasible-scaled start.
+
+    When IPOPT converged (a local optimum on this step's grid) to a point whose grid objective is
+    above ``best`` (the best verified candidate so far) by more than :data:`STOP_TOL`, the step
+    reports ``ok`` False and ``state["stopped"]`` that objective: refinement only adds constraint
+    rows, so the polish cannot end below it. A solve that ran out of iterations, or kept its start,
+    has not reached an optimum and goes on."""
     def solve(prob):
         x0 = feasible_scaled(nlp, state["x"], prob)
         J0 = nlp.objective_grid(x0)
@@ -275,6 +287,12 @@ def _step_solver(nlp, state: dict):
             x = x0
             info = {**info, "ok": True, "kept_start": True, "success": False}
         state["x"] = x
+        if info["ok"] and info.get("success") and not info.get("kept_start"):
+            J = nlp.objective_grid(x)
+            if J > best * (1 + STOP_TOL):
+                state["stopped"] = J
+                return nlp.q_of(x), {**info, "ok": False, "stopped": True,
+                                     "message": "stopped above the best verified candidate"}
         if nlp.slow_point is not None:  # refinement's last scaling keeps the slow-mode condition too
             info = {**info, "line": lambda g, x=x: nlp.q_of(nlp.line_point(x, g))}
         return nlp.q_of(x), info
@@ -282,13 +300,20 @@ def _step_solver(nlp, state: dict):
     return solve
 
 
-def _polish(problem, gp, nlp, xs, rec: dict, max_refinements: int):
+def _polish(problem, gp, nlp, xs, rec: dict, max_refinements: int, best: float = np.inf):
     """The full solve with refinement from the screened point ``xs``: (objective, Q, result, info)
-    of a verified candidate, or None (the reason in ``rec``)."""
+    of a verified candidate, or None (the reason in ``rec``). ``best``: the best verified
+    candidate's grid objective so far; the polish stops at a converged step above it
+    (:func:`_step_solver`)."""
     rec["polished"] = True
     state = {"x": xs, "iterations": 0}
-    res = refine(gp, _step_solver(nlp, state), max_refinements, densify=True)
+    res = refine(gp, _step_solver(nlp, state, best), max_refinements, densify=True)
     rec.update(final_status=res.info.get("ipopt", ""), iterations=state["iterations"], refinements=res.refinements)
+    if "stopped" in state:
+        rec.update(objective_stopped=state["stopped"],
+                   failure=(f"stopped at a converged step of objective {state['stopped']:.6g}, above the best "
+                            f"verified candidate's {best:.6g}: refinement only adds constraints"))
+        return None
     if res.failed or res.Q is None:
         rec["failure"] = res.info.get("message", "") or "solver failure"
         return None

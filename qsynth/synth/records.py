@@ -127,6 +127,9 @@ class StartRecord(_Record):
         The start Q itself meets the verified constraint at this order (a candidate as is).
     objective_as_given : float or None
         ‖WS‖₂ on the grid of the start Q as given, when it is a candidate (else None).
+    objective_stopped : float or None
+        ‖WS‖₂ on the grid of the converged refinement step at which its polish stopped, above the
+        best verified candidate of the order at the time (None when it did not stop so).
     failure : str
         Why it produced no candidate ("" when it did).
     """
@@ -143,6 +146,7 @@ class StartRecord(_Record):
     refinements: int = 0
     verified_as_given: bool = False
     objective_as_given: float | None = None
+    objective_stopped: float | None = None
     failure: str = ""
 
 

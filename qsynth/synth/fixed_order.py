@@ -161,11 +161,7 @@ def synthesize_fixed_order(
     records: dict[int, dict] = {i: {"label": label} for i, (label, _) in enumerate(named)}
     candidates = []  # (objective_grid, index, Q, RefinementResult or None, info or None)
     screened = _screen(problem, gp, nlp, named, records, candidates, point)
-    for _, idx, xs in sorted(screened, key=lambda c: (c[0], c[1]))[:N_POLISH]:
-        best = min((c[0] for c in candidates), default=np.inf)
-        c = _polish(problem, gp, nlp, xs, records[idx], max_refinements, best)
-        if c is not None:
-            candidates.append((c[0], idx) + c[1:])
+    _polish_best(problem, gp, nlp, screened, records, candidates, max_refinements)
     start_records = tuple(StartRecord(**records[i]) for i in range(len(named)))
     base = dict(order=n, starts=start_records, solves=nlp.solves, lower_orders=tuple(lower),
                 pole_ceiling=nlp.band_top, min_damping=MIN_DAMPING)
@@ -242,6 +238,16 @@ def _screen(problem, gp, nlp, named, records, candidates, point=None) -> list:
                    rank_objective=min(J0, J1))
         screened.append((min(J0, J1), idx, x1f if J1 < J0 else x0))
     return screened
+
+
+def _polish_best(problem, gp, nlp, screened, records, candidates, max_refinements) -> None:
+    """Polish the best ``N_POLISH`` screened starts in rank order; each verified result joins
+    ``candidates``, and each polish is told the best candidate so far (:func:`_polish`)."""
+    for _, idx, xs in sorted(screened, key=lambda c: (c[0], c[1]))[:N_POLISH]:
+        best = min((c[0] for c in candidates), default=np.inf)
+        c = _polish(problem, gp, nlp, xs, records[idx], max_refinements, best)
+        if c is not None:
+            candidates.append((c[0], idx) + c[1:])
 
 
 def _verifies(problem, gp, Q, point=None) -> bool:

@@ -281,6 +281,7 @@ def _step_solver(nlp, state: dict, best: float = np.inf):
         # the scaling cannot always bring it inside; then IPOPT's point must do)
         start_ok = constraint_peak(nlp, x0, prob) <= 1.0
         keep = not info["ok"] and start_ok
+        Jf = J0
         if info["ok"]:
             xf = feasible_scaled(nlp, x, prob)
             Jf = nlp.objective_grid(xf)
@@ -293,12 +294,11 @@ def _step_solver(nlp, state: dict, best: float = np.inf):
             x = x0
             info = {**info, "ok": True, "kept_start": True, "success": False}
         state["x"] = x
-        if info["ok"] and info.get("success") and not info.get("kept_start"):
-            J = nlp.objective_grid(x)
-            if J > best * (1 + STOP_TOL):
-                state["stopped"] = J
-                return nlp.q_of(x), {**info, "ok": False, "stopped": True,
-                                     "message": "stopped above the best verified candidate"}
+        # converged and not kept: x is IPOPT's point and Jf its objective
+        if info["ok"] and info.get("success") and not info.get("kept_start") and Jf > best * (1 + STOP_TOL):
+            state["stopped"] = Jf
+            return nlp.q_of(x), {**info, "ok": False, "stopped": True,
+                                 "message": "stopped above the best verified candidate"}
         if nlp.slow_point is not None:  # refinement's last scaling keeps the slow-mode condition too
             info = {**info, "line": lambda g, x=x: nlp.q_of(nlp.line_point(x, g))}
         return nlp.q_of(x), info

@@ -36,13 +36,11 @@ from dataclasses import dataclass
 from typing import Callable
 
 from qsynth.core.errors import EngineError, WorkerLost
+from qsynth.core.forked import THREAD_ENV, WORKERS_ENV
 
 __all__ = ["THREAD_ENV", "EngineError", "WorkerLost", "WorkerLoss", "HeldSignals", "pin_threads", "thread_env",
            "SerialEngine", "ProcessEngine", "DaskEngine", "make_engine", "DASK_INSTALL", "POLL"]
 
-#: One thread per worker for every BLAS/OpenMP runtime numpy, SciPy, SLICOT or CasADi may use.
-THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "BLIS_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
 #: How long a broken pool's dead worker is looked for [s] (:meth:`ProcessEngine._dead`).
 DEAD_WAIT = 2.0
 
@@ -155,10 +153,12 @@ def _die_with_parent(parent: int | None) -> None:
 
 
 def pin_threads(parent: int | None = None) -> None:
-    """Worker initializer: one BLAS/OpenMP thread (before numpy is imported in the worker),
-    Ctrl-C left to the parent, which ends the pool (a worker would print a traceback), and, on
-    Linux, SIGTERM when the ``parent`` process ends."""
+    """Worker initializer: one BLAS/OpenMP thread (before numpy is imported in the worker), no
+    forked children of its own (``QSYNTH_WORKERS`` = 1, :mod:`qsynth.core.forked`: the pool
+    already uses the cores), Ctrl-C left to the parent, which ends the pool (a worker would print
+    a traceback), and, on Linux, SIGTERM when the ``parent`` process ends."""
     os.environ.update(THREAD_ENV)
+    os.environ[WORKERS_ENV] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)
 

@@ -15,12 +15,12 @@ from __future__ import annotations
 import copyreg
 import multiprocessing
 import os
-import pickle
 import warnings
 from concurrent.futures import Future, ProcessPoolExecutor
 from types import MappingProxyType
 
 from qsynth.core.errors import DataError
+from qsynth.core.forked import WORKERS_ENV, default_workers, recorded
 from qsynth.jobs.engines import pin_threads
 
 __all__ = ["Pool", "default_workers", "WORKERS_ENV"]
@@ -32,27 +32,6 @@ def _read_only(d: dict) -> MappingProxyType:
 # read-only mappings in results (e.g. a controller's blocks) travel back from workers as copies
 copyreg.pickle(MappingProxyType, lambda m: (_read_only, (dict(m),)))
 
-#: Environment variable that sets the default number of worker processes.
-WORKERS_ENV = "QSYNTH_WORKERS"
-
-
-def default_workers() -> int:
-    """``QSYNTH_WORKERS`` when set, else the cores this process may run on."""
-    env = os.environ.get(WORKERS_ENV)
-    if env is not None:
-        try:
-            n = int(env)
-        except ValueError:
-            raise DataError(f"{WORKERS_ENV} = {env!r} must be a positive integer") from None
-        if n < 1:
-            raise DataError(f"{WORKERS_ENV} = {env!r} must be a positive integer")
-        return n
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
 class _Done(Future):
     """A future that holds a result computed in the calling process."""
 
@@ -62,22 +41,6 @@ class _Done(Future):
             self.set_result(fn(*args, **kwargs))
         except BaseException as exc:  # re-raised by result(), as a worker's would be
             self.set_exception(exc)
-
-
-def _recorded(fn, args, kwargs):
-    """On a worker: ``fn(*args, **kwargs)`` and the warnings it raised under the filters in force,
-    as (category, text, filename, lineno); a category that would not pickle travels as RuntimeWarning."""
-    with warnings.catch_warnings(record=True) as caught:
-        result = fn(*args, **kwargs)
-    out = []
-    for w in caught:
-        cat = w.category
-        try:
-            pickle.dumps(cat)
-        except Exception:
-            cat = RuntimeWarning
-        out.append((cat, str(w.message), w.filename, w.lineno))
-    return result, tuple(out)
 
 
 class _Forwarded(Future):
@@ -135,7 +98,7 @@ class Pool:
     def submit(self, fn, *args, **kwargs) -> Future:
         if self._ex is None:
             return _Done(fn, args, kwargs)
-        return _Forwarded(self._ex.submit(_recorded, fn, args, kwargs))
+        return _Forwarded(self._ex.submit(recorded, fn, args, kwargs))
 
     def __exit__(self, exc_type, exc, tb) -> None:
         ex, self._ex = self._ex, None

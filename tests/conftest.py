@@ -49,6 +49,9 @@ def pytest_configure(config):
     if workers and not hasattr(config, "workerinput"):
         for var in THREAD_VARS:
             os.environ.setdefault(var, "1")
+        # and no forked workers of the fixed-order synthesizer in them (tests/test_forked.py and
+        # the fixed-order tests that compare workers with one process ask for workers themselves)
+        os.environ.setdefault("QSYNTH_WORKERS", "1")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -18,6 +18,7 @@ from qsynth.synth.convex import synthesize_convex
 from qsynth.synth.convex import SOLVE_TIGHTEN as convex_tighten
 from qsynth.synth.fixed_order import MAX_ORDER, MIN_DAMPING, FixedOrderNLP, synthesize_fixed_order
 from qsynth.synth.fixed_order import START_MARGIN
+from qsynth.core.forked import WORKERS_ENV
 from qsynth.synth.refine import guard_frequencies
 from qsynth.jobs.suite import known_optimum_problem
 from qsynth.jobs.suite import reference_problem as _new_reference_problem
@@ -221,17 +222,18 @@ def test_known_optimum_fixed_order_is_feasible_and_close():
 @pytest.mark.slow  # two fresh interpreters, end to end; .ci/run also reruns this module at 1 and 2 threads
 def test_deterministic_across_blas_threads():
     """The same problem gives the same objective to 1e-6 relative with 1 and 2 BLAS threads,
-    each in a fresh process."""
+    each in a fresh process, and on two workers."""
     code = ("from qsynth.jobs.suite import reference_problem;"
             "from qsynth.synth.fixed_order import synthesize_fixed_order;"
             "d = synthesize_fixed_order(reference_problem('paper-case2'), order=2);"
             "print(repr(d.objective_grid))")
     vals = []
-    for threads in ("1", "2"):
-        env = {**os.environ, "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads}
+    # in one process at 1 and 2 threads, and on two forked workers (one thread each)
+    for threads, workers in (("1", "1"), ("2", "1"), ("2", "2")):
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads, WORKERS_ENV: workers}
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
         vals.append(float(out.stdout.strip().splitlines()[-1]))
-    assert abs(vals[0] - vals[1]) <= DETERMINISM_TOL * abs(vals[0]), vals
+    assert max(abs(v - vals[0]) for v in vals) <= DETERMINISM_TOL * abs(vals[0]), vals
 
 
 @pytest.mark.parametrize("kw", [{"order": 0}, {"order": 1.5}, {"order": MAX_ORDER + 1}, {"n_random": -1}, {"max_refinements": -1}])
@@ -243,3 +245,65 @@ def test_bad_options_raise(case1, kw):
 def test_guard_frequencies_only_for_rational_R(case1):
     g = guard_frequencies(case1)
     assert g.size > 0 and g.max() > case1.omega[-1] and g.min() < case1.omega[0]
+
+
+class _AllAtOnce:
+    """Workers that start every task of a batch before any finishes (each polish is told only
+    what the screening found) and hand the results back last first: the schedule most unlike
+    one worker's, run in this process."""
+
+    workers = 3
+
+    def __init__(self, workers=None):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def run(self, count, task_for, on_result=None):
+        tasks = [task_for(k) for k in range(count)]
+        values = [t.local() for t in tasks]
+        for k in reversed(range(count)):
+            on_result(k, values[k])
+        return values
+
+
+def _same_designs(a, b) -> None:
+    assert a.objective_grid == b.objective_grid and a.status == b.status
+    for x, y in zip((a.Q.A, a.Q.B, a.Q.C, a.Q.D), (b.Q.A, b.Q.B, b.Q.C, b.Q.D)):
+        assert np.array_equal(x, y)
+    assert repr(a.steps) == repr(b.steps)  # every record, floats to the last digit
+
+
+def test_any_schedule_of_workers_gives_the_one_worker_design(monkeypatch):
+    """Polishes that ran with less knowledge of the others (and so did not stop) are replayed as
+    one worker would have run them: the same Q, status and records, stops included."""
+    import pickle
+
+    import qsynth.synth.fixed_order_runs as runs
+
+    problem = reference_problem("paper-case")
+    one = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=4)
+    monkeypatch.setattr(runs, "ForkedWorkers", _AllAtOnce)
+    scrambled = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=4)
+    assert any(r.objective_stopped is not None for r in one.steps.starts)  # a stop to replay
+    _same_designs(one, scrambled)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers are forked on Linux only")
+def test_forked_workers_give_the_one_worker_design(monkeypatch):
+    """Two forked workers and one process with one BLAS thread: the same design, number for number."""
+    import pickle
+
+    from threadpoolctl import threadpool_limits
+
+    problem = reference_problem("paper-case")
+    with threadpool_limits(1):
+        monkeypatch.setenv(WORKERS_ENV, "1")
+        one = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=3)
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    two = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=3)
+    _same_designs(one, two)

@@ -260,7 +260,7 @@ def test_the_best_end_of_its_runs_holds_every_row_and_is_kept(problem, monkeypat
     """A full solve reports the best run end (at the iteration limit) that holds every row, and the
     refinement step hands back that point when it is better than the solve's last one (a restarted
     run can leave a good point and end at a worse one): never a point worse than either."""
-    from qsynth.synth.fixed_order import _step_solver
+    from qsynth.synth.fixed_order_runs import _step_solver
     from qsynth.synth.fixed_order_starts import random_starts, start_poles
 
     opts = {"tol": 1e-30, "acceptable_iter": 0, "dual_inf_tol": 1e-30, "constr_viol_tol": 1e-30,
@@ -295,7 +295,7 @@ def test_a_polish_stops_only_at_a_converged_step_above_the_best_candidate(proble
     when IPOPT converged to a point above the best verified candidate: refinement only adds rows,
     so the polish cannot end below it. It goes on when the solve ran out of iterations (no optimum
     yet: a later step can still end lower) and when the point is not above the candidate."""
-    from qsynth.synth.fixed_order import STOP_TOL, _step_solver
+    from qsynth.synth.fixed_order_runs import STOP_TOL, _step_solver
     from qsynth.synth.fixed_order_feasible import feasible_scaled
     from qsynth.synth.fixed_order_starts import random_starts, start_poles
 

@@ -1,0 +1,337 @@
+"""The runs of one fixed order: the screening of every start and the polish of the best few.
+
+Screening runs one chunk of IPOPT iterations from each start; the best ``N_POLISH`` screened
+points are polished with the full solve and grid refinement (:func:`qsynth.synth.refine.refine`),
+and each verified result is a candidate of the design (:mod:`qsynth.synth.fixed_order` picks the
+best). A polish stops once one of its refinement steps converges above the best verified
+candidate so far (refinement only adds constraint rows, so it cannot end below that point;
+``StartRecord.objective_stopped``).
+
+The starts are independent of each other, so both passes run on worker processes forked from
+the calling process while there are cores (:mod:`qsynth.core.forked`; ``QSYNTH_WORKERS``), from
+order :data:`FORK_FROM_ORDER` on: a design's outermost call sets them up (:func:`forked`) and the
+order ladder's inner calls use them too. A worker builds its own :class:`~qsynth.synth.fixed_order_nlp.FixedOrderNLP` of each order
+from the problem it was forked with, the caller's number for number. The stop rule is the one
+thing that depends on the order in which polishes finish; each polish logs its converged steps,
+and the outcomes are replayed in rank order (:func:`_as_in_turn`), so the records, the
+candidates and the design are those of one process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+import numpy as np
+
+from qsynth.core.forked import ForkedWorkers, Task
+from qsynth.synth.fixed_order_feasible import constraint_peak, feasible_scaled
+from qsynth.synth.fixed_order_nlp import FixedOrderNLP
+from qsynth.synth.fixed_order_starts import dc_holds, hf_holds, reduce_order, start_poles
+from qsynth.synth.modes import slow_mode_record
+from qsynth.synth.refine import DENSE_MAX, POINTS_PER_REFINEMENT, refine, verify
+
+__all__ = ["N_POLISH", "KEEP_TOL", "SLOW_TOL", "HF_TOL", "STOP_TOL", "FORK_FROM_ORDER", "forked", "nlp_args", "screen",
+           "polish_best"]
+
+#: Starts that go on from screening to the full solve and refinement. Which local optimum a full
+#: solve with refinement ends in can turn on rounding (the path of IPOPT and of the refinement
+#: steps from one screened point); with two, the deployable loop of the robot's joint 3 at order 3
+#: ended in a local optimum 1.7× worse with one BLAS thread than with two, and order 4 3.9×
+#: worse. A third polished start reaches the better optimum with either.
+N_POLISH = 3
+#: A solve whose grid objective exceeds its start's by more than this (relative) is discarded and
+#: the start kept; below it the difference is IPOPT's barrier tolerance, not a worse point.
+KEEP_TOL = 1e-7
+#: A start as given meets the slow-mode condition when |1 − Q(p)/Q_min(p)| is at most this.
+SLOW_TOL = 1e-6
+#: A refined point may exceed the noise bound on |Q| by this much (relative: IPOPT's tolerance,
+#: well below the 1e-3 at which a Design notes it) and stay a candidate.
+HF_TOL = 1e-4
+#: A polish stops at a refinement step that converged more than this (relative) above the best
+#: verified candidate so far: IPOPT's tolerance, not a worse optimum, lies below it.
+STOP_TOL = 1e-6
+
+
+#: Orders below this screen and polish in the calling process: their tasks take 10–50 ms, less
+#: than a worker spends building the NLP of an order (with workers from order 1, order 2 took
+#: 1.1–1.2× as long as in one process on the robot, case 1 and the deployable loop).
+FORK_FROM_ORDER = 3
+
+#: The design whose workers are running: its problem, guarded problem and workers (:func:`forked`).
+_FORKED: dict = {}
+#: On a worker: the NLPs it has built, by their arguments (:func:`_worker_nlp`).
+_WORKER_NLPS: dict = {}
+
+
+@contextlib.contextmanager
+def forked(problem, gp):
+    """The workers of this design's screening and polishes: forked from this process
+    (:class:`~qsynth.core.forked.ForkedWorkers`) by the outermost call, which sets ``_FORKED`` so
+    that the workers find the problem there; the order ladder's inner calls on the same problem
+    use them too, and a call on another problem inside it runs in this process."""
+    if _FORKED:
+        yield _FORKED["workers"] if _FORKED["problem"] is problem else ForkedWorkers(1)
+        return
+    with ForkedWorkers() as workers:
+        _FORKED.update(problem=problem, gp=gp, workers=workers)
+        try:
+            yield workers
+        finally:
+            _FORKED.clear()
+
+
+def nlp_args(n: int, max_refinements: int, ipopt_options, point) -> tuple:
+    """The arguments of :class:`FixedOrderNLP` after the problem, for order n."""
+    return (n, (POINTS_PER_REFINEMENT + 2 * DENSE_MAX) * max_refinements, ipopt_options,
+            None if point is None else point[1:])
+
+
+def _worker_nlp(args: tuple):
+    """On a worker: the problem the workers were forked with, its guarded problem, and the NLP
+    of ``args`` (built once per worker: the caller's, number for number)."""
+    problem, gp = _FORKED["problem"], _FORKED["gp"]
+    key = repr(args)
+    if key not in _WORKER_NLPS:
+        _WORKER_NLPS[key] = FixedOrderNLP(gp, *args)
+    return problem, gp, _WORKER_NLPS[key]
+
+
+def _remote_screen(args, Q0, rec, point):
+    """A worker's :func:`_screen_one`."""
+    problem, gp, nlp = _worker_nlp(args)
+    return _counted(nlp, lambda: _screen_one(problem, gp, nlp, Q0, rec, point))
+
+
+def _remote_polish(args, xs, rec, max_refinements, best):
+    """A worker's :func:`_polished`."""
+    problem, gp, nlp = _worker_nlp(args)
+    return _counted(nlp, lambda: _polished(problem, gp, nlp, xs, rec, max_refinements, best))
+
+
+def _workers_for(nlp, workers):
+    """``workers`` for the tasks of ``nlp``'s order from :data:`FORK_FROM_ORDER` on, else this process."""
+    return workers if workers is not None and nlp.n >= FORK_FROM_ORDER else ForkedWorkers(1)
+
+
+def screen(problem, gp, nlp, named, records, candidates, point=None, workers=None, args=None) -> list:
+    """One chunk of IPOPT from every start (on ``workers``, :func:`forked`: the same numbers); a
+    start that verifies as given joins ``candidates``. Returns (rank objective, index, point) of
+    every start that could be reduced to order n."""
+    screened = []
+
+    def task(idx):
+        Q0, rec = named[idx][1], dict(records[idx])
+        return Task(lambda: _counted(nlp, lambda: _screen_one(problem, gp, nlp, Q0, rec, point)),
+                    _remote_screen, (args, Q0, rec, point))
+
+    def take(idx, value):
+        (rec, candidate, entry), solves = value
+        records[idx] = rec
+        nlp.solves += solves
+        if candidate is not None:
+            candidates.append((candidate[0], idx) + candidate[1:])
+        if entry is not None:
+            screened.append((entry[0], idx, entry[1]))
+
+    _workers_for(nlp, workers).run(len(named), task, take)
+    return screened
+
+
+def _screen_one(problem, gp, nlp, Q0, rec: dict, point=None) -> tuple:
+    """The screening of the start ``Q0``: (``rec`` updated, its candidate (objective, Q, None,
+    None) when it verifies as given or None, (rank objective, point) or None when it cannot be
+    reduced to order n)."""
+    n = nlp.n
+    Qr = reduce_order(Q0, n, gp.axis)
+    if Qr is None:
+        rec["failure"] = "balanced truncation failed"
+        return rec, None, None
+    candidate = None
+    if _verifies(problem, gp, Qr, point):
+        Jg = problem.objective_grid(Qr)
+        rec.update(verified_as_given=True, objective_as_given=Jg)
+        candidate = (Jg, Qr, None, None)
+    x0 = nlp.start_point(Qr, start_poles(Qr, n, nlp.top, nlp.axis))
+    J0 = nlp.objective_grid(x0)
+    x1, info = nlp.solve(x0, screen=True)
+    J1, x1f = np.inf, x1
+    if info["ok"]:
+        x1f = feasible_scaled(nlp, x1, gp)
+        J1 = nlp.objective_grid(x1f)
+    rec.update(objective_start=J0, objective_screened=J1, screen_status=info.get("ipopt", ""),
+               rank_objective=min(J0, J1))
+    return rec, candidate, (min(J0, J1), x1f if J1 < J0 else x0)
+
+
+def _counted(nlp, fn) -> tuple:
+    """(``fn()``, the IPOPT solves it made on ``nlp``), leaving ``nlp.solves`` as it was: the caller
+    adds the count, so it is the same whether ``fn`` ran here or in a forked child."""
+    before = nlp.solves
+    try:
+        value = fn()
+        return value, nlp.solves - before
+    finally:
+        nlp.solves = before
+
+
+def polish_best(problem, gp, nlp, screened, records, candidates, max_refinements, workers=None, args=None) -> None:
+    """Polish the best ``N_POLISH`` screened starts in rank order; each verified result joins
+    ``candidates``, and each polish is told the best candidate so far (:func:`_polish`).
+
+    The polishes run on ``workers`` (:func:`forked`). Polish k is then told the best candidate of
+    the polishes before it whose predecessors have all finished, which may be above the best of
+    all of them that one worker tells it (so it can only stop later, never earlier). Each polish
+    logs its converged steps, and its outcome is replayed in rank order with the best it would
+    have been told in turn (:func:`_as_in_turn`): the records, the candidates and the design are
+    those of one worker."""
+    chosen = sorted(screened, key=lambda c: (c[0], c[1]))[:N_POLISH]
+    own = [c[0] for c in candidates]  # the starts verified as given
+    finished, replayed = {}, []
+
+    def told(k: int) -> float:
+        """The best candidate polish k is told in turn: of the starts and the polishes before it."""
+        return min(own + [out[1][0] for out in replayed[:k] if out[1] is not None], default=np.inf)
+
+    def replay() -> None:  # every finished polish whose predecessors are all replayed
+        while len(replayed) in finished:
+            k = len(replayed)
+            replayed.append(_as_in_turn(finished.pop(k), told(k), records[chosen[k][1]]))
+
+    def task(k):
+        replay()
+        best = told(len(replayed))  # ≥ told(k): the polishes before k that are not replayed are left out
+        xs, rec = chosen[k][2], dict(records[chosen[k][1]])
+        return Task(lambda: _counted(nlp, lambda: _polished(problem, gp, nlp, xs, rec, max_refinements, best)),
+                    _remote_polish, (args, xs, rec, max_refinements, best))
+
+    _workers_for(nlp, workers).run(len(chosen), task, lambda k, value: finished.__setitem__(k, value))
+    replay()
+    for (_, idx, _), (rec, c, _, solves) in zip(chosen, replayed):
+        records[idx] = rec
+        nlp.solves += solves
+        if c is not None:
+            candidates.append((c[0], idx) + c[1:])
+
+
+def _polished(problem, gp, nlp, xs, rec: dict, max_refinements: int, best: float) -> tuple:
+    """:func:`_polish` from ``xs`` told ``best``: (``rec`` updated, its candidate or None, the log
+    of its converged steps), with the candidate's solver line (a closure) dropped, so that it
+    pickles: only the refinement it came out of used it."""
+    log = []
+    c = _polish(problem, gp, nlp, xs, rec, max_refinements, best, log)
+    if c is not None:
+        J, Q, res, info = c
+        info = {k: v for k, v in info.items() if k != "line"}
+        c = (J, Q, dataclasses.replace(res, info=info), info)
+    return rec, c, log
+
+
+def _as_in_turn(out: tuple, best: float, rec0: dict) -> tuple:
+    """The outcome ``out`` = ((rec, candidate, log), solves) of a polish told some best ≥ ``best``,
+    as it would have been told ``best``: the same unless one of its converged steps lies above
+    ``best`` (:data:`STOP_TOL`), where it would have stopped; then its records at that step
+    (``rec0``: the start's records before the polish). Returns (rec, candidate, log, solves)."""
+    (rec, c, log), solves = out
+    for J, ipopt, iterations, call, step_solves in log:
+        if J > best * (1 + STOP_TOL):
+            rec = dict(rec0, polished=True, final_status=ipopt, iterations=iterations, refinements=max(call - 1, 0))
+            _stopped(rec, J, best)
+            return rec, None, log, step_solves
+    return rec, c, log, solves
+
+
+def _stopped(rec: dict, J: float, best: float) -> None:
+    rec.update(objective_stopped=J,
+               failure=(f"stopped at a converged step of objective {J:.6g}, above the best "
+                        f"verified candidate's {best:.6g}: refinement only adds constraints"))
+
+
+def _verifies(problem, gp, Q, point=None) -> bool:
+    """Q as given meets every constraint of ``gp`` (and the slow-mode condition at ``point``,
+    within :data:`SLOW_TOL`): the cheap conditions first, and with one rational R the grid's
+    ‖RQ‖ (a lower bound of the exact norm) before the Hamiltonian."""
+    if (problem.rolloff and abs(Q.D[0, 0]) != 0) or not (hf_holds(gp, Q) and dc_holds(gp, Q)):
+        return False
+    if point is not None and not slow_mode_record(gp, point, Q)[1] <= SLOW_TOL:
+        return False
+    if gp.single_rational and not gp.rs_grid(Q) <= problem.bound:
+        return False
+    return gp.rs_verified(Q).value <= problem.bound
+
+
+def _step_solver(nlp, state: dict, best: float = np.inf):
+    """The solve of one refinement step from ``state["x"]``, which it updates: never a point
+    worse than the feasible-scaled start.
+
+    When IPOPT converged (a local optimum on this step's grid) to a point whose grid objective is
+    above ``best`` (the best verified candidate so far) by more than :data:`STOP_TOL`, the step
+    reports ``ok`` False and ``state["stopped"]`` that objective: refinement only adds constraint
+    rows, so the polish cannot end below it. A solve that ran out of iterations, or kept its start,
+    has not reached an optimum and goes on."""
+    def solve(prob):
+        call = state.get("calls", 0)
+        state["calls"] = call + 1
+        x0 = feasible_scaled(nlp, state["x"], prob)
+        J0 = nlp.objective_grid(x0)
+        x, info = nlp.solve(x0, prob.extra_omega)
+        state["iterations"] += int(info.get("iterations", 0))
+        # the start counts only when it is feasible (with a DC condition and the noise bound
+        # the scaling cannot always bring it inside; then IPOPT's point must do)
+        start_ok = constraint_peak(nlp, x0, prob) <= 1.0
+        keep = not info["ok"] and start_ok
+        Jf = J0
+        if info["ok"]:
+            xf = feasible_scaled(nlp, x, prob)
+            Jf = nlp.objective_grid(xf)
+            if info["best"] is not None and info["best"][0] < Jf:  # a run ended at a better point
+                xf, Jf = info["best"][1], info["best"][0]
+                info = {**info, "success": False, "ipopt": f"{info['ipopt']} (the best end of its runs kept)"}
+            keep = start_ok and Jf > J0 * (1 + KEEP_TOL)
+            x = xf
+        if keep:  # never hand back a point worse than the feasible-scaled start
+            x = x0
+            info = {**info, "ok": True, "kept_start": True, "success": False}
+        state["x"] = x
+        # converged and not kept: x is IPOPT's point and Jf its objective
+        converged = info["ok"] and info.get("success") and not info.get("kept_start")
+        if converged and "log" in state:  # what a replay with a lower best needs (_as_in_turn)
+            state["log"].append((Jf, info.get("ipopt", ""), state["iterations"], call, nlp.solves - state["solves0"]))
+        if converged and Jf > best * (1 + STOP_TOL):
+            state["stopped"] = Jf
+            return nlp.q_of(x), {**info, "ok": False, "stopped": True,
+                                 "message": "stopped above the best verified candidate"}
+        if nlp.slow_point is not None:  # refinement's last scaling keeps the slow-mode condition too
+            info = {**info, "line": lambda g, x=x: nlp.q_of(nlp.line_point(x, g))}
+        return nlp.q_of(x), info
+
+    return solve
+
+
+def _polish(problem, gp, nlp, xs, rec: dict, max_refinements: int, best: float = np.inf, log: list | None = None):
+    """The full solve with refinement from the screened point ``xs``: (objective, Q, result, info)
+    of a verified candidate, or None (the reason in ``rec``). ``best``: the best verified
+    candidate's grid objective so far; the polish stops at a converged step above it
+    (:func:`_step_solver`). ``log``, when given, receives (objective, IPOPT status, iterations,
+    step, solves) of every converged step."""
+    rec["polished"] = True
+    state = {"x": xs, "iterations": 0, "solves0": nlp.solves}
+    if log is not None:
+        state["log"] = log
+    res = refine(gp, _step_solver(nlp, state, best), max_refinements, densify=True)
+    rec.update(final_status=res.info.get("ipopt", ""), iterations=state["iterations"], refinements=res.refinements)
+    if "stopped" in state:
+        _stopped(rec, state["stopped"], best)
+        return None
+    if res.failed or res.Q is None:
+        rec["failure"] = res.info.get("message", "") or "solver failure"
+        return None
+    if not res.converged and not verify(gp, res.Q).value <= problem.bound:
+        rec["failure"] = "the refinement limit was reached and no scaling along the DC condition meets the bound"
+        return None
+    if not hf_holds(res.problem, res.Q, tol=HF_TOL):
+        rec["failure"] = "breaks the noise bound on |Q| (its start could not be brought inside it)"
+        return None
+    J = problem.objective_grid(res.Q)
+    rec["objective_final"] = J
+    return J, res.Q, res, res.info

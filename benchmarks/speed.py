@@ -27,13 +27,16 @@ Problems:
 Every design runs in a fresh interpreter (no NLP structure, memo or import carried over from
 another design), and its time is that of the one ``synthesize`` call: the problem is built and
 the modules imported before the clock starts. On a shared machine the times follow its load
-(its speed varied 2× within minutes here), so each order is measured in ``--repeat`` pairs, the
-convex reference and the fixed-order design one after the other, and the ratio is taken pair
-by pair: the median of the pairs' ratios is the figure, their range shows the spread. A
-fixed-order design of order n includes its whole ladder (orders 1 … n − 1) and its default
-starts, among them the convex Q of order 16 itself. Prints, per problem and order, the median
-convex-16 and fixed-order times, the median ratio with its range, and the objectives (‖WS‖₂ on
-the grid; the same in every pair, as the designs are deterministic).
+(its speed varied 2× within minutes here), so each order is measured in ``--repeat`` triples,
+the convex reference, the fixed-order design with its default workers (its starts screened and
+polished on forked workers, one per core: :mod:`qsynth.core.forked`) and the same design in
+one process (``QSYNTH_WORKERS=1``), one after the other, and the ratios are taken triple by
+triple: the median of the ratios is the figure, their range shows the spread. A fixed-order
+design of order n includes its whole ladder (orders 1 … n − 1) and its default starts, among
+them the convex Q of order 16 itself. Prints, per problem and order, the median convex-16 and
+fixed-order times, the median ratios to convex 16 with their ranges (on the workers and in one
+process), and the objectives (‖WS‖₂ on the grid; the same in every run, as the designs are
+deterministic and the workers change no number).
 """
 
 from __future__ import annotations
@@ -104,13 +107,18 @@ def _one(problem: str, method: str, order: int, fit_path: str) -> None:
     print(json.dumps({"time": t, "objective": float(d.objective), "status": str(d.status)}))
 
 
-def _run(problem: str, method: str, order: int, fit_path: str) -> dict:
+def _run(problem: str, method: str, order: int, fit_path: str, workers: int | None = None) -> dict:
+    """One design in a fresh interpreter (``workers``: its ``QSYNTH_WORKERS``; None: the default)."""
     import json
+    import os
     import subprocess
     import sys
 
+    from qsynth.core.forked import WORKERS_ENV
+
+    env = dict(os.environ) if workers is None else {**os.environ, WORKERS_ENV: str(workers)}
     proc = subprocess.run([sys.executable, __file__, "--one", problem, method, str(order), fit_path],
-                          capture_output=True, text=True, check=False)
+                          capture_output=True, text=True, check=False, env=env)
     if proc.returncode != 0:
         raise SystemExit(f"speed.py: error: {method} {order} on {problem} failed:\n{proc.stderr.strip()}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -237,24 +245,30 @@ def _fixed_order(args) -> None:
         if "robot" in args.problems:
             print("identifying the robot's joint 3 ...", flush=True)
             _robot_fit(fit)
+        from qsynth.core.forked import forking
+
+        workers = forking()
         for problem in args.problems:
             load = " ".join(f"{v:.2f}" for v in os.getloadavg())
-            print(f"\n{problem}: {args.repeat} pairs (convex 16, fixed order) per order, medians; "
-                  f"load average {load}", flush=True)
+            print(f"\n{problem}: {args.repeat} triples (convex 16, fixed order on {workers} worker(s), fixed order "
+                  f"in one process) per order, medians; load average {load}", flush=True)
             print(f"{'order':>7} {'convex16 s':>10} {'fixed s':>8} {'÷ convex16':>11} {'range':>13} "
-                  f"{'convex16 objective':>19} {'fixed objective':>16}  status")
+                  f"{'1 process ÷':>12} {'range':>13} {'convex16 objective':>19} {'fixed objective':>16}  status")
             for n in args.orders:
-                pairs = [(_run(problem, "convex", 16, fit), _run(problem, "fixed-order", n, fit))
-                         for _ in range(args.repeat)]
-                ratios = [f["time"] / c["time"] for c, f in pairs]
-                tc = float(np.median([c["time"] for c, _ in pairs]))
-                tf = float(np.median([f["time"] for _, f in pairs]))
-                c, f = pairs[0]
-                if len({p[1]["objective"] for p in pairs}) > 1:
+                runs = [(_run(problem, "convex", 16, fit), _run(problem, "fixed-order", n, fit),
+                         _run(problem, "fixed-order", n, fit, workers=1)) for _ in range(args.repeat)]
+                ratios = [f["time"] / c["time"] for c, f, _ in runs]
+                alone = [f1["time"] / c["time"] for c, _, f1 in runs]
+                tc = float(np.median([c["time"] for c, _, _ in runs]))
+                tf = float(np.median([f["time"] for _, f, _ in runs]))
+                c, f, _ = runs[0]
+                objectives = {r[k]["objective"] for r in runs for k in (1, 2)}
+                if len(objectives) > 1:
                     print(f"speed.py: note: fixed order {n} on {problem} gave different objectives in its runs: "
-                          + ", ".join(f"{p[1]['objective']:.9g}" for p in pairs), flush=True)
+                          + ", ".join(f"{o:.9g}" for o in sorted(objectives)), flush=True)
                 print(f"{n:>7} {tc:10.2f} {tf:8.2f} {float(np.median(ratios)):11.2f} "
-                      f"{min(ratios):6.2f}–{max(ratios):<6.2f} {c['objective']:19.9g} {f['objective']:16.9g}  "
+                      f"{min(ratios):6.2f}–{max(ratios):<6.2f} {float(np.median(alone)):12.2f} "
+                      f"{min(alone):6.2f}–{max(alone):<6.2f} {c['objective']:19.9g} {f['objective']:16.9g}  "
                       f"{f['status']}", flush=True)
 
 

@@ -295,15 +295,39 @@ def test_any_schedule_of_workers_gives_the_one_worker_design(monkeypatch):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers are forked on Linux only")
 def test_forked_workers_give_the_one_worker_design(monkeypatch):
-    """Two forked workers and one process with one BLAS thread: the same design, number for number."""
+    """Two forked workers and one process: the same design, number for number."""
     import pickle
 
-    from threadpoolctl import threadpool_limits
-
     problem = reference_problem("paper-case")
-    with threadpool_limits(1):
-        monkeypatch.setenv(WORKERS_ENV, "1")
-        one = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=3)
+    monkeypatch.setenv(WORKERS_ENV, "1")
+    one = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=3)
     monkeypatch.setenv(WORKERS_ENV, "2")
     two = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=3)
     _same_designs(one, two)
+
+
+def test_a_design_runs_its_blas_at_one_thread_and_restores_it(monkeypatch):
+    """Inside a design every BLAS runs one thread (its result does not depend on the thread
+    settings); after it, the caller's settings are back."""
+    from threadpoolctl import threadpool_info
+
+    import qsynth.synth.fixed_order_runs as runs
+
+    seen = []
+    screen = runs.screen
+
+    def spy(*args, **kwargs):
+        seen.append({i["filepath"]: i["num_threads"] for i in threadpool_info()})
+        return screen(*args, **kwargs)
+
+    import qsynth.synth.fixed_order as fo
+    from threadpoolctl import threadpool_limits
+
+    monkeypatch.setattr(fo, "screen", spy)
+    monkeypatch.setenv(WORKERS_ENV, "1")  # in this process (workers are pinned by core.forked too)
+    with threadpool_limits(2):  # the caller's setting (two threads where the library allows them)
+        before = {i["filepath"]: i["num_threads"] for i in threadpool_info()}
+        synthesize_fixed_order(reference_problem("paper-case"), order=1, ladder=False)
+        after = {i["filepath"]: i["num_threads"] for i in threadpool_info()}
+    assert seen and all(set(s.values()) == {1} for s in seen)
+    assert after == before

@@ -23,6 +23,7 @@ import contextlib
 import dataclasses
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from qsynth.core.forked import ForkedWorkers, Task
 from qsynth.synth.fixed_order_feasible import constraint_peak, feasible_scaled
@@ -69,11 +70,17 @@ def forked(problem, gp):
     """The workers of this design's screening and polishes: forked from this process
     (:class:`~qsynth.core.forked.ForkedWorkers`) by the outermost call, which sets ``_FORKED`` so
     that the workers find the problem there; the order ladder's inner calls on the same problem
-    use them too, and a call on another problem inside it runs in this process."""
+    use them too, and a call on another problem inside it runs in this process.
+
+    The whole design runs its BLAS at one thread, with workers or without, as the workers must
+    (:mod:`qsynth.core.forked`): its result then depends neither on the machine's thread settings
+    nor on the number of workers. Its matrices are small (tens of states, a few thousand
+    frequencies); on the robot's ladder to order 4 one thread and two were equally fast within
+    this machine's noise."""
     if _FORKED:
         yield _FORKED["workers"] if _FORKED["problem"] is problem else ForkedWorkers(1)
         return
-    with ForkedWorkers() as workers:
+    with threadpool_limits(1), ForkedWorkers() as workers:
         _FORKED.update(problem=problem, gp=gp, workers=workers)
         try:
             yield workers

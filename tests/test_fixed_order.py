@@ -253,8 +253,9 @@ class _AllAtOnce:
     one worker's, run in this process."""
 
     workers = 3
+    board = None
 
-    def __init__(self, workers=None):
+    def __init__(self, workers=None, board=0):
         pass
 
     def __enter__(self):

@@ -92,3 +92,38 @@ def test_no_workers_in_a_daemonic_process_or_when_told(monkeypatch):
     assert forking() == 1
     with pytest.raises(DataError, match="workers"):
         ForkedWorkers(0)
+
+
+def _quick(k):
+    return k
+
+
+def _waits_for_board(slot, timeout=20.0):
+    import time
+
+    board = _BOARD["workers"].board
+    t0 = time.perf_counter()
+    while board[slot] != 1.0:
+        if time.perf_counter() - t0 > timeout:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+_BOARD: dict = {}
+
+
+@linux
+def test_the_board_reaches_a_running_task():
+    """A number the calling process writes while a task runs reaches the task."""
+    with ForkedWorkers(2, board=2) as workers:
+        _BOARD["workers"] = workers  # the workers are forked at the first task: they see this
+        workers.board[0] = 0.0
+
+        def take(k, value):
+            if k == 0:
+                workers.board[0] = 1.0
+
+        out = workers.run(2, lambda k: Task(lambda: True, _quick if k == 0 else _waits_for_board, (0,)), take)
+    _BOARD.clear()
+    assert out == [0, True]

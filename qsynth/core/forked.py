@@ -116,11 +116,16 @@ def _start_worker() -> None:
 
 class ForkedWorkers:
     """``with ForkedWorkers() as workers: results = workers.run(count, task_for, on_result)``
-    (module docstring)."""
+    (module docstring). ``board``: the size of :attr:`board`, a few numbers the calling process
+    can pass to tasks while they run (a bound that tightens as other tasks finish)."""
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None, board: int = 0):
         self.workers = forking(workers)
         self._ex = self._limits = None
+        #: ``board`` doubles in memory shared with the workers (None without workers): the calling
+        #: process writes them, a running task reads them (an aligned double is read whole)
+        self.board = None
+        self._board_size = int(board)
 
     def __enter__(self) -> "ForkedWorkers":
         if self.workers > 1:
@@ -129,6 +134,8 @@ class ForkedWorkers:
             # one BLAS thread here too while the workers run: a library's result can depend on
             # its thread count, and a task must compute the same here as on a worker
             self._limits = threadpool_limits(1)
+            if self._board_size:  # before the workers are forked, so that they share it
+                self.board = multiprocessing.get_context("fork").RawArray("d", self._board_size)
             self._ex = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("fork"),
                                            initializer=_start_worker)
         return self

@@ -80,7 +80,7 @@ def forked(problem, gp):
     if _FORKED:
         yield _FORKED["workers"] if _FORKED["problem"] is problem else ForkedWorkers(1)
         return
-    with threadpool_limits(1), ForkedWorkers() as workers:
+    with threadpool_limits(1), ForkedWorkers(board=N_POLISH) as workers:
         _FORKED.update(problem=problem, gp=gp, workers=workers)
         try:
             yield workers
@@ -110,10 +110,13 @@ def _remote_screen(args, Q0, rec, point):
     return _counted(nlp, lambda: _screen_one(problem, gp, nlp, Q0, rec, point))
 
 
-def _remote_polish(args, xs, rec, max_refinements, best):
-    """A worker's :func:`_polished`."""
+def _remote_polish(args, xs, rec, max_refinements, best, rank):
+    """A worker's :func:`_polished`, told ``best`` and, while it runs, the lower bound the caller
+    writes on the board for its ``rank`` (:func:`polish_best`)."""
     problem, gp, nlp = _worker_nlp(args)
-    return _counted(nlp, lambda: _polished(problem, gp, nlp, xs, rec, max_refinements, best))
+    board = _FORKED["workers"].board
+    told = (lambda: min(best, board[rank])) if board is not None else best
+    return _counted(nlp, lambda: _polished(problem, gp, nlp, xs, rec, max_refinements, told))
 
 
 def _workers_for(nlp, workers):
@@ -188,7 +191,8 @@ def polish_best(problem, gp, nlp, screened, records, candidates, max_refinements
 
     The polishes run on ``workers`` (:func:`forked`). Polish k is then told the best candidate of
     the polishes before it whose predecessors have all finished, which may be above the best of
-    all of them that one worker tells it (so it can only stop later, never earlier). Each polish
+    all of them that one worker tells it (so it can only stop later, never earlier); while it
+    runs, the board of the workers brings it the lower bound as more of them finish. Each polish
     logs its converged steps, and its outcome is replayed in rank order with the best it would
     have been told in turn (:func:`_as_in_turn`): the records, the candidates and the design are
     those of one worker."""
@@ -200,19 +204,29 @@ def polish_best(problem, gp, nlp, screened, records, candidates, max_refinements
         """The best candidate polish k is told in turn: of the starts and the polishes before it."""
         return min(own + [out[1][0] for out in replayed[:k] if out[1] is not None], default=np.inf)
 
+    w = _workers_for(nlp, workers)
+    board = getattr(w, "board", None)
+
     def replay() -> None:  # every finished polish whose predecessors are all replayed
         while len(replayed) in finished:
             k = len(replayed)
             replayed.append(_as_in_turn(finished.pop(k), told(k), records[chosen[k][1]]))
+        if board is not None:  # the polishes still running: what they would be told now
+            for j in range(len(replayed), len(chosen)):
+                board[j] = told(len(replayed))
 
     def task(k):
         replay()
         best = told(len(replayed))  # ≥ told(k): the polishes before k that are not replayed are left out
         xs, rec = chosen[k][2], dict(records[chosen[k][1]])
         return Task(lambda: _counted(nlp, lambda: _polished(problem, gp, nlp, xs, rec, max_refinements, best)),
-                    _remote_polish, (args, xs, rec, max_refinements, best))
+                    _remote_polish, (args, xs, rec, max_refinements, best, k))
 
-    _workers_for(nlp, workers).run(len(chosen), task, lambda k, value: finished.__setitem__(k, value))
+    def take(k, value) -> None:
+        finished[k] = value
+        replay()
+
+    w.run(len(chosen), task, take)
     replay()
     for (_, idx, _), (rec, c, _, solves) in zip(chosen, replayed):
         records[idx] = rec
@@ -221,7 +235,7 @@ def polish_best(problem, gp, nlp, screened, records, candidates, max_refinements
             candidates.append((c[0], idx) + c[1:])
 
 
-def _polished(problem, gp, nlp, xs, rec: dict, max_refinements: int, best: float) -> tuple:
+def _polished(problem, gp, nlp, xs, rec: dict, max_refinements: int, best) -> tuple:
     """:func:`_polish` from ``xs`` told ``best``: (``rec`` updated, its candidate or None, the log
     of its converged steps), with the candidate's solver line (a closure) dropped, so that it
     pickles: only the refinement it came out of used it."""
@@ -267,15 +281,18 @@ def _verifies(problem, gp, Q, point=None) -> bool:
     return gp.rs_verified(Q).value <= problem.bound
 
 
-def _step_solver(nlp, state: dict, best: float = np.inf):
+def _step_solver(nlp, state: dict, best=np.inf):
     """The solve of one refinement step from ``state["x"]``, which it updates: never a point
     worse than the feasible-scaled start.
 
     When IPOPT converged (a local optimum on this step's grid) to a point whose grid objective is
-    above ``best`` (the best verified candidate so far) by more than :data:`STOP_TOL`, the step
-    reports ``ok`` False and ``state["stopped"]`` that objective: refinement only adds constraint
-    rows, so the polish cannot end below it. A solve that ran out of iterations, or kept its start,
-    has not reached an optimum and goes on."""
+    above ``best`` (the best verified candidate so far; a number, or a function that gives it now)
+    by more than :data:`STOP_TOL`, the step reports ``ok`` False, and ``state["stopped"]`` that
+    objective and ``state["stopped_best"]`` the best: refinement only adds constraint rows, so
+    the polish cannot end below it. A solve that ran out of iterations, or kept its start, has not
+    reached an optimum and goes on."""
+    best_now = best if callable(best) else (lambda: best)
+
     def solve(prob):
         call = state.get("calls", 0)
         state["calls"] = call + 1
@@ -304,8 +321,9 @@ def _step_solver(nlp, state: dict, best: float = np.inf):
         converged = info["ok"] and info.get("success") and not info.get("kept_start")
         if converged and "log" in state:  # what a replay with a lower best needs (_as_in_turn)
             state["log"].append((Jf, info.get("ipopt", ""), state["iterations"], call, nlp.solves - state["solves0"]))
-        if converged and Jf > best * (1 + STOP_TOL):
-            state["stopped"] = Jf
+        bound = best_now() if converged else np.inf
+        if converged and Jf > bound * (1 + STOP_TOL):
+            state["stopped"], state["stopped_best"] = Jf, bound
             return nlp.q_of(x), {**info, "ok": False, "stopped": True,
                                  "message": "stopped above the best verified candidate"}
         if nlp.slow_point is not None:  # refinement's last scaling keeps the slow-mode condition too
@@ -315,11 +333,11 @@ def _step_solver(nlp, state: dict, best: float = np.inf):
     return solve
 
 
-def _polish(problem, gp, nlp, xs, rec: dict, max_refinements: int, best: float = np.inf, log: list | None = None):
+def _polish(problem, gp, nlp, xs, rec: dict, max_refinements: int, best=np.inf, log: list | None = None):
     """The full solve with refinement from the screened point ``xs``: (objective, Q, result, info)
     of a verified candidate, or None (the reason in ``rec``). ``best``: the best verified
-    candidate's grid objective so far; the polish stops at a converged step above it
-    (:func:`_step_solver`). ``log``, when given, receives (objective, IPOPT status, iterations,
+    candidate's grid objective so far (or a function that gives it now); the polish stops at a
+    converged step above it (:func:`_step_solver`). ``log``, when given, receives (objective, IPOPT status, iterations,
     step, solves) of every converged step."""
     rec["polished"] = True
     state = {"x": xs, "iterations": 0, "solves0": nlp.solves}
@@ -328,7 +346,7 @@ def _polish(problem, gp, nlp, xs, rec: dict, max_refinements: int, best: float =
     res = refine(gp, _step_solver(nlp, state, best), max_refinements, densify=True)
     rec.update(final_status=res.info.get("ipopt", ""), iterations=state["iterations"], refinements=res.refinements)
     if "stopped" in state:
-        _stopped(rec, state["stopped"], best)
+        _stopped(rec, state["stopped"], state["stopped_best"])
         return None
     if res.failed or res.Q is None:
         rec["failure"] = res.info.get("message", "") or "solver failure"

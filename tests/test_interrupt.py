@@ -98,3 +98,34 @@ def test_ctrl_c_during_a_campaign_ends_its_workers(tmp_path):
     while _session_members(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert _session_members(proc.pid) == []
+
+
+@pytest.mark.slow  # a fixed-order design to order 6 on two forked workers, interrupted at its workers' start
+def test_ctrl_c_during_a_fixed_order_design_on_workers_ends_them():
+    """Ctrl-C at the terminal while the fixed-order starts run on forked workers: the workers
+    ignore it, the command ends them, prints one line and exits 130, and no worker outlives it."""
+    import os
+
+    env = {**os.environ, "QSYNTH_WORKERS": "2"}
+    proc = subprocess.Popen([sys.executable, "-m", "qsynth.app.cli", "design", "--method", "fixed-order", "--order", "6"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            start_new_session=True, env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while len(_session_members(proc.pid)) < 3 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)  # the command and its two workers (forked at order 3)
+        assert proc.poll() is None, f"the design ended before it could be interrupted: {proc.communicate()}"
+        assert len(_session_members(proc.pid)) >= 3
+        time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["qsynth: interrupted"], err
+    deadline = time.monotonic() + 10
+    while _session_members(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _session_members(proc.pid) == []

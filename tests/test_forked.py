@@ -32,14 +32,10 @@ def _threads():
     return {i["filepath"]: i["num_threads"] for i in threadpool_info()}, os.environ.get(WORKERS_ENV), forking()
 
 
-def _local_square(k):
-    return k * k, os.getpid()
-
-
 @linux
 def test_workers_give_the_results_by_task_index():
     with ForkedWorkers(2) as workers:
-        out = workers.run(6, lambda k: Task(lambda k=k: _local_square(k), _square, (k,)))
+        out = workers.run(6, lambda k: Task(lambda k=k: _square(k), _square, (k,)))
     assert [v for v, _ in out] == [k * k for k in range(6)]
     assert {pid for _, pid in out} != {os.getpid()}  # they ran on the workers
 
@@ -49,7 +45,7 @@ def test_one_worker_runs_in_order_here_after_each_result():
 
     def task_for(k):
         seen.append(("start", k))
-        return Task(lambda: _local_square(k), _square, (k,))
+        return Task(lambda: _square(k), _square, (k,))
 
     with ForkedWorkers(1) as workers:
         out = workers.run(3, task_for, lambda k, v: seen.append(("done", k)))

@@ -3,6 +3,7 @@
 SIGINT goes to a subprocess once the solver's native library is loaded (read from
 /proc/<pid>/maps), i.e. while the design runs, not while Python starts."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -71,12 +72,23 @@ def _session_members(sid: int) -> list[int]:
     return out
 
 
+def _interrupt_session(proc) -> None:
+    """Ctrl-C to the whole session of ``proc`` (as a terminal sends it): the command ends with one
+    line and status 130, and no process of its session outlives it."""
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["qsynth: interrupted"], err
+    deadline = time.monotonic() + 10
+    while _session_members(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _session_members(proc.pid) == []
+
+
 @pytest.mark.slow  # a campaign on worker processes (about 15 s); Ctrl-C during the convex program stays default
 def test_ctrl_c_during_a_campaign_ends_its_workers(tmp_path):
     """Ctrl-C at the terminal reaches the whole process group: the pool's workers ignore it, the
     command ends them, prints one line and exits 130, and no worker outlives it."""
-    import os
-
     proc = subprocess.Popen([sys.executable, "-m", "qsynth.app.cli", "campaign", "--n", "400", "--out", str(tmp_path / "c")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
@@ -86,26 +98,17 @@ def test_ctrl_c_during_a_campaign_ends_its_workers(tmp_path):
                 break
         assert proc.poll() is None, "the campaign ended before it could be interrupted"
         assert len(_session_members(proc.pid)) >= 3  # the command and its two workers
-        os.killpg(proc.pid, signal.SIGINT)
-        out, err = proc.communicate(timeout=120)
+        _interrupt_session(proc)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-    assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["qsynth: interrupted"], err
-    deadline = time.monotonic() + 10
-    while _session_members(proc.pid) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert _session_members(proc.pid) == []
 
 
 @pytest.mark.slow  # a fixed-order design to order 6 on two forked workers, interrupted at its workers' start
 def test_ctrl_c_during_a_fixed_order_design_on_workers_ends_them():
     """Ctrl-C at the terminal while the fixed-order starts run on forked workers: the workers
     ignore it, the command ends them, prints one line and exits 130, and no worker outlives it."""
-    import os
-
     env = {**os.environ, "QSYNTH_WORKERS": "2"}
     proc = subprocess.Popen([sys.executable, "-m", "qsynth.app.cli", "design", "--method", "fixed-order", "--order", "6"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
@@ -117,15 +120,8 @@ def test_ctrl_c_during_a_fixed_order_design_on_workers_ends_them():
         assert proc.poll() is None, f"the design ended before it could be interrupted: {proc.communicate()}"
         assert len(_session_members(proc.pid)) >= 3
         time.sleep(0.5)
-        os.killpg(proc.pid, signal.SIGINT)
-        out, err = proc.communicate(timeout=120)
+        _interrupt_session(proc)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-    assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["qsynth: interrupted"], err
-    deadline = time.monotonic() + 10
-    while _session_members(proc.pid) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert _session_members(proc.pid) == []

@@ -37,6 +37,12 @@ them the convex Q of order 16 itself. Prints, per problem and order, the median 
 fixed-order times, the median ratios to convex 16 with their ranges (on the workers and in one
 process), and the objectives (‖WS‖₂ on the grid; the same in every run, as the designs are
 deterministic and the workers change no number).
+
+The column "bound ÷" is the one-process ratio divided by the number of workers: the design's
+work spread perfectly over the cores, with nothing left in sequence. No schedule of the same
+computations on that many cores can take less, so where it exceeds a target, the target cannot
+be met on this machine without changing what the design computes (IPOPT's path, and with it the
+local optimum it may end in).
 """
 
 from __future__ import annotations
@@ -253,7 +259,8 @@ def _fixed_order(args) -> None:
             print(f"\n{problem}: {args.repeat} triples (convex 16, fixed order on {workers} worker(s), fixed order "
                   f"in one process) per order, medians; load average {load}", flush=True)
             print(f"{'order':>7} {'convex16 s':>10} {'fixed s':>8} {'÷ convex16':>11} {'range':>13} "
-                  f"{'1 process ÷':>12} {'range':>13} {'convex16 objective':>19} {'fixed objective':>16}  status")
+                  f"{'1 process ÷':>12} {'range':>13} {'bound ÷':>8} {'convex16 objective':>19} "
+                  f"{'fixed objective':>16}  status")
             for n in args.orders:
                 runs = [(_run(problem, "convex", 16, fit), _run(problem, "fixed-order", n, fit),
                          _run(problem, "fixed-order", n, fit, workers=1)) for _ in range(args.repeat)]
@@ -268,7 +275,8 @@ def _fixed_order(args) -> None:
                           + ", ".join(f"{o:.9g}" for o in sorted(objectives)), flush=True)
                 print(f"{n:>7} {tc:10.2f} {tf:8.2f} {float(np.median(ratios)):11.2f} "
                       f"{min(ratios):6.2f}–{max(ratios):<6.2f} {float(np.median(alone)):12.2f} "
-                      f"{min(alone):6.2f}–{max(alone):<6.2f} {c['objective']:19.9g} {f['objective']:16.9g}  "
+                      f"{min(alone):6.2f}–{max(alone):<6.2f} {float(np.median(alone)) / workers:8.2f} "
+                      f"{c['objective']:19.9g} {f['objective']:16.9g}  "
                       f"{f['status']}", flush=True)
 
 

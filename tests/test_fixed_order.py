@@ -248,15 +248,16 @@ def test_guard_frequencies_only_for_rational_R(case1):
 
 
 class _AllAtOnce:
-    """Workers that start every task of a batch before any finishes (each polish is told only
-    what the screening found) and hand the results back last first: the schedule most unlike
-    one worker's, run in this process."""
+    """Workers that run every task queued ahead at once (each polish queued ahead told only what
+    its order's other starts found), start every task of a batch before any finishes (each polish
+    told only what the screening found) and hand the results back last first: the schedule most
+    unlike one worker's, run in this process."""
 
     workers = 3
     board = None
 
     def __init__(self, workers=None, board=0):
-        pass
+        self.done = {}
 
     def __enter__(self):
         return self
@@ -264,9 +265,14 @@ class _AllAtOnce:
     def __exit__(self, *exc):
         return False
 
+    def ahead(self, key, task, then=None, priority=0.0):
+        self.done[key] = task.local()
+        if then is not None:
+            then(self.done[key])
+
     def run(self, count, task_for, on_result=None):
         tasks = [task_for(k) for k in range(count)]
-        values = [t.local() for t in tasks]
+        values = [self.done.pop(t.ahead) if t.ahead in self.done else t.local() for t in tasks]
         for k in reversed(range(count)):
             on_result(k, values[k])
         return values
@@ -289,8 +295,17 @@ def test_any_schedule_of_workers_gives_the_one_worker_design(monkeypatch):
     problem = reference_problem("paper-case")
     one = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=4)
     monkeypatch.setattr(runs, "ForkedWorkers", _AllAtOnce)
+    taken = []
+    run = _AllAtOnce.run
+
+    def counted(self, count, task_for, on_result=None):  # the tasks that took a result queued ahead
+        taken.extend(k for k in range(count) if task_for(k).ahead in self.done)
+        return run(self, count, task_for, on_result)
+
+    monkeypatch.setattr(_AllAtOnce, "run", counted)
     scrambled = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=4)
     assert any(r.objective_stopped is not None for r in one.steps.starts)  # a stop to replay
+    assert taken  # screenings and polishes queued ahead were used
     _same_designs(one, scrambled)
 
 

@@ -123,3 +123,66 @@ def test_the_board_reaches_a_running_task():
         out = workers.run(2, lambda k: Task(lambda: True, _quick if k == 0 else _waits_for_board, (0,)), take)
     _BOARD.clear()
     assert out == [0, True]
+
+
+def _sleeps(seconds):
+    import time
+
+    time.sleep(seconds)
+    return seconds, os.getpid()
+
+
+@linux
+def test_a_task_queued_ahead_gives_its_result_to_the_task_that_names_it():
+    """Queued ahead, a task runs on a worker before it is asked for; the task of run() that names
+    it takes that result (no second run), its ``then`` sees the value, and one queued ahead that
+    has not started when asked for runs as the caller's own."""
+    import threading
+
+    seen, ready = [], threading.Event()
+
+    def then(value):
+        seen.append(value)
+        ready.set()
+
+    with ForkedWorkers(2) as workers:
+        workers.ahead("a", Task(lambda: _square(3), _square, (3,)), then=then)
+        assert ready.wait(30)
+        ahead_pid = seen[0][1]
+        workers.ahead("b", Task(lambda: _sleeps(0.5), _sleeps, (0.5,)))  # takes the one ahead place
+        workers.ahead("c", Task(lambda: _square(5), _square, (5,)))  # waits behind it
+        tasks = [Task(lambda: (-1, 0), _square, (3,), ahead="a"), Task(lambda: (-1, 0), _square, (5,), ahead="c"),
+                 Task(lambda: (-1, 0), _sleeps, (0.5,), ahead="b")]
+        out = workers.run(3, lambda k: tasks[k])
+    assert seen == [(9, ahead_pid)] and ahead_pid != os.getpid()
+    assert out[0] == (9, ahead_pid)  # the result queued ahead, not a second run
+    assert out[1][0] == 25 and out[2][0] == 0.5
+
+
+@linux
+def test_work_queued_ahead_that_nobody_takes_ends_with_the_workers():
+    import time
+
+    t0 = time.perf_counter()
+    with ForkedWorkers(2) as workers:
+        workers.ahead("slow", Task(lambda: _sleeps(60), _sleeps, (60,)))
+        time.sleep(0.5)  # it has started
+    assert time.perf_counter() - t0 < 20
+
+
+@linux
+def test_an_error_in_a_then_hook_is_raised_when_the_workers_end():
+    def then(value):
+        raise RuntimeError(f"hook saw {value[0]}")
+
+    with pytest.raises(RuntimeError, match="hook saw 4"):
+        with ForkedWorkers(2) as workers:
+            workers.ahead("a", Task(lambda: _square(2), _square, (2,)), then=then)
+            workers.run(2, lambda k: Task(lambda k=k: _sleeps(0.3), _sleeps, (0.3,)))
+
+
+def test_without_workers_nothing_is_queued_ahead():
+    with ForkedWorkers(1) as workers:
+        workers.ahead("a", Task(lambda: _fails(0), _fails, (0,)))
+        out = workers.run(1, lambda k: Task(lambda: _square(2), _square, (2,), ahead="a"))
+    assert out[0][0] == 4

@@ -11,7 +11,9 @@ and the convex Q, random pole sets) and the guarantees they give are in
 This module is the driver: it gathers the starts of order n, has every start screened with one
 chunk of IPOPT iterations and the best few polished with the full solve and grid refinement
 (:mod:`qsynth.synth.fixed_order_runs`, on forked workers while there are cores, the same numbers
-as in one process), and hands back the best verified candidate as a :class:`Design`.
+as in one process; the outermost call of a ladder queues the starts of its higher orders that do
+not come from the order below on the workers ahead), and hands back the best verified candidate
+as a :class:`Design`.
 """
 
 from __future__ import annotations
@@ -25,9 +27,9 @@ from qsynth.core.limits import ORDER_RANGES
 from qsynth.core.lti import as_ss
 from qsynth.synth.design import Design, make_design
 from qsynth.synth.fixed_order_feasible import START_MARGIN
-from qsynth.synth.fixed_order_runs import forked, nlp_args, polish_best, screen
+from qsynth.synth.fixed_order_runs import FORK_FROM_ORDER, forked, nlp_args, plan_ahead, polish_best, screen
 from qsynth.synth.fixed_order_nlp import DISCRETE_CEILING, FixedOrderNLP
-from qsynth.synth.fixed_order_starts import default_starts, memo, memo_of, random_starts
+from qsynth.synth.fixed_order_starts import default_starts, memo, memo_of, random_starts, system_key
 from qsynth.synth.fixed_order_structure import IPOPT_DEFAULTS, MIN_DAMPING
 from qsynth.synth.modes import slow_mode_point, slow_mode_record, slow_mode_rows
 from qsynth.synth.problem import DesignProblem
@@ -42,15 +44,10 @@ __all__ = ["synthesize_fixed_order", "FixedOrderNLP", "IPOPT_DEFAULTS", "MIN_DAM
 MAX_ORDER = ORDER_RANGES["fixed-order"][1]
 
 
-def _system_key(q) -> tuple:
-    Q = as_ss(q)
-    return tuple(np.asarray(M, float).tobytes() for M in (Q.A, Q.B, Q.C, Q.D)) + (str(Q.dt),)
-
-
 def _options_key(order, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, slow_mode=False):
     ipo = tuple(sorted((k, str(v)) for k, v in (ipopt_options or {}).items()))
     # starts by content, not id(): an id can be reused by a later object once the first is freed
-    st = None if starts is None else tuple(_system_key(q) for q in starts)
+    st = None if starts is None else tuple(system_key(q) for q in starts)
     return ("fixed-order", int(order), st, int(n_random), int(seed), int(max_refinements), int(reduce_from), ipo,
             bool(slow_mode))
 
@@ -120,6 +117,8 @@ def synthesize_fixed_order(
         return memo(problem, key, make_design(problem, zero_q(problem.Ts), "fixed-order", Status.INFEASIBLE, started,
                                               FixedOrderSteps(n), few), ladder)
     with forked(problem, gp) as workers:
+        _plan_ahead(problem, gp, workers, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options,
+                    ladder, slow_mode, point)
         named, lower = _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options,
                                ladder, slow_mode)
         args = nlp_args(n, max_refinements, ipopt_options, point)
@@ -144,6 +143,24 @@ def _check_options(order, n_random, max_refinements, reduce_from) -> None:
         raise DesignError(f"max_refinements = {max_refinements!r} must be a non-negative integer")
     if not (isinstance(reduce_from, (int, np.integer)) and reduce_from >= 1):
         raise DesignError(f"reduce_from = {reduce_from!r} must be a positive integer")
+
+
+def _plan_ahead(problem, gp, workers, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options,
+                ladder, slow_mode, point) -> None:
+    """With the ``ladder``, queue on the workers the starts of its orders that do not come from the
+    order below (:func:`~qsynth.synth.fixed_order_runs.plan_ahead`): the orders from
+    :data:`FORK_FROM_ORDER` to n that are not memoized and have parameters to optimize, with the
+    starts :func:`_starts` will give them, the random ones first (they need no design)."""
+    if not ladder:
+        return
+    orders = [m for m in range(FORK_FROM_ORDER, n + 1)
+              if _options_key(m, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, slow_mode)
+              not in memo_of(problem) and _too_few_parameters(gp, m, point) is None]
+    given = None if starts is None else [(f"start {i}", as_ss(q)) for i, q in enumerate(starts)]
+    plan_ahead(problem, gp, workers, {m: nlp_args(m, max_refinements, ipopt_options, point) for m in orders},
+               {m: random_starts(problem, m, n_random, seed) for m in orders},
+               (lambda: default_starts(problem, reduce_from)) if given is None else (lambda: given),
+               max_refinements, point)
 
 
 def _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, ladder,

@@ -15,25 +15,39 @@ from the problem it was forked with, the caller's number for number. The stop ru
 thing that depends on the order in which polishes finish; each polish logs its converged steps,
 and the outcomes are replayed in rank order (:func:`_as_in_turn`), so the records, the
 candidates and the design are those of one process.
+
+Only the start from the order below waits for that order; the other starts of every order of
+the ladder (the paper's, the convex, the random ones) are known when the design begins. The
+outermost call queues them ahead on the workers (:func:`plan_ahead`), lowest order first: each
+one's screening, and once an order's are all screened, the polish of its best
+:data:`AHEAD_POLISH` (the start from the order below can push only one of them out of the best
+``N_POLISH``, so these are polished whatever it brings). They run while the designing process
+works through the lower orders, and the order's own screening and polishes take their results
+(:meth:`~qsynth.core.forked.ForkedWorkers.ahead`). A polish queued ahead is told the best of the
+order's starts that verified as given among its own, which is no lower than the best the order
+tells it in turn; the replay above makes its outcome the one in turn, as for any polish on a worker.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
+import threading
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from qsynth.core.forked import ForkedWorkers, Task
+from qsynth.core.limits import ORDER_RANGES
 from qsynth.synth.fixed_order_feasible import constraint_peak, feasible_scaled
 from qsynth.synth.fixed_order_nlp import FixedOrderNLP
-from qsynth.synth.fixed_order_starts import dc_holds, hf_holds, reduce_order, start_poles
+from qsynth.synth.fixed_order_starts import dc_holds, hf_holds, reduce_order, start_poles, system_key
 from qsynth.synth.modes import slow_mode_record
 from qsynth.synth.refine import DENSE_MAX, POINTS_PER_REFINEMENT, refine, verify
 
-__all__ = ["N_POLISH", "KEEP_TOL", "SLOW_TOL", "HF_TOL", "STOP_TOL", "FORK_FROM_ORDER", "forked", "nlp_args", "screen",
-           "polish_best"]
+__all__ = ["N_POLISH", "AHEAD_POLISH", "KEEP_TOL", "SLOW_TOL", "HF_TOL", "STOP_TOL", "FORK_FROM_ORDER", "forked",
+           "nlp_args", "plan_ahead", "screen", "polish_best"]
 
 #: Starts that go on from screening to the full solve and refinement. Which local optimum a full
 #: solve with refinement ends in can turn on rounding (the path of IPOPT and of the refinement
@@ -59,8 +73,18 @@ STOP_TOL = 1e-6
 #: 1.1–1.2× as long as in one process on the robot, case 1 and the deployable loop).
 FORK_FROM_ORDER = 3
 
-#: The design whose workers are running: its problem, guarded problem and workers (:func:`forked`).
+#: Polishes of an order queued ahead: its best starts from screening other than the one from the
+#: order below, which can take only one of the ``N_POLISH`` places.
+AHEAD_POLISH = N_POLISH - 1
+#: The board's places: one per polish of the running order, one per polish queued ahead.
+_BOARD_SIZE = N_POLISH + AHEAD_POLISH * ORDER_RANGES["fixed-order"][1]
+
+#: The design whose workers are running: its problem, guarded problem and workers (:func:`forked`),
+#: whether its starts are queued ahead, and the board place of each polish queued ahead.
 _FORKED: dict = {}
+#: Held while an order's polishes begin, and while polishes are queued ahead for an order: none is
+#: queued once its order's own polishes have begun (it would run for nobody).
+_PLAN_LOCK = threading.Lock()
 #: On a worker: the NLPs it has built, by their arguments (:func:`_worker_nlp`).
 _WORKER_NLPS: dict = {}
 
@@ -80,8 +104,8 @@ def forked(problem, gp):
     if _FORKED:
         yield _FORKED["workers"] if _FORKED["problem"] is problem else ForkedWorkers(1)
         return
-    with threadpool_limits(1), ForkedWorkers(board=N_POLISH) as workers:
-        _FORKED.update(problem=problem, gp=gp, workers=workers)
+    with threadpool_limits(1), ForkedWorkers(board=_BOARD_SIZE) as workers:
+        _FORKED.update(problem=problem, gp=gp, workers=workers, planned=False, slots={}, begun=set())
         try:
             yield workers
         finally:
@@ -133,7 +157,7 @@ def screen(problem, gp, nlp, named, records, candidates, point=None, workers=Non
     def task(idx):
         Q0, rec = named[idx][1], dict(records[idx])
         return Task(lambda: _counted(nlp, lambda: _screen_one(problem, gp, nlp, Q0, rec, point)),
-                    _remote_screen, (args, Q0, rec, point))
+                    _remote_screen, (args, Q0, rec, point), ahead=_screen_key(nlp.n, named[idx][0], Q0))
 
     def take(idx, value):
         (rec, candidate, entry), solves = value
@@ -197,6 +221,9 @@ def polish_best(problem, gp, nlp, screened, records, candidates, max_refinements
     have been told in turn (:func:`_as_in_turn`): the records, the candidates and the design are
     those of one worker."""
     chosen = sorted(screened, key=lambda c: (c[0], c[1]))[:N_POLISH]
+    keys = [_polish_key(nlp.n, records[idx]["label"], xs) for _, idx, xs in chosen]
+    with _PLAN_LOCK:
+        _FORKED.get("begun", set()).add(nlp.n)
     own = [c[0] for c in candidates]  # the starts verified as given
     finished, replayed = {}, []
 
@@ -212,15 +239,18 @@ def polish_best(problem, gp, nlp, screened, records, candidates, max_refinements
             k = len(replayed)
             replayed.append(_as_in_turn(finished.pop(k), told(k), records[chosen[k][1]]))
         if board is not None:  # the polishes still running: what they would be told now
+            slots = _FORKED.get("slots", {})
             for j in range(len(replayed), len(chosen)):
                 board[j] = told(len(replayed))
+                if keys[j] in slots:  # queued ahead: it reads its own place
+                    board[slots[keys[j]]] = told(len(replayed))
 
     def task(k):
         replay()
         best = told(len(replayed))  # ≥ told(k): the polishes before k that are not replayed are left out
         xs, rec = chosen[k][2], dict(records[chosen[k][1]])
         return Task(lambda: _counted(nlp, lambda: _polished(problem, gp, nlp, xs, rec, max_refinements, best)),
-                    _remote_polish, (args, xs, rec, max_refinements, best, k))
+                    _remote_polish, (args, xs, rec, max_refinements, best, k), ahead=keys[k])
 
     def take(k, value) -> None:
         finished[k] = value
@@ -233,6 +263,91 @@ def polish_best(problem, gp, nlp, screened, records, candidates, max_refinements
         nlp.solves += solves
         if c is not None:
             candidates.append((c[0], idx) + c[1:])
+
+
+def _screen_key(n: int, label: str, Q0) -> tuple:
+    return ("screen", int(n), label, system_key(Q0))
+
+
+def _polish_key(n: int, label: str, xs) -> tuple:
+    return ("polish", int(n), label, np.asarray(xs, float).tobytes())
+
+
+def plan_ahead(problem, gp, workers, args: dict, randoms: dict, others, max_refinements: int, point=None) -> None:
+    """Queue ahead on ``workers`` (module docstring) the starts of the orders in ``args`` (order →
+    :func:`nlp_args`) that do not come from the order below: ``randoms`` (order → (label, Q) of its
+    random starts) at once, then ``others()`` (the (label, Q) that come before them in every order;
+    computed here, while the workers screen the random ones). Only the outermost call of a design
+    on workers plans; elsewhere this does nothing."""
+    if getattr(workers, "workers", 1) <= 1 or _FORKED.get("workers") is not workers or _FORKED.get("planned"):
+        return
+    _FORKED["planned"] = True
+    orders = [m for m in sorted(args) if m >= FORK_FROM_ORDER]
+    groups = {m: _AheadOrder(workers, m, args[m], max_refinements, point) for m in orders}
+    for m in orders:
+        for i, (label, Q) in enumerate(randoms[m]):
+            groups[m].add((1, i), label, Q)
+    first = others() if orders else []
+    for m in orders:
+        for i, (label, Q) in enumerate(first):
+            groups[m].add((0, i), label, Q)
+        groups[m].close()
+
+
+class _AheadOrder:
+    """The starts of one order queued ahead: their screenings, and once all are in, the polishes
+    of the best :data:`AHEAD_POLISH` (:func:`plan_ahead`). The screenings' values arrive in a
+    thread of the workers (:meth:`~qsynth.core.forked.ForkedWorkers.ahead`)."""
+
+    def __init__(self, workers, m: int, args: tuple, max_refinements: int, point):
+        self.workers, self.m, self.args, self.max_refinements, self.point = workers, m, args, max_refinements, point
+        self.positions: dict = {}  # screening key → position among the order's starts (after the ladder's)
+        self.values: dict = {}
+        self.closed = self.fired = False
+        self.lock = threading.Lock()
+
+    def add(self, position: tuple, label: str, Q0) -> None:
+        key = _screen_key(self.m, label, Q0)
+        self.positions[key] = position
+        rec = {"label": label}
+        self.workers.ahead(key, Task(functools.partial(_remote_screen, self.args, Q0, dict(rec), self.point),
+                                     _remote_screen, (self.args, Q0, rec, self.point)),
+                           then=functools.partial(self._screened, key), priority=self.m)
+
+    def close(self) -> None:
+        with self.lock:
+            self.closed = True
+        self._maybe_polish()
+
+    def _screened(self, key, value) -> None:
+        with self.lock:
+            self.values[key] = value
+        self._maybe_polish()
+
+    def _maybe_polish(self) -> None:
+        with self.lock:
+            if self.fired or not self.closed or len(self.values) < len(self.positions):
+                return
+            self.fired = True
+        entries, best = [], np.inf
+        for key, ((rec, candidate, entry), _) in self.values.items():
+            if candidate is not None:
+                best = min(best, candidate[0])
+            if entry is not None:
+                entries.append((entry[0], self.positions[key], rec, entry[1]))
+        board = self.workers.board
+        with _PLAN_LOCK:
+            if _FORKED.get("workers") is not self.workers or self.m in _FORKED["begun"]:
+                return  # the design has ended, or this order's polishes have begun without these
+            for r, (_, _, rec, xs) in enumerate(sorted(entries, key=lambda e: e[:2])[:AHEAD_POLISH]):
+                key = _polish_key(self.m, rec["label"], xs)
+                slot = N_POLISH + AHEAD_POLISH * (self.m - 1) + r
+                if board is not None:
+                    board[slot] = best
+                _FORKED["slots"][key] = slot
+                call = (self.args, xs, dict(rec), self.max_refinements, best, slot)
+                self.workers.ahead(key, Task(functools.partial(_remote_polish, *call), _remote_polish, call),
+                                   priority=self.m + 0.5)
 
 
 def _polished(problem, gp, nlp, xs, rec: dict, max_refinements: int, best) -> tuple:

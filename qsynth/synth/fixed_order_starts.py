@@ -33,7 +33,13 @@ from qsynth.synth.fixed_order_nlp import DISCRETE_CEILING
 from qsynth.synth.problem import DesignProblem
 
 __all__ = ["reduce_order", "start_poles", "random_starts", "default_starts", "hf_holds", "dc_holds",
-           "memo_of", "memo"]
+           "memo_of", "memo", "system_key"]
+
+
+def system_key(q) -> tuple:
+    """A key of the system ``q`` by content (its matrices' bytes and its sampling time)."""
+    Q = as_ss(q)
+    return tuple(np.asarray(M, float).tobytes() for M in (Q.A, Q.B, Q.C, Q.D)) + (str(Q.dt),)
 
 def reduce_order(Q: ct.StateSpace, n: int, axis) -> ct.StateSpace | None:
     """Q brought to at most n states (minimal realization, then balanced truncation). On the

@@ -41,6 +41,7 @@ def system_key(q) -> tuple:
     Q = as_ss(q)
     return tuple(np.asarray(M, float).tobytes() for M in (Q.A, Q.B, Q.C, Q.D)) + (str(Q.dt),)
 
+
 def reduce_order(Q: ct.StateSpace, n: int, axis) -> ct.StateSpace | None:
     """Q brought to at most n states (minimal realization, then balanced truncation). On the
     unit circle the truncation is done on the prototype (``axis.to_prototype``), because

@@ -322,6 +322,40 @@ def test_forked_workers_give_the_one_worker_design(monkeypatch):
     _same_designs(one, two)
 
 
+def _dies_once(*args):
+    """A worker's polish that kills its worker the first time (a crash in native code, out of memory)."""
+    import signal
+
+    import qsynth.synth.fixed_order_runs as runs
+
+    flag = os.environ["QSYNTH_TEST_DIE_FLAG"]
+    if not os.path.exists(flag):
+        open(flag, "w").close()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return runs._remote_polish_kept(*args)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers are forked on Linux only")
+def test_a_worker_that_dies_mid_design_leaves_the_one_worker_design(monkeypatch, tmp_path):
+    """A worker killed during a polish breaks the workers: every task that was running or queued
+    ahead on them runs again in the designing process, and the design is the same."""
+    import pickle
+
+    import qsynth.synth.fixed_order_runs as runs
+
+    problem = reference_problem("paper-case")
+    monkeypatch.setenv(WORKERS_ENV, "1")
+    one = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=4)
+    flag = tmp_path / "died"
+    monkeypatch.setenv("QSYNTH_TEST_DIE_FLAG", str(flag))
+    monkeypatch.setattr(runs, "_remote_polish_kept", runs._remote_polish, raising=False)
+    monkeypatch.setattr(runs, "_remote_polish", _dies_once)
+    monkeypatch.setenv(WORKERS_ENV, "2")
+    two = synthesize_fixed_order(pickle.loads(pickle.dumps(problem)), order=4)
+    assert flag.exists()  # a worker did die
+    _same_designs(one, two)
+
+
 def test_a_design_runs_its_blas_at_one_thread_and_restores_it(monkeypatch):
     """Inside a design every BLAS runs one thread (its result does not depend on the thread
     settings); after it, the caller's settings are back."""

@@ -142,7 +142,7 @@ class ForkedWorkers:
         self._lock = threading.RLock()
         #: tasks queued ahead and not started: (priority, sequence, key, task, then), in order
         self._pending: list = []
-        #: tasks queued ahead and started, by key: (future, task), until a task of run() claims them
+        #: futures of the tasks queued ahead and started, by key, until a task of run() claims them
         self._started: dict = {}
         #: futures of the tasks queued ahead and of run()'s own tasks that may still be running
         self._ahead_futures: set = set()
@@ -259,7 +259,7 @@ class ForkedWorkers:
                     break
                 _, _, key, task, then = self._pending.pop(0)
                 fut = self._submit(task)
-                self._started[key] = (fut, task)
+                self._started[key] = fut
                 self._ahead_futures.add(fut)
                 started.append((fut, then))
         # outside the lock: a task that has already finished calls back at once, in this thread
@@ -281,7 +281,7 @@ class ForkedWorkers:
             return None
         with self._lock:
             if task.ahead in self._started:
-                return self._started.pop(task.ahead)[0]
+                return self._started.pop(task.ahead)
             self._pending = [e for e in self._pending if e[2] != task.ahead]
         return None
 
@@ -305,7 +305,7 @@ class ForkedWorkers:
         with self._lock:  # nothing starts ahead from here on (a finishing task's thread checks this)
             self._closed = True
             self._pending.clear()
-            unclaimed = any(not f.done() for f, _ in self._started.values())
+            unclaimed = any(not f.done() for f in self._started.values())
             ex, self._ex = self._ex, None
         if ex is None:
             return

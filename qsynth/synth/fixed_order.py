@@ -156,7 +156,7 @@ def _plan_ahead(problem, gp, workers, n, starts, n_random, seed, max_refinements
     orders = [m for m in range(FORK_FROM_ORDER, n + 1)
               if _options_key(m, starts, n_random, seed, max_refinements, reduce_from, ipopt_options, slow_mode)
               not in memo_of(problem) and _too_few_parameters(gp, m, point) is None]
-    given = None if starts is None else [(f"start {i}", as_ss(q)) for i, q in enumerate(starts)]
+    given = None if starts is None else _given_starts(starts)
     plan_ahead(problem, gp, workers, {m: nlp_args(m, max_refinements, ipopt_options, point) for m in orders},
                {m: random_starts(problem, m, n_random, seed) for m in orders},
                (lambda: default_starts(problem, reduce_from)) if given is None else (lambda: given),
@@ -176,8 +176,13 @@ def _starts(problem, n, starts, n_random, seed, max_refinements, reduce_from, ip
     if starts is None:
         named += default_starts(problem, reduce_from)
     else:
-        named += [(f"start {i}", as_ss(q)) for i, q in enumerate(starts)]
+        named += _given_starts(starts)
     return named + random_starts(problem, n, n_random, seed), lower
+
+
+def _given_starts(starts) -> list:
+    """(label, Q) of the starts a caller gave (the labels also key their work queued ahead)."""
+    return [(f"start {i}", as_ss(q)) for i, q in enumerate(starts)]
 
 
 def _too_few_parameters(problem, n: int, point) -> str | None:
